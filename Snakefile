@@ -1,0 +1,30 @@
+# wildsmoke: one video of smoke in, a dynamic 3D smoke asset out (see README.md).
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+include: "rules/common.smk"
+include: "rules/ingest.smk"
+include: "rules/annotate.smk"
+include: "rules/masks.smk"
+include: "rules/dehaze.smk"
+include: "rules/extract.smk"
+include: "rules/evaluate.smk"
+
+
+# A --cache run takes results from the between-workflow cache, where Snakemake allows no
+# benchmark (rules/common.smk).
+if CACHING:
+    drop_benchmarks(workflow.rules)
+
+
+rule all:
+    """Clean smoke for every scene, and extraction metrics where a scene has ground truth."""
+    default_target: True
+    input:
+        expand("results/{scene}/smoke.h5", scene=SCENES),
+        [f"results/{name}/extraction_metrics.json" for name, s in SCENES.items() if s.get("gt")],

@@ -1,0 +1,127 @@
+"""Measure the extraction stages against ground truth, and the workflow's wall times.
+
+    python bench/measure_extraction.py [--scenes toy dev_light dev_dense] [--out bench/results]
+
+Runs the real workflow on the synthetic scenes of ../shared/data (a scene config per scene,
+`smoke: auto` so the decision is measured too) in a scratch working directory, then:
+- the time of a first run of the toy scene's `results/toy/smoke.h5` from nothing, and of a
+  rerun with nothing changed;
+- each scene's extraction_metrics.json, with per-stage times from the benchmark files;
+- the real FoSp pair: the first frame's mask propagated to the second, IoU against its mask.
+Writes a JSON and a Markdown table.
+"""
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data"
+SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy"]
+STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction"]
+
+
+def snakemake(workdir: Path, *args: str) -> float:
+    start = time.perf_counter()
+    env = dict(os.environ, PYTHONPATH=str(workdir))
+    result = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", *args], cwd=workdir, env=env,
+                            capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(result.stdout[-2000:] + result.stderr[-4000:])
+    return time.perf_counter() - start
+
+
+def scene_entry(name: str) -> dict:
+    info = yaml.safe_load((SHARED / name / "scene.yaml").read_text())
+    return {
+        "video": str(SHARED / name / "video.mp4"),
+        "reference_mask": str(SHARED / name / "reference_mask.png"),
+        "smoke": "auto",
+        "frames": {"total": info["frames"], "train": info["train_frames"]},
+        "gt": str(SHARED / name / "gt.npz"),
+    }
+
+
+def stage_seconds(workdir: Path, scene: str) -> dict:
+    times = {}
+    for stage in STAGES:
+        path = workdir / "benchmarks" / scene / f"{stage}.tsv"
+        if path.exists():
+            with open(path) as handle:
+                times[stage] = float(next(csv.DictReader(handle, delimiter="\t"))["s"])
+    return times
+
+
+def fosp_iou() -> dict:
+    """The real pair: propagate the first frame's mask to the second (frames 60 s apart)."""
+    from wildsmoke.io.png import read_mask_png
+    from wildsmoke.masks import MaskConfig, propagate_masks
+    from wildsmoke.metrics import iou
+
+    images = sorted((SHARED / "fosp_smokeseg" / "JPEGImages").glob("*.jpg"))
+    labels = sorted((SHARED / "fosp_smokeseg" / "SegmentationClass").glob("*.png"))
+    frames = np.stack([cv2.imread(str(p))[..., ::-1] for p in images]).astype(np.float32) / 255.0
+    truth = [read_mask_png(p) for p in labels]
+    start = time.perf_counter()
+    masks = propagate_masks(frames, truth[0], 0, MaskConfig())
+    return {
+        "iou_propagated": iou(masks[1], truth[1]),
+        "iou_copy_first_mask": iou(truth[0], truth[1]),
+        "seconds": time.perf_counter() - start,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenes", nargs="+", default=["toy", "dev_light", "dev_dense"])
+    parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
+    parser.add_argument("--workdir", type=Path, default=Path("/tmp/wildsmoke-bench"))
+    args = parser.parse_args()
+
+    shutil.rmtree(args.workdir, ignore_errors=True)
+    for name in SHIPPED:
+        source, target = REPO / name, args.workdir / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
+    report = {"machine": f"{os.cpu_count()} cores", "toy_first_run_s": snakemake(args.workdir, "results/toy/smoke.h5")}
+    report["toy_rerun_nothing_changed_s"] = snakemake(args.workdir, "results/toy/smoke.h5")
+
+    config = {"scenes": {f"bench_{name}": scene_entry(name) for name in args.scenes}}
+    (args.workdir / "bench.yaml").write_text(yaml.safe_dump(config))
+    report["scenes"] = {}
+    for name in args.scenes:
+        scene = f"bench_{name}"
+        seconds = snakemake(args.workdir, f"results/{scene}/extraction_metrics.json", "--configfile", "config.yaml", "bench.yaml")
+        metrics = json.loads((args.workdir / "results" / scene / "extraction_metrics.json").read_text())["metrics"]
+        report["scenes"][name] = {"metrics": metrics, "wall_s": seconds, "stage_s": stage_seconds(args.workdir, scene)}
+        print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
+    sys.path.insert(0, str(REPO))
+    report["fosp"] = fosp_iou()
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "extraction.json").write_text(json.dumps(report, indent=2))
+    rows = ["| scene | smoke type | mask IoU | opacity PSNR | smoke PSNR | background PSNR in smoke | wall s |",
+            "|---|---|---|---|---|---|---|"]
+    for name, entry in report["scenes"].items():
+        m = entry["metrics"]
+        rows.append(f"| {name} | {m['smoke_type']} | {m['mask_iou']:.3f} | {m['opacity_psnr']:.2f} | {m['smoke_psnr']:.2f} | "
+                    f"{m.get('background_psnr_in_smoke', float('nan')):.2f} | {entry['wall_s']:.0f} |")
+    rows.append("")
+    rows.append(f"toy first run {report['toy_first_run_s']:.1f} s, rerun {report['toy_rerun_nothing_changed_s']:.1f} s; "
+                f"FoSp IoU {report['fosp']['iou_propagated']:.3f} (copy {report['fosp']['iou_copy_first_mask']:.3f})")
+    (args.out / "extraction.md").write_text("\n".join(rows) + "\n")
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+rule annotate:
+    """The reference mask of frame 0: the given PNG, or GrabCut from the scene's box."""
+    input:
+        unpack(reference_input),
+        frames="results/{scene}/frames.h5",
+    output:
+        mask="results/{scene}/reference_mask.png",
+        preview="results/{scene}/reference_overlay.png",
+    params:
+        box=lambda w: scene(w).get("box"),
+        settings=config["annotate"],
+        code=script_digest("annotate"),
+    log:
+        "logs/{scene}/annotate.log",
+    benchmark:
+        "benchmarks/{scene}/annotate.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/annotate.py"

@@ -1,0 +1,98 @@
+# All the workflow's Python: config validation, wildcard constraints, input functions.
+import os
+import sys
+from pathlib import Path
+
+import h5py
+from snakemake.utils import validate
+
+from wildsmoke.config import ConfigError, check_scenes, schema_errors
+from wildsmoke.io.codehash import library_digest
+
+SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
+
+try:
+    schema_errors(config, SCHEMA)
+    check_scenes(config)
+except ConfigError as error:
+    raise WorkflowError(str(error)) from None
+validate(config, SCHEMA, set_default=True)
+
+SCENES = config["scenes"]
+
+# Stage results are shared between workflows (scenes, checkouts) through Snakemake's
+# between-workflow cache when a run asks for it with --cache. Snakemake refuses a benchmark
+# on a cache-eligible rule (a result taken from the cache has no timing), so a run is either
+# cached (rules eligible, benchmarks dropped) or benchmarked (no rule eligible).
+CACHING = workflow.workflow_settings is not None and workflow.workflow_settings.cache is not None
+
+
+def drop_benchmarks(rules):
+    """For a --cache run: remove the benchmark of every cache-eligible rule."""
+    for eligible in rules:
+        if eligible.cache and eligible.cache.output:
+            eligible._benchmark = None
+
+
+wildcard_constraints:
+    scene="|".join(SCENES) if SCENES else "^$",
+
+
+def scene(wildcards):
+    return SCENES[wildcards.scene]
+
+
+def script_digest(name):
+    """Digest of scripts/{name}.py and the library code it imports (see wildsmoke/io/codehash.py)."""
+    return library_digest(Path(workflow.basedir) / "scripts" / f"{name}.py")
+
+
+def video_input(wildcards):
+    """The clip: a video file, or every frame file of a folder (so a touched frame is seen)."""
+    from wildsmoke.io.video import frame_files
+
+    video = scene(wildcards)["video"]
+    return [str(p) for p in frame_files(video)] if os.path.isdir(video) else video
+
+
+def reference_input(wildcards):
+    mask = scene(wildcards).get("reference_mask")
+    return {"mask": mask} if mask else {}
+
+
+def mask_import_input(wildcards):
+    folder = scene(wildcards).get("masks")
+    return {"imported": folder} if folder else {}
+
+
+def dehaze_weights_input(wildcards):
+    """Official DehazeFormer weights to start fine-tuning from, when config gives them."""
+    weights = config["dehaze"].get("weights")
+    return {"weights": weights} if weights else {}
+
+
+def smoke_type(wildcards):
+    """light | dense: the scene's word, or the masks stage's decision for `smoke: auto`."""
+    declared = scene(wildcards)["smoke"]
+    if declared != "auto":
+        return declared
+    masks = checkpoints.masks.get(scene=wildcards.scene).output.masks
+    with h5py.File(masks, "r") as f:
+        return str(f.attrs["smoke_type"])
+
+
+def extract_input(wildcards):
+    inputs = {
+        "frames": f"results/{wildcards.scene}/frames.h5",
+        "masks": f"results/{wildcards.scene}/masks.h5",
+    }
+    if smoke_type(wildcards) == "light":
+        inputs["background"] = f"results/{wildcards.scene}/background.h5"
+    return inputs
+
+
+def gt_input(wildcards):
+    gt = scene(wildcards).get("gt")
+    if not gt:
+        raise WorkflowError(f"scene {wildcards.scene!r} has no `gt`: extraction metrics need ground truth")
+    return gt

@@ -1,0 +1,22 @@
+rule dehaze:
+    """Light smoke: atmospheric light, per-video DehazeFormer fine-tuning, clean background."""
+    input:
+        unpack(dehaze_weights_input),
+        frames="results/{scene}/frames.h5",
+        masks="results/{scene}/masks.h5",
+    output:
+        model="results/{scene}/dehaze/model.pt",
+        background="results/{scene}/background.h5",
+        preview="results/{scene}/background.png",
+        curve="results/{scene}/dehaze/loss.png",
+    params:
+        settings={k: v for k, v in config["dehaze"].items() if k != "weights"},
+        code=script_digest("dehaze"),
+    log:
+        "logs/{scene}/dehaze.log",
+    benchmark:
+        "benchmarks/{scene}/dehaze.tsv"
+    threads: 2
+    cache: CACHING
+    script:
+        "../scripts/dehaze.py"

@@ -1,0 +1,20 @@
+rule ingest:
+    """Decode the clip, keep frames.total frames, resize to the working size."""
+    input:
+        video=video_input,
+    output:
+        frames="results/{scene}/frames.h5",
+        preview="results/{scene}/frames.png",
+    params:
+        total=lambda w: scene(w)["frames"]["total"],
+        source=lambda w: scene(w)["video"],
+        settings=config["ingest"],
+        code=script_digest("ingest"),
+    log:
+        "logs/{scene}/ingest.log",
+    benchmark:
+        "benchmarks/{scene}/ingest.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/ingest.py"

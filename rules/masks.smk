@@ -1,0 +1,24 @@
+checkpoint masks:
+    """Propagate the reference mask to every frame (or import masks), smooth, decide smoke type.
+
+    A checkpoint: for `smoke: auto` the smoke type it stores decides whether dehaze runs.
+    """
+    input:
+        unpack(mask_import_input),
+        frames="results/{scene}/frames.h5",
+        reference="results/{scene}/reference_mask.png",
+    output:
+        masks="results/{scene}/masks.h5",
+        preview="results/{scene}/masks.png",
+    params:
+        smoke=lambda w: scene(w)["smoke"],
+        settings=config["masks"],
+        code=script_digest("masks"),
+    log:
+        "logs/{scene}/masks.log",
+    benchmark:
+        "benchmarks/{scene}/masks.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/masks.py"

@@ -1,0 +1,32 @@
+"""annotate: the reference mask of frame 0 -> results/{scene}/reference_mask.png (255 = smoke)."""
+
+import numpy as np
+
+from wildsmoke.annotate import fit_reference_mask, grabcut_mask
+from wildsmoke.io.h5 import read_attrs, read_h5
+from wildsmoke.io.png import read_mask_png, write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.preview import overlay
+
+log = start(snakemake.log[0], "annotate")
+set_threads(snakemake.threads)
+
+(frames,) = read_h5(snakemake.input.frames, "frames")
+attrs = read_attrs(snakemake.input.frames)
+source_size = (attrs["source_height"], attrs["source_width"])
+working = frames.shape[1:3]
+inputs = {"frames": snakemake.input.frames}
+if "mask" in snakemake.input.keys():
+    inputs["mask"] = snakemake.input.mask
+    mask = fit_reference_mask(read_mask_png(snakemake.input.mask), source_size, working, snakemake.input.mask)
+    log.info("reference mask %s: %d smoke pixels", snakemake.input.mask, mask.sum())
+else:
+    scale = working[1] / source_size[1]
+    box = [v * scale for v in snakemake.params.box]
+    mask = grabcut_mask(frames[0], box, snakemake.params.settings["grabcut_iterations"], f"box {snakemake.params.box}")
+    log.info("GrabCut from box %s: %d smoke pixels", snakemake.params.box, mask.sum())
+
+provenance = make_provenance("annotate", dict(snakemake.params.items()), inputs)
+write_png(snakemake.output.mask, mask.astype(np.uint8) * 255, provenance)
+write_png(snakemake.output.preview, overlay(frames[:1], mask[None].astype(np.float32))[0], provenance)

@@ -1,0 +1,58 @@
+"""dehaze: atmospheric light, per-video DehazeFormer fine-tuning, clean background -> background.h5."""
+
+import torch
+
+from wildsmoke.config import stage_config
+from wildsmoke.dehaze import (
+    DehazeConfig,
+    atmospheric_light,
+    dehazeformer_t,
+    fine_tune,
+    load_official_weights,
+    recover_background,
+)
+from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.preview import curve, strip
+
+log = start(snakemake.log[0], "dehaze")
+set_threads(snakemake.threads)
+
+config = stage_config(DehazeConfig, snakemake.params.settings, "dehaze")
+device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+(frames,) = read_h5(snakemake.input.frames, "frames")
+(masks,) = read_h5(snakemake.input.masks, "masks")
+
+light = atmospheric_light(frames, masks, config)
+log.info("atmospheric light A = %s", light.round(4).tolist())
+model = dehazeformer_t().to(device)
+if "weights" in snakemake.input.keys():
+    checkpoint = snakemake.input.weights
+    try:
+        raw = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    except Exception as error:
+        raise ValueError(f"{checkpoint}: cannot read as a torch checkpoint ({error})") from None
+    try:
+        load_official_weights(model, raw)
+    except ValueError as error:
+        raise ValueError(f"{checkpoint}: {error}") from None
+    log.info("starting from official weights %s", checkpoint)
+with progress(config.iterations, "fine-tuning DehazeFormer-T") as bar:
+    losses = fine_tune(model, frames, masks, light, config, device, progress=bar.update)
+background = recover_background(model, frames, masks, config, device)
+
+provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()))
+with atomic_path(snakemake.output.model) as tmp:
+    torch.save({"state_dict": model.state_dict(), "provenance": provenance, "losses": losses}, tmp)
+write_h5(
+    snakemake.output.background,
+    {"background": background},
+    provenance,
+    attrs={"atmospheric_light": light},
+    dataset_attrs={"background": {"units": "clean background RGB in [0, 1]", "shape": "(T, H, W, 3)"}},
+)
+write_png(snakemake.output.preview, strip([frames, background]), provenance)
+write_png(snakemake.output.curve, curve(losses), provenance)

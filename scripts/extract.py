@@ -1,0 +1,37 @@
+"""extract: clean smoke -> results/{scene}/smoke.h5 (smoke, alpha: (T,H,W) in [0,1])."""
+
+from wildsmoke.extract import dense_smoke, light_smoke
+from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.preview import strip
+
+log = start(snakemake.log[0], "extract")
+set_threads(snakemake.threads)
+
+(frames,) = read_h5(snakemake.input.frames, "frames")
+(soft_masks,) = read_h5(snakemake.input.masks, "masks")
+smoke_type = read_attrs(snakemake.input.masks)["smoke_type"]
+attrs = {"smoke_type": smoke_type}
+if smoke_type == "light":
+    (background,) = read_h5(snakemake.input.background, "background")
+    atmospheric_light = read_attrs(snakemake.input.background)["atmospheric_light"]
+    smoke, alpha = light_smoke(frames, background, atmospheric_light, soft_masks)
+    attrs["atmospheric_light"] = atmospheric_light
+else:
+    smoke, alpha = dense_smoke(frames, soft_masks)
+log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[soft_masks > 0.5].mean() if (soft_masks > 0.5).any() else 0.0)
+
+provenance = make_provenance("extract", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.smoke,
+    {"smoke": smoke, "alpha": alpha},
+    provenance,
+    attrs=attrs,
+    dataset_attrs={
+        "smoke": {"units": "premultiplied grey radiance on black, [0, 1]", "shape": "(T, H, W)"},
+        "alpha": {"units": "opacity, [0, 1]", "shape": "(T, H, W)"},
+    },
+)
+write_png(snakemake.output.preview, strip([frames, smoke, alpha]), provenance)

@@ -1,0 +1,33 @@
+"""ingest: the clip -> results/{scene}/frames.h5 (T,H,W,3) float32 RGB in [0,1]."""
+
+import numpy as np
+
+from wildsmoke.imaging import resize_stack, working_size
+from wildsmoke.io.h5 import write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import file_sha256, make_provenance
+from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.video import read_frames
+from wildsmoke.preview import strip
+
+log = start(snakemake.log[0], "ingest")
+set_threads(snakemake.threads)
+
+settings = snakemake.params.settings
+source = snakemake.params.source
+frames, fps = read_frames(source, snakemake.params.total)
+source_height, source_width = frames.shape[1:3]
+size = working_size(source_height, source_width, settings["max_size"])
+frames = resize_stack(frames, size).astype(np.float32) / 255.0
+fps = fps if fps is not None else float(settings["folder_fps"])
+log.info("%s: %d frames %dx%d -> %dx%d at %.3g fps", source, len(frames), source_width, source_height, size[1], size[0], fps)
+
+provenance = make_provenance("ingest", dict(snakemake.params.items()), {"video": source})
+write_h5(
+    snakemake.output.frames,
+    {"frames": frames},
+    provenance,
+    attrs={"fps": fps, "source_sha256": file_sha256(source), "source_height": source_height, "source_width": source_width},
+    dataset_attrs={"frames": {"units": "RGB in [0, 1]", "shape": "(T, H, W, 3)"}},
+)
+write_png(snakemake.output.preview, strip([frames]), provenance)

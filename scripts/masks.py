@@ -1,0 +1,54 @@
+"""masks: one-shot propagation (or import) -> results/{scene}/masks.h5 (masks (T,H,W) f_g-smoothed)."""
+
+import numpy as np
+
+from wildsmoke.annotate import fit_reference_mask
+from wildsmoke.config import stage_config
+from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.masks import MaskConfig, classify_smoke_type, propagate_masks, smoke_visibility, smooth_boundary
+from wildsmoke.preview import overlay, strip
+
+log = start(snakemake.log[0], "masks")
+set_threads(snakemake.threads)
+
+config = stage_config(MaskConfig, snakemake.params.settings, "masks")
+(frames,) = read_h5(snakemake.input.frames, "frames")
+attrs = read_attrs(snakemake.input.frames)
+source_size = (attrs["source_height"], attrs["source_width"])
+working = frames.shape[1:3]
+reference = read_mask_png(snakemake.input.reference)
+
+if "imported" in snakemake.input.keys():
+    backend = "import"
+    folder = snakemake.input.imported
+    imported = read_mask_folder(folder, len(frames))
+    masks = np.stack([
+        fit_reference_mask(m, source_size, working, f"{folder} (mask {t})") if m.any() else np.zeros(working, bool)
+        for t, m in enumerate(imported)
+    ])
+    log.info("imported %d masks from %s", len(masks), folder)
+else:
+    backend = "builtin"
+    with progress(len(frames), "propagating masks") as bar:
+        masks = propagate_masks(frames, reference, 0, config, progress=bar.update)
+
+soft = smooth_boundary(masks, config.smoothing_sigma)
+visibility = smoke_visibility(frames, masks)
+declared = snakemake.params.smoke
+smoke_type = classify_smoke_type(frames, masks, config) if declared == "auto" else declared
+log.info("backend %s; smoke visibility %.3f; smoke type %s (%s)", backend, visibility, smoke_type,
+         "decided" if declared == "auto" else "declared")
+
+provenance = make_provenance("masks", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.masks,
+    {"masks": soft},
+    provenance,
+    attrs={"smoke_type": smoke_type, "smoke_type_source": "auto" if declared == "auto" else "scene",
+           "background_visibility": visibility, "backend": backend},
+    dataset_attrs={"masks": {"units": "smoke mask f_g(M) in [0, 1] (> 0.5 = smoke)", "shape": "(T, H, W)"}},
+)
+write_png(snakemake.output.preview, strip([overlay(frames, soft)]), provenance)

@@ -1,0 +1,11 @@
+# Test settings: the toy scene twice (toy_copy has identical inputs, for the cache test) and a
+# short dehazing fine-tune. Merged over config.yaml with --configfile.
+scenes:
+  toy_copy:
+    video: data/toy/video.mp4
+    reference_mask: data/toy/reference_mask.png
+    smoke: light
+    frames: {total: 32, train: 28}
+    gt: data/toy/gt.npz
+dehaze:
+  iterations: 60

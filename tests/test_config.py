@@ -1,0 +1,56 @@
+import copy
+
+import pytest
+import yaml
+
+from tests.conftest import REPO
+from wildsmoke.config import ConfigError, check_scenes, schema_errors, stage_config
+
+SCHEMA = REPO / "schemas" / "config.schema.yaml"
+
+
+@pytest.fixture
+def config():
+    with open(REPO / "config.yaml") as handle:
+        return yaml.safe_load(handle)
+
+
+def test_shipped_config_is_valid(config):
+    schema_errors(config, SCHEMA)
+    check_scenes(config)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda c: c["scenes"]["toy"].update(smoke="ligth"), r"scenes\.toy\.smoke = 'ligth': .*light.*dense.*auto"),
+        (lambda c: c["scenes"]["toy"]["frames"].update(total=0), r"scenes\.toy\.frames\.total = 0: .*minimum"),
+        (lambda c: c["scenes"]["toy"].update(vidoe="x.mp4"), r"vidoe.*scenes\.toy.*allowed keys: .*video"),
+        (lambda c: c.update(ingest={"max_size": "big"}), r"ingest\.max_size = 'big': .*integer"),
+        (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]), r"scenes\.toy"),
+    ],
+)
+def test_schema_errors_name_key_value_and_expectation(config, edit, message):
+    bad = copy.deepcopy(config)
+    edit(bad)
+    with pytest.raises(ConfigError, match=message) as error:
+        schema_errors(bad, SCHEMA)
+    assert "\n" not in str(error.value)
+
+
+def test_train_frames_beyond_total_are_refused(config):
+    config["scenes"]["toy"]["frames"] = {"total": 10, "train": 12}
+    with pytest.raises(ConfigError, match=r"scenes\.toy\.frames\.train = 12: expected at most frames\.total = 10"):
+        check_scenes(config)
+
+
+def test_stage_config_rejects_unknown_settings():
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Example:
+        sigma: float = 1.0
+
+    assert stage_config(Example, {"sigma": 2.0}, "example").sigma == 2.0
+    with pytest.raises(ConfigError, match=r"example\.sigmaa is not a setting of example; allowed: sigma"):
+        stage_config(Example, {"sigmaa": 2.0}, "example")

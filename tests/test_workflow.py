@@ -1,0 +1,124 @@
+"""The real DAG on the toy scene: content-addressed stages, provenance, the between-workflow cache.
+
+Each test module run makes the toy scene's clean smoke twice (once benchmarked, once through
+the cache) in copies of this checkout, with a short dehazing fine-tune (tests/fast.yaml).
+"""
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import REPO
+
+SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy", "tests/fast.yaml"]
+TARGET = "results/toy/extraction_metrics.json"
+ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction"}
+
+
+def checkout(root):
+    """A copy of this checkout's workflow; its own wildsmoke is the one imported (PYTHONPATH)."""
+    for name in SHIPPED:
+        source, target = REPO / name, root / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if source.is_dir():
+            shutil.copytree(source, target, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(source, target)
+    return root
+
+
+def snakemake(root, *args, cache=None):
+    env = dict(os.environ, PYTHONPATH=str(root))
+    if cache is not None:
+        env["SNAKEMAKE_OUTPUT_CACHE"] = str(cache)
+    command = [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", "config.yaml", "tests/fast.yaml"]
+    result = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result.stdout + result.stderr
+
+
+def planned(output):
+    """The jobs a (dry) run lists in its job stats table, as {rule: count}."""
+    if "Nothing to be done" in output:
+        return {}
+    table = output.split("Job stats:")[1]
+    jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", table, re.M))
+    jobs.pop("total", None)
+    return {k: int(v) for k, v in jobs.items()}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = checkout(tmp_path_factory.mktemp("checkout"))
+    snakemake(root, TARGET)
+    return root
+
+
+def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
+    for stage in ALL_STAGES:
+        assert (built / "logs" / "toy" / f"{stage}.log").exists(), stage
+        assert (built / "benchmarks" / "toy" / f"{stage}.tsv").exists(), stage
+    for preview in ["frames.png", "reference_overlay.png", "masks.png", "background.png", "smoke.png", "dehaze/loss.png"]:
+        assert (built / "results" / "toy" / preview).stat().st_size > 0, preview
+    metrics = json.loads((built / TARGET).read_text())["metrics"]
+    assert 0.0 <= metrics["mask_iou"] <= 1.0
+    assert metrics["smoke_type"] == "light"
+
+
+def test_second_run_runs_nothing(built):
+    assert planned(snakemake(built, TARGET)) == {}
+
+
+def test_touching_inputs_runs_nothing(built):
+    for name in ["video.mp4", "reference_mask.png", "gt.npz"]:
+        os.utime(built / "data" / "toy" / name)
+    assert planned(snakemake(built, TARGET)) == {}
+
+
+def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_path):
+    override = tmp_path / "override.yaml"
+    override.write_text("evaluate: {gt_alpha_threshold: 0.05}\n")
+    assert planned(snakemake(built, TARGET, "-n", "--configfile", "config.yaml", "tests/fast.yaml", str(override))) == {
+        "evaluate_extraction": 1
+    }
+    override.write_text("masks: {smoothing_sigma: 2.5}\n")
+    jobs = planned(snakemake(built, TARGET, "-n", "--configfile", "config.yaml", "tests/fast.yaml", str(override)))
+    assert set(jobs) == {"masks", "dehaze", "extract", "evaluate_extraction"}
+
+
+def test_editing_library_code_reruns_the_stages_that_use_it(built):
+    extract = built / "wildsmoke" / "extract.py"
+    original = extract.read_text()
+    try:
+        extract.write_text(original + "\n# an edit\n")
+        assert set(planned(snakemake(built, TARGET, "-n"))) == {"extract", "evaluate_extraction"}
+    finally:
+        extract.write_text(original)
+    assert planned(snakemake(built, TARGET, "-n")) == {}
+
+
+def test_every_output_carries_provenance(built):
+    env = dict(os.environ, PYTHONPATH=str(built))
+    for name in ["frames.h5", "reference_mask.png", "masks.h5", "background.h5", "dehaze/model.pt", "smoke.h5",
+                 "extraction_metrics.json", "smoke.png"]:
+        shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
+                               cwd=built, env=env, capture_output=True, text=True, check=True).stdout
+        assert "stage: " in shown and "wildsmoke version: 0.1.0" in shown and "params: " in shown, name
+        assert re.search(r"input \w+: \S+ sha256 [0-9a-f]{16}", shown), name
+
+
+def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    first = checkout(tmp_path / "first")
+    snakemake(first, "--cache", "results/toy/smoke.h5", cache=cache)
+    second = checkout(tmp_path / "second")
+    output = snakemake(second, "--cache", "results/toy_copy/smoke.h5", cache=cache)
+    # every stage came from the cache: no job ran, so none wrote a log
+    assert not (second / "logs" / "toy_copy").exists(), output
+    assert (second / "results" / "toy_copy" / "smoke.h5").read_bytes() == (first / "results" / "toy" / "smoke.h5").read_bytes()

@@ -1,0 +1,28 @@
+"""Small image operations shared by the stages. Pure numpy/OpenCV, no file I/O."""
+
+import cv2
+import numpy as np
+
+# ITU-R BT.601 luma weights for RGB -> grey.
+LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def working_size(height: int, width: int, max_size: int) -> tuple[int, int]:
+    """(H, W) scaled so the long side is at most ``max_size`` px, aspect kept, never upscaled."""
+    scale = min(1.0, max_size / max(height, width))
+    return max(1, round(height * scale)), max(1, round(width * scale))
+
+
+def resize_stack(images: np.ndarray, size: tuple[int, int], nearest: bool = False) -> np.ndarray:
+    """Resize (T,H,W[,C]) to (T,*size[,C]); area averaging when shrinking, unless ``nearest``."""
+    height, width = size
+    if images.shape[1:3] == (height, width):
+        return images
+    shrink = height < images.shape[1]
+    interpolation = cv2.INTER_NEAREST if nearest else (cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    return np.stack([cv2.resize(im, (width, height), interpolation=interpolation) for im in images])
+
+
+def to_gray(images: np.ndarray) -> np.ndarray:
+    """(..., 3) RGB -> (...) luma, same dtype range."""
+    return images @ LUMA_WEIGHTS

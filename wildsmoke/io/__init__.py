@@ -1,0 +1,1 @@
+"""Formats: reading inputs and writing stage outputs atomically, with provenance."""

@@ -1,0 +1,54 @@
+"""HDF5 outputs: datasets with units and shapes in attributes, provenance at the root."""
+
+import json
+import os
+
+import h5py
+import numpy as np
+
+from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.provenance import dumps
+
+COMPRESSION = "gzip"
+
+
+def write_h5(
+    path: str | os.PathLike,
+    datasets: dict[str, np.ndarray],
+    provenance: dict,
+    attrs: dict | None = None,
+    dataset_attrs: dict[str, dict] | None = None,
+) -> None:
+    """Write ``datasets`` to ``path`` atomically; ``attrs`` go on the root, beside ``provenance``.
+
+    ``dataset_attrs[name]`` (for example ``{"units": ..., "shape": ...}``) go on each dataset.
+    """
+    dataset_attrs = dataset_attrs or {}
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            for name, data in datasets.items():
+                data = np.asarray(data)
+                ds = f.create_dataset(name, data=data, compression=COMPRESSION if data.size > 1 else None)
+                for key, value in dataset_attrs.get(name, {}).items():
+                    ds.attrs[key] = value
+            for key, value in (attrs or {}).items():
+                f.attrs[key] = value
+            f.attrs["provenance"] = dumps(provenance)
+
+
+def read_h5(path: str | os.PathLike, *names: str) -> tuple:
+    """Read the named datasets of ``path`` (a clear error names a missing one)."""
+    with h5py.File(path, "r") as f:
+        missing = [n for n in names if n not in f]
+        if missing:
+            raise KeyError(f"{path}: missing dataset(s) {missing}; has {sorted(f.keys())}")
+        return tuple(f[n][()] for n in names)
+
+
+def read_attrs(path: str | os.PathLike) -> dict:
+    """Root attributes of ``path``, with ``provenance`` decoded from JSON."""
+    with h5py.File(path, "r") as f:
+        attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+    if "provenance" in attrs:
+        attrs["provenance"] = json.loads(attrs["provenance"])
+    return attrs

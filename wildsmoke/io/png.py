@@ -1,0 +1,82 @@
+"""PNG images with provenance stored in a ``tEXt`` chunk (keyword ``provenance``)."""
+
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.provenance import dumps
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PROVENANCE_KEY = b"provenance"
+IHDR_END = len(PNG_SIGNATURE) + 8 + 13 + 4  # signature, IHDR length+type, IHDR data, CRC
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    """Float image in [0, 1] (any NaN as 0) -> uint8, clipped."""
+    return (np.clip(np.nan_to_num(image), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+
+def write_png(path: str | os.PathLike, image: np.ndarray, provenance: dict | None = None) -> None:
+    """Write ``image`` ((H,W) grey or (H,W,3) RGB; uint8, or float in [0,1]) atomically."""
+    if image.dtype != np.uint8:
+        image = to_uint8(image)
+    if image.ndim == 3:
+        image = image[..., ::-1]  # RGB -> BGR for OpenCV
+    ok, encoded = cv2.imencode(".png", np.ascontiguousarray(image))
+    if not ok:
+        raise ValueError(f"{path}: could not encode image of shape {image.shape}")
+    data = encoded.tobytes()
+    if provenance is not None:
+        text = _chunk(b"tEXt", PROVENANCE_KEY + b"\x00" + dumps(provenance).encode("latin-1"))
+        data = data[:IHDR_END] + text + data[IHDR_END:]
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(data)
+
+
+def read_png_text(path: str | os.PathLike) -> dict[str, str]:
+    """All ``tEXt`` chunks of a PNG file as {keyword: text}."""
+    data = Path(path).read_bytes()
+    if not data.startswith(PNG_SIGNATURE):
+        raise ValueError(f"{path}: not a PNG file")
+    texts, pos = {}, len(PNG_SIGNATURE)
+    while pos + 8 <= len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        if kind == b"tEXt":
+            key, _, value = data[pos + 8 : pos + 8 + length].partition(b"\x00")
+            texts[key.decode("latin-1")] = value.decode("latin-1")
+        pos += 12 + length
+    return texts
+
+
+def read_mask_png(path: str | os.PathLike) -> np.ndarray:
+    """A mask PNG (any bit depth, grey, palette or colour) -> (H,W) bool, nonzero = True."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ValueError(f"{path}: cannot read as an image (expected a PNG mask, nonzero = smoke)")
+    if image.ndim == 3:
+        image = image[..., :3].max(axis=2)
+    return image > 0
+
+
+def read_mask_folder(folder: str | os.PathLike, count: int) -> list[np.ndarray]:
+    """The first ``count`` mask PNGs of ``folder`` in name order -> list of (h,w) bool.
+
+    Raises ValueError naming the folder when it is unreadable or holds fewer masks.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"{folder}: not a folder (expected a folder of mask PNGs, one a frame)")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".png")
+    if len(files) < count:
+        raise ValueError(f"{folder}: holds {len(files)} mask PNGs, expected one a frame, frames.total = {count}")
+    return [read_mask_png(f) for f in files[:count]]

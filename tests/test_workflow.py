@@ -32,14 +32,20 @@ def checkout(root):
     return root
 
 
-def snakemake(root, *args, cache=None):
+def run(root, *args, cache=None, configs=("config.yaml", "tests/fast.yaml")):
+    """Run Snakemake in ``root`` (targets first, then the config files) -> (exit code, output)."""
     env = dict(os.environ, PYTHONPATH=str(root))
     if cache is not None:
         env["SNAKEMAKE_OUTPUT_CACHE"] = str(cache)
-    command = [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", "config.yaml", "tests/fast.yaml"]
+    command = [sys.executable, "-m", "snakemake", "--cores", "2", *args, "--configfile", *configs]
     result = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return result.stdout + result.stderr
+    return result.returncode, result.stdout + result.stderr
+
+
+def snakemake(root, *args, **kwargs):
+    code, output = run(root, *args, **kwargs)
+    assert code == 0, output[-6000:]
+    return output
 
 
 def planned(output):
@@ -83,11 +89,10 @@ def test_touching_inputs_runs_nothing(built):
 def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_path):
     override = tmp_path / "override.yaml"
     override.write_text("evaluate: {gt_alpha_threshold: 0.05}\n")
-    assert planned(snakemake(built, TARGET, "-n", "--configfile", "config.yaml", "tests/fast.yaml", str(override))) == {
-        "evaluate_extraction": 1
-    }
+    configs = ("config.yaml", "tests/fast.yaml", str(override))
+    assert planned(snakemake(built, TARGET, "-n", configs=configs)) == {"evaluate_extraction": 1}
     override.write_text("masks: {smoothing_sigma: 2.5}\n")
-    jobs = planned(snakemake(built, TARGET, "-n", "--configfile", "config.yaml", "tests/fast.yaml", str(override)))
+    jobs = planned(snakemake(built, TARGET, "-n", configs=configs))
     assert set(jobs) == {"masks", "dehaze", "extract", "evaluate_extraction"}
 
 
@@ -116,9 +121,60 @@ def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_pat
     cache = tmp_path / "cache"
     cache.mkdir()
     first = checkout(tmp_path / "first")
-    snakemake(first, "--cache", "results/toy/smoke.h5", cache=cache)
+    # targets before --cache, which takes rule names
+    snakemake(first, "results/toy/smoke.h5", "--cache", cache=cache)
     second = checkout(tmp_path / "second")
-    output = snakemake(second, "--cache", "results/toy_copy/smoke.h5", cache=cache)
-    # every stage came from the cache: no job ran, so none wrote a log
-    assert not (second / "logs" / "toy_copy").exists(), output
+    output = snakemake(second, "results/toy_copy/smoke.h5", "--cache", cache=cache)
+    # every stage came from the cache: no job ran, so every log is empty
+    for stage in ALL_STAGES - {"evaluate_extraction"}:
+        assert (second / "logs" / "toy_copy" / f"{stage}.log").stat().st_size == 0, stage
+    assert "Symlinking output file results/toy_copy/smoke.h5 from cache" in output
     assert (second / "results" / "toy_copy" / "smoke.h5").read_bytes() == (first / "results" / "toy" / "smoke.h5").read_bytes()
+
+
+def _scene_yaml(name, **entry):
+    base = {"video": "data/toy/video.mp4", "reference_mask": "data/toy/reference_mask.png", "smoke": "light",
+            "frames": {"total": 32, "train": 28}}
+    base.update(entry)
+    return json.dumps({"scenes": {name: base}})
+
+
+@pytest.mark.parametrize(
+    "entry, stage, message",
+    [
+        ({"video": "bad/corrupt.mp4"}, "ingest", r"bad/corrupt.mp4: (cannot open as a video|no frame could be decoded)"),
+        ({"frames": {"total": 40, "train": 36}}, "ingest", r"data/toy/video.mp4: decoded 32 frames, expected at least frames.total = 40"),
+        ({"reference_mask": "bad/small.png"}, "annotate", r"bad/small.png: mask is 10x10 \(WxH\), expected the video's 96x96"),
+        ({"reference_mask": "bad/empty.png"}, "annotate", r"bad/empty.png: the reference mask marks no smoke"),
+        ({"masks": "bad/masks"}, "masks", r"bad/masks: holds 1 mask PNGs, expected one a frame, frames.total = 32"),
+    ],
+)
+def test_bad_input_gives_one_clear_line_and_keeps_earlier_results(built, tmp_path, entry, stage, message):
+    import cv2
+    import numpy as np
+
+    bad = built / "bad"
+    (bad / "masks").mkdir(parents=True, exist_ok=True)
+    (bad / "corrupt.mp4").write_bytes(b"not a video" * 64)
+    cv2.imwrite(str(bad / "small.png"), np.full((10, 10), 255, np.uint8))
+    cv2.imwrite(str(bad / "empty.png"), np.zeros((96, 96), np.uint8))
+    cv2.imwrite(str(bad / "masks" / "0000.png"), np.zeros((96, 96), np.uint8))
+    before = {p: p.stat().st_mtime_ns for p in (built / "results" / "toy").rglob("*") if p.is_file()}
+    override = tmp_path / "bad.yaml"
+    override.write_text(_scene_yaml("bad", **entry))
+    code, output = run(built, "results/bad/smoke.h5", configs=("config.yaml", "tests/fast.yaml", str(override)))
+    assert code != 0
+    lines = [line for line in output.splitlines() if line.startswith(f"wildsmoke {stage}: error:")]
+    assert len(lines) == 1 and re.search(message, lines[0]), output[-3000:]
+    if stage != "ingest":
+        assert (built / "results" / "bad" / "frames.h5").exists()  # the earlier stage's result is kept
+    assert before == {p: p.stat().st_mtime_ns for p in (built / "results" / "toy").rglob("*") if p.is_file()}
+
+
+def test_a_typo_in_the_config_stops_before_any_job(built, tmp_path):
+    override = tmp_path / "typo.yaml"
+    override.write_text(_scene_yaml("typo", smoke="ligth"))
+    code, output = run(built, "results/typo/smoke.h5", configs=("config.yaml", str(override)))
+    assert code != 0
+    assert "scenes.typo.smoke = 'ligth'" in output and "light" in output
+    assert not (built / "results" / "typo").exists()

@@ -1,0 +1,225 @@
+"""Tests of wildsmoke.masks: propagation, f_g boundary smoothing, smoke-type decision.
+
+Default tests build small synthetic clips in memory: a textured background panning left
+(a camera moving past it) with a soft bright blob of smoke drifting up through it.
+The ``slow`` test reads the toy scene from the shared test data and checks the acceptance IoU.
+"""
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from tests.conftest import SHARED_DATA
+from wildsmoke import masks
+from wildsmoke.metrics import iou, mean_iou
+
+# Fewer optimiser steps than the defaults: same method, ~10x faster, which keeps this file
+# well inside its time budget. On the tracking clip below it scores within 0.02 of the defaults.
+FAST = masks.MaskConfig(initial_steps=60, update_steps=5, refine_steps=60, batch_size=512)
+
+# Where the GT opacity of the synthetic blob counts as smoke (as alpha > 0.03 does for the
+# synthetic scenes: a faint but visible edge).
+SMOKE_ALPHA = 0.05
+
+def synthetic_clip(n_frames=8, size=64, peak_opacity=0.6, opaque_gain=0.0, rise_px=1.5, pan_px=2.0, seed=0):
+    """frames (T,S,S,3) float32 in [0,1] and opacity (T,S,S): a blurred-noise texture panning
+    left by ``pan_px`` per frame, composited with a Gaussian blob of grey smoke (0.85) rising
+    ``rise_px`` per frame. ``opaque_gain`` > 0 makes the blob opaque: min(1, gain * gaussian)."""
+    rng = np.random.default_rng(seed)
+    width = size + int(np.ceil(pan_px * n_frames)) + 2
+    tex = cv2.GaussianBlur(rng.random((size, width, 3)).astype(np.float32), (0, 0), 1.2)
+    tex = (tex - tex.min()) / (tex.max() - tex.min()) * 0.6 + 0.05
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    radius = size / 8
+    frames, alphas = [], []
+    for t in range(n_frames):
+        x0 = pan_px * t
+        i, f = int(x0), x0 - int(x0)
+        bg = (1 - f) * tex[:, i:i + size] + f * tex[:, i + 1:i + 1 + size]
+        g = np.exp(-((yy - (size * 0.6 - rise_px * t)) ** 2 + (xx - size * 0.5) ** 2) / (2 * radius**2))
+        a = np.minimum(1.0, opaque_gain * g) if opaque_gain > 0 else peak_opacity * g
+        frames.append(bg * (1 - a[..., None]) + a[..., None] * np.float32(0.85))
+        alphas.append(a)
+    return np.stack(frames).astype(np.float32), np.stack(alphas).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def tracked():
+    frames, alpha = synthetic_clip()
+    truth = alpha > SMOKE_ALPHA
+    calls = []
+    out = masks.propagate_masks(frames, truth[0], 0, FAST, progress=calls.append)
+    return frames, truth, out, calls
+
+
+def test_tracks_a_moving_blob(tracked):
+    frames, truth, out, _ = tracked
+    assert out.shape == truth.shape and out.dtype == bool
+    copy = np.repeat(truth[:1], len(truth), axis=0)
+    # Copying the reference scores 0.71 here (the blob rises 10 px, half its radius of
+    # visible opacity); the tracker measured 0.90-0.93 over seeds. 0.85 still demands that it
+    # follows the blob, and the last frame, where copying is worst, must beat copying.
+    assert mean_iou(copy, truth) < 0.75
+    assert mean_iou(out, truth) > 0.85
+    assert iou(out[-1], truth[-1]) > iou(copy[-1], truth[-1]) + 0.2
+
+
+def test_progress_adds_up_to_the_frame_count(tracked):
+    frames, _, _, calls = tracked
+    assert sum(calls) == len(frames)
+
+
+def test_reference_frame_is_returned_unchanged():
+    frames, alpha = synthetic_clip(n_frames=5)
+    truth = alpha > SMOKE_ALPHA
+    ref = truth[2].copy()
+    ref[0, 0] = True  # a pixel no method would produce: the reference must come back as given
+    out = masks.propagate_masks(frames, ref, 2, FAST)
+    assert np.array_equal(out[2], ref)
+    assert out[0].any() and out[4].any()  # both directions were propagated
+    assert iou(out[0], truth[0]) > 0.7 and iou(out[4], truth[4]) > 0.7
+
+
+def test_same_seed_same_masks_and_threads_restored():
+    frames, alpha = synthetic_clip(n_frames=4)
+    ref = alpha[0] > SMOKE_ALPHA
+    threads = torch.get_num_threads()
+    a = masks.propagate_masks(frames, ref, 0, FAST)
+    b = masks.propagate_masks(frames, ref, 0, FAST)
+    assert np.array_equal(a, b)
+    assert torch.get_num_threads() == threads  # the caller's thread setting is restored
+
+
+def _hard_cases():
+    frames, alpha = synthetic_clip(n_frames=6, size=48)
+    ref = alpha[0] > SMOKE_ALPHA
+    dark_and_bright = frames.copy()
+    dark_and_bright[2] = 0.0
+    dark_and_bright[3] = 1.0
+    leaving, leaving_alpha = synthetic_clip(n_frames=8, size=48, rise_px=7.0)  # gone by frame 7
+    tiny = np.zeros_like(ref)
+    tiny[20, 20] = True
+    return {
+        "black_and_saturated_frames": (dark_and_bright, ref),
+        "all_black": (np.zeros_like(frames), ref),
+        "all_saturated": (np.ones_like(frames), ref),
+        "full_frame_mask": (frames, np.ones_like(ref)),
+        "smoke_leaves_the_frame": (leaving, leaving_alpha[0] > SMOKE_ALPHA),
+        "one_pixel_mask": (frames, tiny),
+        "single_frame": (frames[:1], ref),
+    }
+
+
+@pytest.mark.parametrize("case", list(_hard_cases()))
+def test_hard_cases_stay_finite_and_well_formed(case):
+    frames, ref = _hard_cases()[case]
+    out = masks.propagate_masks(frames, ref, 0, FAST)
+    assert out.shape == frames.shape[:3] and out.dtype == bool
+    assert np.array_equal(out[0], ref)
+    soft = masks.smooth_boundary(out, FAST.smoothing_sigma)
+    assert soft.dtype == np.float32 and np.isfinite(soft).all()
+    assert soft.min() >= 0.0 and soft.max() <= 1.0
+    v = masks.smoke_visibility(frames, out)
+    assert np.isfinite(v) and 0.0 <= v <= 1.0
+    assert masks.classify_smoke_type(frames, out, FAST) in ("light", "dense")
+
+
+def test_smoke_leaving_the_frame_empties_the_mask():
+    frames, alpha = synthetic_clip(n_frames=10, size=48, rise_px=6.0)
+    truth = alpha > SMOKE_ALPHA
+    assert not truth[-1].any()
+    out = masks.propagate_masks(frames, truth[0], 0, FAST)
+    area = out.sum(axis=(1, 2))
+    # It follows the blob out: the mask shrinks to a small fraction of its start.
+    assert area[-1] < 0.2 * area[0]
+
+
+def test_invalid_inputs_are_rejected():
+    frames, alpha = synthetic_clip(n_frames=3, size=32)
+    ref = alpha[0] > SMOKE_ALPHA
+    with pytest.raises(ValueError, match="empty"):
+        masks.propagate_masks(frames, np.zeros_like(ref), 0, FAST)
+    with pytest.raises(ValueError, match="does not match"):
+        masks.propagate_masks(frames, ref[:-1], 0, FAST)
+    with pytest.raises(ValueError, match="reference_index"):
+        masks.propagate_masks(frames, ref, 3, FAST)
+
+
+def test_smooth_boundary_range_and_sigma_zero():
+    m = np.zeros((2, 40, 40), bool)
+    m[0, 10:30, 10:30] = True
+    m[1] = True
+    zero = masks.smooth_boundary(m, 0.0)
+    assert zero.dtype == np.float32 and np.array_equal(zero, m.astype(np.float32))
+    soft = masks.smooth_boundary(m, 2.0)
+    assert soft.dtype == np.float32 and soft.shape == m.shape
+    assert soft.min() >= 0.0 and soft.max() <= 1.0
+    # Interior stays ~1, far outside ~0, the edge is soft and the area is conserved.
+    assert soft[0, 20, 20] > 0.99 and soft[0, 2, 2] < 1e-3
+    assert 0.3 < soft[0, 10, 20] < 0.7
+    assert abs(soft[0].sum() - m[0].sum()) < 1e-3 * m[0].sum()
+    # A full-frame mask stays 1 (edges replicated, no darkening at the border).
+    assert np.allclose(soft[1], 1.0)
+    with pytest.raises(ValueError):
+        masks.smooth_boundary(m, -1.0)
+
+
+def test_smoke_type_light_versus_dense():
+    light, a_light = synthetic_clip(peak_opacity=0.3)
+    dense, a_dense = synthetic_clip(opaque_gain=20.0)
+    v_light = masks.smoke_visibility(light, a_light > SMOKE_ALPHA)
+    v_dense = masks.smoke_visibility(dense, a_dense > SMOKE_ALPHA)
+    # Opacity 0.3 at the peak leaves the core's transmittance at 0.7-0.9: measured 0.79.
+    # The opaque blob hides the texture: measured ~0.
+    assert v_light > 0.6 and v_dense < 0.1
+    cfg = masks.MaskConfig()
+    assert masks.classify_smoke_type(light, a_light > SMOKE_ALPHA, cfg) == "light"
+    assert masks.classify_smoke_type(dense, a_dense > SMOKE_ALPHA, cfg) == "dense"
+
+
+def test_visibility_without_a_measurable_frame_is_one():
+    frames, alpha = synthetic_clip(n_frames=2, size=32)
+    assert masks.smoke_visibility(frames, np.zeros(alpha.shape, bool)) == 1.0
+    assert masks.smoke_visibility(np.zeros_like(frames), alpha > SMOKE_ALPHA) == 1.0
+
+
+def test_config_fields_are_plain_values_with_defaults_and_ranges():
+    fields = dataclasses.fields(masks.MaskConfig)
+    for field in fields:
+        assert field.type in ("int", "float", "str", "bool"), field.name
+        assert field.default is not dataclasses.MISSING, field.name
+    assert {f.name for f in fields} == set(masks.MASK_CONFIG_RANGES)
+    masks.MaskConfig()  # the defaults lie inside their ranges
+    with pytest.raises(ValueError, match="state_decay"):
+        masks.MaskConfig(state_decay=1.5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        masks.MaskConfig().seed = 1
+
+
+def _read_scene(name):
+    cap = cv2.VideoCapture(str(SHARED_DATA / name / "video.mp4"))
+    frames = []
+    while True:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0)
+    cap.release()
+    ref = cv2.imread(str(SHARED_DATA / name / "reference_mask.png"), cv2.IMREAD_GRAYSCALE) > 127
+    alpha = np.load(SHARED_DATA / name / "gt.npz")["alpha_input"].astype(np.float32)
+    return np.stack(frames), ref, alpha
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (SHARED_DATA / "toy").is_dir(), reason="shared test data not found")
+def test_toy_scene_acceptance():
+    frames, ref, alpha = _read_scene("toy")
+    cfg = masks.MaskConfig()
+    out = masks.propagate_masks(frames, ref, 0, cfg)
+    truth = alpha > 0.03
+    # Copying the reference scores 0.58 and optical-flow warping 0.27 on this scene.
+    assert mean_iou(out, truth) >= 0.80
+    assert masks.classify_smoke_type(frames, out, cfg) == "light"

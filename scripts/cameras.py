@@ -1,0 +1,80 @@
+"""cameras: per-frame cameras and initial smoke points -> cameras.h5, points.h5, cameras.png."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from wildsmoke.cameras import CameraConfig, builtin, from_dust3r, from_transforms, plot_cameras
+from wildsmoke.config import stage_config
+from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import set_threads, start
+
+DUST3R_ARRAYS = ("poses", "focals", "pp", "pts3d", "conf")
+
+log = start(snakemake.log[0], "cameras")
+set_threads(snakemake.threads)
+
+settings = dict(snakemake.params.settings)
+backend = snakemake.params.backend
+config = stage_config(CameraConfig, {k: v for k, v in settings.items() if k != "backend"}, "cameras")
+(frames,) = read_h5(snakemake.input.frames, "frames")
+(masks,) = read_h5(snakemake.input.masks, "masks")
+height, width = frames.shape[1:3]
+attrs = read_attrs(snakemake.input.frames)
+
+if backend == "dust3r":
+    path = snakemake.input.dust3r
+    with np.load(path) as npz:
+        missing = [k for k in DUST3R_ARRAYS if k not in npz.files]
+        if missing:
+            raise ValueError(f"{path}: missing arrays {missing}; expected {list(DUST3R_ARRAYS)} (DESIGN.md)")
+        arrays = {k: npz[k] for k in DUST3R_ARRAYS}
+    if len(arrays["poses"]) < len(frames):
+        raise ValueError(f"{path}: poses has {len(arrays['poses'])} frames, expected frames.total = {len(frames)}")
+    arrays = {k: v[: len(frames)] for k, v in arrays.items()}
+    try:
+        cameras = from_dust3r(**arrays, masks=masks, working_size=(width, height), config=config)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+elif backend == "transforms":
+    path = snakemake.input.transforms
+    info = json.loads(Path(path).read_text())
+    views = info.get("train_videos", []) + info.get("test_videos", [])
+    name = Path(snakemake.params.video).name
+    chosen = [v for v in views if v.get("file_name") == name]
+    if not chosen:
+        raise ValueError(f"{path}: no entry with file_name {name!r}; has {[v.get('file_name') for v in views]}")
+    view = chosen[0]
+    source_height, source_width = view.get("camera_hw", [attrs["source_height"], attrs["source_width"]])
+    cameras = from_transforms(np.asarray(view["transform_matrix"], np.float64), float(view["camera_angle_x"]),
+                              (source_width, source_height), (width, height), masks, config)
+else:
+    cameras = builtin(frames, masks, config)
+for note in cameras.notes:
+    log.warning("%s", note)
+log.info("%s cameras: %d frames, %d points", cameras.backend, len(cameras.c2w), len(cameras.points))
+
+provenance = make_provenance("cameras", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.cameras,
+    {"c2w": cameras.c2w.astype(np.float64), "K": cameras.K.astype(np.float64),
+     "source_to_world": cameras.source_to_world},
+    provenance,
+    attrs={"width": width, "height": height, "backend": cameras.backend, "notes": json.dumps(cameras.notes),
+           "world_unit": "mean distance from the camera centres to the smoke points' centroid"},
+    dataset_attrs={
+        "c2w": {"units": "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "shape": "(T, 4, 4)"},
+        "K": {"units": "intrinsics in px of the working size", "shape": "(T, 3, 3)"},
+        "source_to_world": {"units": "similarity from the backend's own world", "shape": "(4, 4)"},
+    },
+)
+write_h5(
+    snakemake.output.points,
+    {"points": cameras.points.astype(np.float32)},
+    provenance,
+    dataset_attrs={"points": {"units": "world units, smoke centroid at the origin", "shape": "(N, 3)"}},
+)
+write_png(snakemake.output.preview, plot_cameras(cameras.c2w, cameras.points), provenance)

@@ -1,0 +1,376 @@
+"""Cameras and initial smoke points (wildsmoke.cameras).
+
+Fast tests build their own scenes: a known camera orbit around a spherical "smoke" blob inside
+a large background sphere, ray-cast into a DUSt3R-style npz in the OpenCV convention. The slow
+tests read ../shared/data and assert the acceptance figures on dev_light.
+"""
+
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.conftest import REPO, SHARED_DATA
+from wildsmoke import cameras as C
+
+SMOKE_CENTRE = np.array([0.0, 0.3, 0.0])
+SMOKE_RADIUS = 0.3
+BACKGROUND_RADIUS = 6.0
+
+
+def look_at_gl(eye, target, up=(0.0, 1.0, 0.0)):
+    """OpenGL camera-to-world looking from eye at target (camera -z towards the target)."""
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    back = eye - target
+    back /= np.linalg.norm(back)
+    right = np.cross(up, back)
+    right /= np.linalg.norm(right)
+    cam_up = np.cross(back, right)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, cam_up, back, eye
+    return m
+
+
+def orbit(n=12, radius=2.0, height=0.6, az0=-100.0, az1=-40.0, target=SMOKE_CENTRE):
+    """(n,4,4) OpenGL cameras on an arc, pitched down at the smoke."""
+    az = np.radians(np.linspace(az0, az1, n))
+    return np.stack([look_at_gl([radius * np.cos(a), height, radius * np.sin(a)], target) for a in az])
+
+
+def ray_sphere(origins, dirs, centre, radius, far=False):
+    """Distance along unit rays to a sphere (front hit, or the far hit); inf where missed."""
+    oc = origins - centre
+    b = np.einsum("...i,...i->...", dirs, oc)
+    c = np.einsum("...i,...i->...", oc, oc) - radius**2
+    disc = b * b - c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t = -b + sq if far else -b - sq
+    return np.where((disc > 0) & (t > 0), t, np.inf)
+
+
+def render_scene(c2w_gl, k, width, height):
+    """Per frame: points (T,h,w,3) GL world (smoke front surface, else background sphere) and
+    smoke masks (T,h,w) bool."""
+    j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    uv = np.stack([j.ravel(), i.ravel()], 1)
+    pts, masks = [], []
+    for cam in c2w_gl:
+        d = C.camera_rays_gl(cam, k, uv)
+        o = np.broadcast_to(cam[:3, 3], d.shape)
+        ts = ray_sphere(o, d, SMOKE_CENTRE, SMOKE_RADIUS)
+        tb = ray_sphere(o, d, np.zeros(3), BACKGROUND_RADIUS, far=True)
+        hit = np.isfinite(ts)
+        t = np.where(hit, ts, tb)
+        pts.append((o + d * t[:, None]).reshape(height, width, 3))
+        masks.append(hit.reshape(height, width))
+    return np.stack(pts), np.stack(masks)
+
+
+def make_dust3r(c2w_gl, k, width, height, scale=0.7, smoke_conf=3.0, bg_conf=6.0):
+    """A synthetic dust3r.npz (dict) in DUSt3R's convention: OpenCV cam-to-world in the frame
+    of camera 0, scaled; plus the masks (T,h,w) float."""
+    pts_gl, masks = render_scene(c2w_gl, k, width, height)
+    c2w_cv = C.opencv_to_opengl(c2w_gl)  # F C F is its own inverse
+    to_d = np.linalg.inv(c2w_cv[0])
+    poses = to_d[None] @ c2w_cv
+    poses[:, :3, 3] *= scale
+    flip = np.array([1.0, -1.0, -1.0])
+    x = (pts_gl * flip) @ to_d[:3, :3].T + to_d[:3, 3]
+    conf = np.where(masks, smoke_conf, bg_conf)
+    n = len(c2w_gl)
+    return {
+        "poses": poses.astype(np.float32),
+        "focals": np.full(n, k[0, 0], np.float32),
+        "pp": np.tile([k[0, 2], k[1, 2]], (n, 1)).astype(np.float32),
+        "pts3d": (x * scale).astype(np.float16),
+        "conf": conf.astype(np.float16),
+    }, masks.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    width, height = 64, 48
+    k = C.intrinsics(60.0, 60.0, width / 2, height / 2)
+    gt = orbit()
+    npz, masks = make_dust3r(gt, k, width, height)
+    return {"gt": gt, "k": k, "w": width, "h": height, "npz": npz, "masks": masks}
+
+
+def run_dust3r(scene, masks=None, working=None, **kw):
+    d = scene["npz"]
+    return C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"],
+                         scene["masks"] if masks is None else masks,
+                         working or (scene["w"], scene["h"]), **kw)
+
+
+def inside_sphere_after_alignment(cam, gt):
+    s, r, t = C.umeyama(cam.c2w[:, :3, 3], gt[:, :3, 3])
+    p = cam.points @ (s * r).T + t
+    return float(np.mean(np.linalg.norm(p - SMOKE_CENTRE, axis=1) <= SMOKE_RADIUS * 1.02))
+
+
+# ---------------------------------------------------------------------------------------------
+def test_flip_gives_opengl_camera_looking_at_origin():
+    # DUSt3R camera at z = -2 in its (OpenCV, y down) world, looking along +z at the origin
+    cv = np.eye(4)
+    cv[:3, 3] = [0.0, 0.0, -2.0]
+    gl = C.opencv_to_opengl(cv)
+    assert np.allclose(gl[:3, 3], [0.0, 0.0, 2.0])
+    assert np.allclose(-gl[:3, 2], [0.0, 0.0, -1.0])  # looks along -z, towards the origin
+    assert np.allclose(gl[:3, 1], [0.0, 1.0, 0.0])  # camera up = world up
+    k = C.intrinsics(100.0, 100.0, 32.0, 24.0)
+    uv, depth = C.project_gl(np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]), gl, k)
+    assert np.allclose(uv[0], [32.0, 24.0]) and depth[0] == pytest.approx(2.0)
+    assert uv[1, 1] < 24.0  # a point above the origin (y' = -y_cv up) is higher in the image
+    # the same point through the OpenCV camera, with x' = diag(1,-1,-1) x
+    x_cv = np.array([0.0, -0.5, 0.0])
+    xc = x_cv - cv[:3, 3]
+    assert np.allclose(uv[1], [100 * xc[0] / xc[2] + 32, 100 * xc[1] / xc[2] + 24])
+
+
+def test_dust3r_recovers_cameras_and_points(scene):
+    cam = run_dust3r(scene)
+    assert cam.backend == "dust3r"
+    assert cam.c2w.shape == (12, 4, 4) and cam.K.shape == (12, 3, 3)
+    assert 100 <= len(cam.points) <= 300
+    assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.points))
+    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, scene["gt"], scene["k"],
+                           np.zeros((4, 4, 4)), np.zeros(3), 1.0)
+    assert e["centre_err_max_rel"] < 1e-3
+    assert e["rot_err_max_deg"] < 0.05 and e["rel_rot_err_max_deg"] < 0.05
+    assert e["focal_err_max_rel"] < 1e-6
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+    # the points are the smoke of frame 0: they project inside its mask
+    uv, depth = C.project_gl(cam.points, cam.c2w[0], cam.K[0])
+    col, row = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
+    ok = (col >= 0) & (col < scene["w"]) & (row >= 0) & (row < scene["h"]) & (depth > 0)
+    assert ok.all() and scene["masks"][0][row, col].mean() > 0.95
+
+
+def test_intrinsics_rescale_to_working_size(scene):
+    cam = run_dust3r(scene, working=(128, 96))
+    assert cam.width == 128 and cam.height == 96
+    assert np.allclose(cam.K[:, 0, 0], 120.0) and np.allclose(cam.K[:, 1, 1], 120.0)
+    assert np.allclose(cam.K[:, 0, 2], 64.0) and np.allclose(cam.K[:, 1, 2], 48.0)
+    # masks given at the working size are resized to the pointmap size
+    big = np.stack([cv2.resize(m, (128, 96), interpolation=cv2.INTER_NEAREST) for m in scene["masks"]])
+    cam2 = run_dust3r(scene, masks=big, working=(128, 96))
+    assert 100 <= len(cam2.points) <= 300
+
+
+def test_normalisation_centroid_origin_mean_distance_one_y_up(scene):
+    cam = run_dust3r(scene)
+    assert np.allclose(cam.points.mean(0), 0.0, atol=1e-9)
+    assert np.linalg.norm(cam.c2w[:, :3, 3], axis=1).mean() == pytest.approx(1.0, abs=1e-9)
+    # cameras have no roll: their x axes are horizontal in a levelled world
+    assert np.abs(cam.c2w[:, 1, 0]).max() < 1e-3
+    assert np.all(cam.c2w[:, 1, 1] > 0.9)  # camera up ~ world up
+    fwd0 = -cam.c2w[0, :3, 2]
+    assert fwd0[2] < 0 and abs(fwd0[0]) < 1e-6  # camera 0 looks towards -z
+    # the similarity maps the source world (after the F flip) to this one
+    src_c = C.opencv_to_opengl(scene["npz"]["poses"].astype(np.float64))[:, :3, 3]
+    mapped = src_c @ cam.source_to_world[:3, :3].T + cam.source_to_world[:3, 3]
+    assert np.allclose(mapped, cam.c2w[:, :3, 3], atol=1e-6)
+
+
+@pytest.mark.parametrize("n", [150, 5_000, 60_000])
+def test_voxel_downsample_lands_in_range(n):
+    rng = np.random.default_rng(n)
+    pts = rng.normal(size=(n, 3)) * [1.0, 3.0, 0.2]
+    out, voxel, _ = C.voxel_downsample(pts, 100, 300, 200)
+    if n <= 300:
+        assert len(out) == n and voxel == 0.0
+    else:
+        assert 100 <= len(out) <= 300 and voxel > 0
+    assert np.all(np.isfinite(out))
+    # coincident points (no voxel size can split them) fall back to a random subset
+    dup = np.repeat(rng.normal(size=(3, 3)), 400, axis=0)
+    out2, _, notes = C.voxel_downsample(dup, 100, 300, 200)
+    assert 100 <= len(out2) <= 300 and notes
+
+
+def test_low_confidence_follows_documented_fallback(scene):
+    d = dict(scene["npz"])
+    d["conf"] = np.where(scene["masks"] > 0.5, 1.3, 6.0).astype(np.float16)  # smoke below 2.0
+    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
+                        (scene["w"], scene["h"]))
+    assert any("threshold lowered" in n for n in cam.notes)
+    assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+
+
+def test_too_few_smoke_pixels_are_padded(scene):
+    tiny = np.zeros_like(scene["masks"])
+    ys, xs = np.nonzero(scene["masks"][0] > 0.5)
+    sel = np.argsort((ys - ys.mean()) ** 2 + (xs - xs.mean()) ** 2)[:20]
+    tiny[0, ys[sel], xs[sel]] = 1.0
+    cam = run_dust3r(scene, masks=tiny)
+    assert any("padded" in n for n in cam.notes)
+    assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
+
+
+def test_empty_mask_frames(scene):
+    masks = scene["masks"].copy()
+    masks[0] = 0.0  # the reference frame is empty: the next frame with smoke is used
+    cam = C.from_dust3r(*(scene["npz"][k] for k in ("poses", "focals", "pp", "pts3d", "conf")), masks,
+                        (scene["w"], scene["h"]), config=C.CameraConfig(point_frames=2))
+    assert 100 <= len(cam.points) <= 300
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+    empty = np.zeros_like(scene["masks"])
+    cam = run_dust3r(scene, masks=empty)
+    assert any("no smoke pixel" in n for n in cam.notes)
+    assert 100 <= len(cam.points) <= 300
+    assert np.all(np.isfinite(cam.points)) and np.all(np.isfinite(cam.c2w))
+
+
+def test_mismatched_frames_raise_naming_the_array(scene):
+    d = scene["npz"]
+    with pytest.raises(ValueError, match="focals"):
+        C.from_dust3r(d["poses"], d["focals"][:-1], d["pp"], d["pts3d"], d["conf"], scene["masks"], (64, 48))
+    with pytest.raises(ValueError, match="conf"):
+        C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"][:-1], scene["masks"], (64, 48))
+    with pytest.raises(ValueError, match="masks"):
+        C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"][:-2], (64, 48))
+
+
+def test_transforms_static_camera_and_orbit(scene):
+    w, h = scene["w"], scene["h"]
+    angle = 2 * np.arctan(0.5 * w / 60.0)
+    # a static camera: one view, the silhouette spread at the world origin's depth
+    static = np.repeat(scene["gt"][:1], 6, axis=0)
+    _, masks = render_scene(static, scene["k"], w, h)
+    cam = C.from_transforms(scene["gt"][0], angle, (w, h), (2 * w, 2 * h), masks.astype(np.float32))
+    assert np.allclose(cam.K[:, 0, 0], 120.0) and np.allclose(cam.K[:, 0, 2], w)
+    assert any("single-view fallback" in n for n in cam.notes)
+    assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
+    uv, _ = C.project_gl(cam.points, cam.c2w[0], cam.K[0])
+    big = cv2.resize(masks[0].astype(np.uint8), (2 * w, 2 * h), interpolation=cv2.INTER_NEAREST)
+    assert big[np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)].mean() > 0.95
+    # moving calibrated cameras: the smoke's axis is triangulated
+    cam = C.from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
+    assert any("axis triangulated" in n for n in cam.notes)
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+    with pytest.raises(ValueError, match="transform_matrices"):
+        C.from_transforms(scene["gt"][:3], angle, (w, h), (w, h), scene["masks"])
+
+
+def rotating_clip(n=10, size=80, f=90.0, pan_deg=1.0, tilt_deg=0.3, seed=0):
+    """Frames (n,size,size,3) of a camera turning about its centre over a textured plane far
+    away (a homography per frame), with a static smoke disc in the image."""
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.uniform(0, 1, (500, 500, 3)).astype(np.float32), (0, 0), 1.5)
+    tex = (tex - tex.min()) / (tex.max() - tex.min())
+    kt = np.array([[f, 0, 250], [0, f, 250], [0, 0, 1.0]])
+    kc = np.array([[f, 0, size / 2 - 0.5], [0, f, size / 2 - 0.5], [0, 0, 1.0]])
+    frames, masks = [], []
+    for t in range(n):
+        r = cv2.Rodrigues(np.radians([tilt_deg * t, pan_deg * t, 0.0]))[0]
+        hm = kt @ r.T @ np.linalg.inv(kc)
+        frames.append(cv2.warpPerspective(tex, hm, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP))
+        m = np.zeros((size, size), np.float32)
+        cv2.circle(m, (size // 2, size // 2 + 10), 10, 1.0, -1)
+        masks.append(m)
+    return np.clip(np.array(frames), 0, 1), np.array(masks)
+
+
+def test_builtin_pure_rotation_falls_back_without_nan():
+    frames, masks = rotating_clip()
+    cam = C.builtin(frames, masks)
+    assert cam.backend == "builtin"
+    assert any("rotation-only fallback" in n for n in cam.notes)
+    assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.points))
+    assert 100 <= len(cam.points) <= 300
+    assert np.ptp(cam.c2w[:, :3, 3], axis=0).max() < 1e-9  # one centre
+    turn = C.rotation_angle_deg(cam.c2w[0, :3, :3].T @ cam.c2w[-1, :3, :3])
+    assert turn == pytest.approx(np.hypot(9.0, 2.7), abs=1.0)
+    assert cam.K[0, 0, 0] == pytest.approx(90.0, rel=0.1)  # focal from the homographies
+    with pytest.raises(ValueError, match="degenerate"):
+        C.builtin(frames, masks, C.CameraConfig(strict=True))
+
+
+def test_builtin_static_featureless_and_empty_masks():
+    frames, masks = rotating_clip(n=6, pan_deg=0.0, tilt_deg=0.0)
+    cam = C.builtin(frames, masks)
+    assert any("barely turns" in n for n in cam.notes)
+    assert np.allclose(cam.c2w[:, :3, :3], cam.c2w[:1, :3, :3])
+    black = C.builtin(np.zeros_like(frames), np.zeros_like(masks))
+    assert np.all(np.isfinite(black.c2w)) and 100 <= len(black.points) <= 300
+    with pytest.raises(ValueError, match="masks"):
+        C.builtin(frames, masks[:-1])
+
+
+def test_evaluate_is_similarity_invariant_and_plot(scene):
+    gt = scene["gt"]
+    sim = np.eye(4)
+    sim[:3, :3] = 2.5 * cv2.Rodrigues(np.array([0.3, -1.0, 0.2]))[0]
+    sim[:3, 3] = [1.0, -2.0, 0.5]
+    pts = SMOKE_CENTRE + np.random.default_rng(0).normal(0, 0.05, (150, 3))
+    c2w, p = C.apply_similarity(gt, pts, sim)
+    dens = np.zeros((20, 20, 20), np.float32)
+    dens[8:12, 8:12, 8:12] = 1.0  # a cube of side 0.4 at the smoke centre
+    lo = SMOKE_CENTRE - 0.5
+    e = C.evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, lo, 0.05)
+    assert e["centre_err_max_rel"] < 1e-9 and e["rot_err_max_deg"] < 1e-5
+    assert e["rel_rot_err_max_deg"] < 1e-5 and e["focal_err_rel"] == 0.0
+    assert e["align_scale"] == pytest.approx(1 / 2.5)
+    assert e["points_inside_frac"] > 0.95
+    img = C.plot_cameras(c2w, p)
+    assert img.shape == (256, 512, 3) and img.dtype == np.float32
+    assert 0.0 <= img.min() and img.max() <= 1.0 and img.min() < 0.5
+
+
+def test_cameras_imports_no_io():
+    code = (
+        "import sys, wildsmoke.cameras; "
+        "bad = [m for m in sys.modules if m.startswith(('wildsmoke.io', 'h5py', 'snakemake', 'wildsmoke.cli'))]; "
+        "sys.exit(1 if bad else 0)"
+    )
+    assert subprocess.run([sys.executable, "-c", code], cwd=REPO).returncode == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Acceptance on the shared synthetic scene (slow)
+def load_scene(name):
+    gt = np.load(SHARED_DATA / name / "gt.npz")
+    masks = (gt["alpha_input"].astype(np.float32) > 0.03).astype(np.float32)
+    return gt, masks
+
+
+def load_frames(name):
+    cap = cv2.VideoCapture(str(SHARED_DATA / name / "video.mp4"))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f[..., ::-1])
+    return np.array(frames).astype(np.float32) / 255.0
+
+
+@pytest.mark.slow
+def test_dust3r_acceptance_dev_light():
+    gt, masks = load_scene("dev_light")
+    d = np.load(SHARED_DATA / "dev_light" / "dust3r.npz")
+    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], masks, (128, 128))
+    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"],
+                           float(gt["voxel"]), density_frame=0)
+    assert e["centre_err_max_rel"] <= 0.01
+    assert e["rot_err_max_deg"] <= 0.5
+    assert e["focal_err_max_rel"] <= 0.01
+    assert e["points_inside_frac"] >= 0.9
+    assert 100 <= e["points"] <= 300
+
+
+@pytest.mark.slow
+def test_builtin_acceptance_dev_light():
+    gt, masks = load_scene("dev_light")
+    cv2.setNumThreads(1)
+    cam = C.builtin(load_frames("dev_light"), masks)
+    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"],
+                           float(gt["voxel"]), density_frame=0)
+    assert e["rel_rot_err_median_deg"] <= 2.0
+    assert e["focal_err_rel"] <= 0.1
+    assert e["points_inside_frac"] >= 0.7
+    assert 100 <= e["points"] <= 300

@@ -1,0 +1,71 @@
+"""views: SV4D-style novel views of every frame (built-in, or imported SV4D 2.0 clips) -> views.h5."""
+
+from pathlib import Path
+
+import numpy as np
+
+from wildsmoke.config import stage_config
+from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.video import read_frames
+from wildsmoke.views import ViewsConfig, builtin, clips, contact_sheet, frame_weights, import_sv4d, orbit_pose
+
+# SV4D 2.0's simple_video_sample_4d2.py names its outputs {base:06d}_v001.mp4 ... (DESIGN.md)
+SV4D_FRAMES = 21
+MASS_FLOOR = 1e-6  # total opacity below which a frame has no smoke colour to measure
+
+log = start(snakemake.log[0], "views")
+set_threads(snakemake.threads)
+
+settings = dict(snakemake.params.settings)
+if "offsets" in settings:
+    settings["offsets"] = tuple(float(v) for v in settings["offsets"])
+config = stage_config(ViewsConfig, settings, "views")
+smoke, alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
+c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
+(points,) = read_h5(snakemake.input.points, "points")
+total, height, width = smoke.shape
+
+if "imported" in snakemake.input.keys():
+    folder = Path(snakemake.input.imported)
+    centre = points.mean(axis=0)
+    images = np.zeros((total, len(config.offsets), height, width), np.float32)
+    opacity = np.zeros_like(images)
+    for first, last in clips(total, config.clip_length):
+        colour = float(smoke[first].sum() / max(alpha[first].sum(), MASS_FLOOR))
+        videos = {}
+        for number, offset in enumerate(config.offsets, start=1):
+            path = folder / f"{first:06d}_v{number:03d}.mp4"
+            if not path.exists():
+                raise ValueError(f"{folder}: missing {path.name}, the view at {offset:+g} deg of the clip starting at frame {first}")
+            frames, _ = read_frames(path, last - first + 1)
+            videos[offset] = frames.astype(np.float32) / 255.0
+        clip_images, clip_alpha = import_sv4d(videos, (height, width), config.offsets, smoke_colour=colour)
+        images[first : last + 1], opacity[first : last + 1] = clip_images, clip_alpha
+    cameras = np.stack([[orbit_pose(c2w[t], centre, a, config.elevation_deg) for a in config.offsets] for t in range(total)])
+    backend = "import"
+else:
+    views = builtin(smoke, alpha, c2w, K, points, config)
+    images, opacity, cameras = views.images, views.alpha, views.c2w
+    backend = "builtin"
+weights = np.repeat(frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1)
+log.info("%s views at %s deg: %d frames, mean opacity %.3f", backend, config.offsets, total, float(opacity.mean()))
+
+provenance = make_provenance("views", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.views,
+    {"images": images, "alpha": opacity, "c2w": cameras, "azimuth_deg": np.asarray(config.offsets, np.float32),
+     "weights": weights.astype(np.float32)},
+    provenance,
+    attrs={"backend": backend, "clip_length": config.clip_length, "elevation_deg": config.elevation_deg},
+    dataset_attrs={
+        "images": {"units": "premultiplied grey radiance on black, [0, 1]", "shape": "(T, V, H, W)"},
+        "alpha": {"units": "opacity, [0, 1]", "shape": "(T, V, H, W)"},
+        "c2w": {"units": "camera-to-world, OpenGL, world units", "shape": "(T, V, 4, 4)"},
+        "azimuth_deg": {"units": "deg, relative to each frame's own camera", "shape": "(V,)"},
+        "weights": {"units": "loss weight w_t = w_min + (1 - w_min) exp(-k (t - t0))", "shape": "(T, V)"},
+    },
+)
+write_png(snakemake.output.preview, contact_sheet(images, smoke), provenance)

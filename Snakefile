@@ -13,6 +13,8 @@ include: "rules/annotate.smk"
 include: "rules/masks.smk"
 include: "rules/dehaze.smk"
 include: "rules/extract.smk"
+include: "rules/cameras.smk"
+include: "rules/views.smk"
 include: "rules/evaluate.smk"
 
 
@@ -23,8 +25,8 @@ if CACHING:
 
 
 rule all:
-    """Clean smoke for every scene, and extraction metrics where a scene has ground truth."""
+    """Clean smoke, cameras and novel views for every scene; metrics where it has ground truth."""
     default_target: True
     input:
-        expand("results/{scene}/smoke.h5", scene=SCENES),
-        [f"results/{name}/extraction_metrics.json" for name, s in SCENES.items() if s.get("gt")],
+        expand("results/{scene}/views.h5", scene=SCENES),
+        [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera")],

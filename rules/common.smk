@@ -71,6 +71,27 @@ def dehaze_weights_input(wildcards):
     return {"weights": weights} if weights else {}
 
 
+def views_import_input(wildcards):
+    folder = scene(wildcards).get("views")
+    return {"imported": folder} if folder else {}
+
+
+def camera_backend(wildcards):
+    """dust3r | transforms | builtin: config's choice, or (auto) the best input the scene has."""
+    chosen = config["cameras"]["backend"]
+    entry = scene(wildcards)
+    if chosen == "auto":
+        return "dust3r" if entry.get("dust3r") else "transforms" if entry.get("transforms") else "builtin"
+    if chosen != "builtin" and not entry.get(chosen):
+        raise WorkflowError(f"config: cameras.backend = {chosen!r} but scene {wildcards.scene!r} has no `{chosen}` input")
+    return chosen
+
+
+def camera_inputs(wildcards):
+    backend = camera_backend(wildcards)
+    return {backend: scene(wildcards)[backend]} if backend != "builtin" else {}
+
+
 def smoke_type(wildcards):
     """light | dense: the scene's word, or the masks stage's decision for `smoke: auto`."""
     declared = scene(wildcards)["smoke"]
@@ -94,5 +115,5 @@ def extract_input(wildcards):
 def gt_input(wildcards):
     gt = scene(wildcards).get("gt")
     if not gt:
-        raise WorkflowError(f"scene {wildcards.scene!r} has no `gt`: extraction metrics need ground truth")
+        raise WorkflowError(f"scene {wildcards.scene!r} has no `gt`: metrics against ground truth need it")
     return gt

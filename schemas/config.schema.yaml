@@ -27,12 +27,138 @@ properties:
       grabcut_iterations: {type: integer, minimum: 1, maximum: 50, default: 5, description: GrabCut iterations for a box prompt}
   masks:
     type: object
+    additionalProperties: false
     default: {}
-    description: MaskConfig fields (wildsmoke/masks.py)
+    description: MaskConfig fields; defaults, units and ranges are documented there (wildsmoke/masks.py)
+    properties:
+      smoothing_sigma: {maximum: 50.0, minimum: 0.0, type: number}
+      max_side_px: {maximum: 4096, minimum: 64, type: integer}
+      max_step_px: {maximum: 32.0, minimum: 1.0, type: number}
+      label_band_px: {maximum: 16.0, minimum: 0.0, type: number}
+      evidence_deadzone: {maximum: 6.0, minimum: 0.0, type: number}
+      evidence_clip: {maximum: 20.0, minimum: 1.0, type: number}
+      evidence_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
+      state_clip: {maximum: 20.0, minimum: 0.5, type: number}
+      state_decay: {maximum: 1.0, minimum: 0.0, type: number}
+      state_rest: {maximum: 0.0, minimum: -10.0, type: number}
+      label_confidence: {maximum: 1.0, minimum: 0.0, type: number}
+      anchor_fraction: {maximum: 0.95, minimum: 0.0, type: number}
+      memory_fraction: {maximum: 4.0, minimum: 0.0, type: number}
+      samples_per_frame: {maximum: 100000, minimum: 500, type: integer}
+      memory_samples_per_frame: {maximum: 100000, minimum: 0, type: integer}
+      hidden_units: {maximum: 256, minimum: 4, type: integer}
+      initial_steps: {maximum: 5000, minimum: 10, type: integer}
+      update_steps: {maximum: 1000, minimum: 0, type: integer}
+      refine_passes: {maximum: 5, minimum: 0, type: integer}
+      refine_samples_per_frame: {maximum: 100000, minimum: 100, type: integer}
+      refine_anchor_fraction: {maximum: 0.95, minimum: 0.0, type: number}
+      refine_steps: {maximum: 10000, minimum: 10, type: integer}
+      batch_size: {maximum: 65536, minimum: 64, type: integer}
+      learning_rate: {maximum: 1.0, minimum: 1.0e-05, type: number}
+      weight_decay: {maximum: 1.0, minimum: 0.0, type: number}
+      flow_background_sigma_px: {maximum: 100.0, minimum: 1.0, type: number}
+      flow_exclusion_px: {maximum: 50, minimum: 0, type: integer}
+      seed: {maximum: 2147483647, minimum: 0, type: integer}
+      visibility_threshold: {maximum: 1.0, minimum: 0.0, type: number}
+      visibility_core_fraction: {maximum: 0.95, minimum: 0.0, type: number}
+      visibility_ring_px: {maximum: 64, minimum: 2, type: integer}
+  cameras:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: CameraConfig fields; defaults, units and ranges are documented there (wildsmoke/cameras.py)
+    properties:
+      backend: {enum: [auto, dust3r, transforms, builtin], default: auto, description: "auto: dust3r if the scene has it, else transforms, else builtin"}
+      min_points: {type: integer}
+      max_points: {type: integer}
+      target_points: {type: integer}
+      mask_threshold: {type: number}
+      point_frames: {type: integer}
+      min_occupancy: {type: number}
+      outlier_factor: {type: number}
+      level_world: {type: boolean}
+      seed: {type: integer}
+      conf_threshold: {type: number}
+      conf_steps: {type: integer}
+      consistency_vote: {type: number}
+      consistency_dilate: {type: number}
+      single_view_depth: {type: number}
+      max_keyframes: {type: integer}
+      feature_size: {type: integer}
+      sift_features: {type: integer}
+      sift_contrast: {type: number}
+      mask_dilate: {type: number}
+      border: {type: number}
+      ratio_test: {type: number}
+      match_window: {type: integer}
+      ransac_px: {type: number}
+      min_matches: {type: integer}
+      min_parallax_px: {type: number}
+      focal_min: {type: number}
+      focal_max: {type: number}
+      focal_steps: {type: integer}
+      focal_prior: {type: number}
+      focal_prior_sigma: {type: number}
+      focal_tolerance: {type: number}
+      search_keyframes: {type: integer}
+      fallback_focal: {type: number}
+      pnp_px: {type: number}
+      min_pnp_points: {type: integer}
+      huber_px: {type: number}
+      ba_iterations: {type: integer}
+      search_iterations: {type: integer}
+      max_tracks: {type: integer}
+      axis_views: {type: integer}
+      silhouette_shrink: {type: number}
+      strict: {type: boolean}
+  views:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: ViewsConfig fields; defaults, units and ranges are documented there (wildsmoke/views.py)
+    properties:
+      offsets: {items: {type: number}, minItems: 1, type: array}
+      elevation_deg: {type: number}
+      clip_length: {type: integer}
+      decay: {type: number}
+      min_weight: {type: number}
+      silhouette_alpha: {type: number}
+      silhouette_blur: {type: number}
+      depth_spread: {type: number}
+      sample_spacing: {type: number}
+      max_samples: {type: integer}
+      depth_radius: {type: number}
+      depth_prior: {type: number}
   dehaze:
     type: object
+    additionalProperties: false
     default: {}
-    description: DehazeConfig fields (wildsmoke/dehaze.py)
+    description: DehazeConfig fields; defaults, units and ranges are documented there (wildsmoke/dehaze.py)
+    properties:
+      weights: {type: string, minLength: 1, description: "official DehazeFormer-T checkpoint to start from ({'state_dict': ...}, module. prefixes)"}
+      dark_patch: {type: integer}
+      dark_top_fraction: {type: number}
+      dcp_omega: {type: number}
+      coarse_blur_px: {type: number}
+      opacity_gain_min: {type: number}
+      opacity_gain_max: {type: number}
+      max_opacity: {type: number}
+      scale_min: {type: number}
+      scale_max: {type: number}
+      smoke_shading: {type: number}
+      clean_margin_px: {type: integer}
+      smokes_per_crop: {type: integer}
+      min_clean_fraction: {type: number}
+      iterations: {type: integer}
+      batch: {type: integer}
+      crop: {type: integer}
+      lr: {type: number}
+      weight_decay: {type: number}
+      grad_clip: {type: number}
+      warmup: {type: integer}
+      seed: {type: integer}
+      inference_batch: {type: integer}
+      flip_average: {type: boolean}
   evaluate:
     type: object
     additionalProperties: false
@@ -68,6 +194,7 @@ $defs:
           total: {type: integer, minimum: 2, description: frames kept from the clip's start}
           train: {type: integer, minimum: 1, description: "training frames; the rest are future frames (round(0.89 * total))"}
       dust3r: {$ref: "#/$defs/path", description: dust3r.npz (DESIGN.md)}
+      transforms: {$ref: "#/$defs/path", description: "NeRF-style JSON of calibrated cameras (transform_matrix, camera_angle_x), the entry whose file_name is the video's"}
       masks: {$ref: "#/$defs/path", description: folder of png masks to import, one a frame in name order}
       views: {$ref: "#/$defs/path", description: folder of SV4D 2.0 mp4 outputs to import}
       gt: {$ref: "#/$defs/path", description: gt.npz ground truth (synthetic scenes)}

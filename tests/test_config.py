@@ -54,3 +54,24 @@ def test_stage_config_rejects_unknown_settings():
     assert stage_config(Example, {"sigma": 2.0}, "example").sigma == 2.0
     with pytest.raises(ConfigError, match=r"example\.sigmaa is not a setting of example; allowed: sigma"):
         stage_config(Example, {"sigmaa": 2.0}, "example")
+
+
+def test_schema_lists_every_stage_setting_with_its_type():
+    import dataclasses
+    import typing
+
+    from wildsmoke.cameras import CameraConfig
+    from wildsmoke.dehaze import DehazeConfig
+    from wildsmoke.masks import MaskConfig
+    from wildsmoke.views import ViewsConfig
+
+    with open(SCHEMA) as handle:
+        sections = yaml.safe_load(handle)["properties"]
+    types = {int: "integer", float: "number", bool: "boolean", str: "string"}
+    for key, cls, extra in [("masks", MaskConfig, set()), ("dehaze", DehazeConfig, {"weights"}),
+                            ("cameras", CameraConfig, {"backend"}), ("views", ViewsConfig, set())]:
+        properties = sections[key]["properties"]
+        hints = typing.get_type_hints(cls)
+        assert set(properties) - extra == {f.name for f in dataclasses.fields(cls)}, key
+        for name, hint in hints.items():
+            assert properties[name]["type"] == types.get(hint, "array"), f"{key}.{name}"

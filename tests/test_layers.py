@@ -7,7 +7,7 @@ import pytest
 
 from tests.conftest import REPO
 
-NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview"]
+NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview", "cameras", "views"]
 
 
 @pytest.mark.parametrize("module", NUMERICS)

@@ -29,4 +29,4 @@ rule all:
     default_target: True
     input:
         expand("results/{scene}/views.h5", scene=SCENES),
-        [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera")],
+        [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera", "view")],

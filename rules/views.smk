@@ -19,3 +19,24 @@ rule views:
     cache: CACHING
     script:
         "../scripts/views.py"
+
+
+rule evaluate_views:
+    """Novel views against the GT density rendered at the same cameras, per offset."""
+    input:
+        views="results/{scene}/views.h5",
+        cameras="results/{scene}/cameras.h5",
+        smoke="results/{scene}/smoke.h5",
+        gt=gt_input,
+    output:
+        metrics="results/{scene}/view_metrics.json",
+    params:
+        frame_stride=config["evaluate"]["view_frame_stride"],
+        code=script_digest("evaluate_views"),
+    log:
+        "logs/{scene}/evaluate_views.log",
+    benchmark:
+        "benchmarks/{scene}/evaluate_views.tsv"
+    threads: 1
+    script:
+        "../scripts/evaluate_views.py"

@@ -165,6 +165,7 @@ properties:
     default: {}
     properties:
       gt_alpha_threshold: {type: number, minimum: 0, maximum: 1, default: 0.03, description: ground-truth opacity above which a pixel counts as smoke}
+      view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the GT costs)}
 $defs:
   path: {type: string, minLength: 1}
   scene:

@@ -26,7 +26,7 @@ with np.load(gt_path) as gt:
     density, grid_lo, voxel = gt["density"].astype(np.float32), gt["grid_lo"], float(gt["voxel"])
 scale = np.diag([attrs["width"] / gt_width, attrs["height"] / gt_height, 1.0])
 metrics = evaluate_cameras(c2w, K, points, gt_c2w, scale @ gt_K, density, grid_lo, voxel)
-metrics = {k: (float(v) if np.ndim(v) == 0 else np.asarray(v).tolist()) for k, v in metrics.items()}
+metrics = {k: (v if isinstance(v, str) else float(v) if np.ndim(v) == 0 else np.asarray(v).tolist()) for k, v in metrics.items()}
 metrics["backend"] = attrs["backend"]
 log.info("%s", metrics)
 provenance = make_provenance("evaluate_cameras", dict(snakemake.params.items()), dict(snakemake.input.items()))

@@ -16,7 +16,7 @@ rule dehaze:
         "logs/{scene}/dehaze.log",
     benchmark:
         "benchmarks/{scene}/dehaze.tsv"
-    threads: 2
+    threads: 1
     cache: CACHING
     script:
         "../scripts/dehaze.py"

@@ -17,7 +17,8 @@ from tests.conftest import REPO
 
 SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy", "tests/fast.yaml"]
 TARGET = "results/toy/extraction_metrics.json"
-ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction"}
+VIEWS = "results/toy/views.h5"
+ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views"}
 
 
 def checkout(root):
@@ -61,7 +62,7 @@ def planned(output):
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = checkout(tmp_path_factory.mktemp("checkout"))
-    snakemake(root, TARGET)
+    snakemake(root, TARGET, VIEWS)
     return root
 
 
@@ -69,7 +70,8 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
     for stage in ALL_STAGES:
         assert (built / "logs" / "toy" / f"{stage}.log").exists(), stage
         assert (built / "benchmarks" / "toy" / f"{stage}.tsv").exists(), stage
-    for preview in ["frames.png", "reference_overlay.png", "masks.png", "background.png", "smoke.png", "dehaze/loss.png"]:
+    for preview in ["frames.png", "reference_overlay.png", "masks.png", "background.png", "smoke.png", "dehaze/loss.png",
+                    "cameras.png", "views.png"]:
         assert (built / "results" / "toy" / preview).stat().st_size > 0, preview
     metrics = json.loads((built / TARGET).read_text())["metrics"]
     assert 0.0 <= metrics["mask_iou"] <= 1.0
@@ -77,7 +79,7 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
 
 
 def test_second_run_runs_nothing(built):
-    assert planned(snakemake(built, TARGET)) == {}
+    assert planned(snakemake(built, TARGET, VIEWS)) == {}
 
 
 def test_touching_inputs_runs_nothing(built):
@@ -94,6 +96,10 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     override.write_text("masks: {smoothing_sigma: 2.5}\n")
     jobs = planned(snakemake(built, TARGET, "-n", configs=configs))
     assert set(jobs) == {"masks", "dehaze", "extract", "evaluate_extraction"}
+    override.write_text("views: {offsets: [-10, 10]}\n")
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
+    override.write_text("cameras: {conf_threshold: 3.0}\n")
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"cameras": 1, "views": 1}
 
 
 def test_editing_library_code_reruns_the_stages_that_use_it(built):
@@ -110,7 +116,7 @@ def test_editing_library_code_reruns_the_stages_that_use_it(built):
 def test_every_output_carries_provenance(built):
     env = dict(os.environ, PYTHONPATH=str(built))
     for name in ["frames.h5", "reference_mask.png", "masks.h5", "background.h5", "dehaze/model.pt", "smoke.h5",
-                 "extraction_metrics.json", "smoke.png"]:
+                 "extraction_metrics.json", "smoke.png", "cameras.h5", "points.h5", "views.h5"]:
         shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
                                cwd=built, env=env, capture_output=True, text=True, check=True).stdout
         assert "stage: " in shown and "wildsmoke version: 0.1.0" in shown and "params: " in shown, name
@@ -126,7 +132,7 @@ def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_pat
     second = checkout(tmp_path / "second")
     output = snakemake(second, "results/toy_copy/smoke.h5", "--cache", cache=cache)
     # every stage came from the cache: no job ran, so every log is empty
-    for stage in ALL_STAGES - {"evaluate_extraction"}:
+    for stage in ALL_STAGES - {"evaluate_extraction", "cameras", "views"}:
         assert (second / "logs" / "toy_copy" / f"{stage}.log").stat().st_size == 0, stage
     assert "Symlinking output file results/toy_copy/smoke.h5 from cache" in output
     assert (second / "results" / "toy_copy" / "smoke.h5").read_bytes() == (first / "results" / "toy" / "smoke.h5").read_bytes()

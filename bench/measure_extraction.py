@@ -1,4 +1,4 @@
-"""Measure the extraction stages against ground truth, and the workflow's wall times.
+"""Measure the extraction, camera and view stages against ground truth, and the workflow's wall times.
 
     python bench/measure_extraction.py [--scenes toy dev_light dev_dense] [--out bench/results]
 
@@ -6,7 +6,7 @@ Runs the real workflow on the synthetic scenes of ../shared/data (a scene config
 `smoke: auto` so the decision is measured too) in a scratch working directory, then:
 - the time of a first run of the toy scene's `results/toy/smoke.h5` from nothing, and of a
   rerun with nothing changed;
-- each scene's extraction_metrics.json, with per-stage times from the benchmark files;
+- each scene's extraction, camera and view metrics (DUSt3R cameras), with per-stage times;
 - the real FoSp pair: the first frame's mask propagated to the second, IoU against its mask.
 Writes a JSON and a Markdown table.
 """
@@ -28,7 +28,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data"
 SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy"]
-STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction"]
+STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "evaluate_cameras", "evaluate_views"]
 
 
 def snakemake(workdir: Path, *args: str) -> float:
@@ -49,6 +49,7 @@ def scene_entry(name: str) -> dict:
         "smoke": "auto",
         "frames": {"total": info["frames"], "train": info["train_frames"]},
         "gt": str(SHARED / name / "gt.npz"),
+        "dust3r": str(SHARED / name / "dust3r.npz"),
     }
 
 
@@ -101,9 +102,12 @@ def main() -> None:
     report["scenes"] = {}
     for name in args.scenes:
         scene = f"bench_{name}"
-        seconds = snakemake(args.workdir, f"results/{scene}/extraction_metrics.json", "--configfile", "config.yaml", "bench.yaml")
-        metrics = json.loads((args.workdir / "results" / scene / "extraction_metrics.json").read_text())["metrics"]
-        report["scenes"][name] = {"metrics": metrics, "wall_s": seconds, "stage_s": stage_seconds(args.workdir, scene)}
+        targets = [f"results/{scene}/{kind}_metrics.json" for kind in ("extraction", "camera", "view")]
+        seconds = snakemake(args.workdir, *targets, "--configfile", "config.yaml", "bench.yaml")
+        metrics = json.loads((args.workdir / targets[0]).read_text())["metrics"]
+        report["scenes"][name] = {"metrics": metrics, "wall_s": seconds, "stage_s": stage_seconds(args.workdir, scene),
+                                  "cameras": json.loads((args.workdir / targets[1]).read_text())["metrics"],
+                                  "views": json.loads((args.workdir / targets[2]).read_text())["metrics"]}
         print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
     sys.path.insert(0, str(REPO))
     report["fosp"] = fosp_iou()

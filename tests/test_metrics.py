@@ -1,8 +1,9 @@
 import math
 
 import numpy as np
+import pytest
 
-from wildsmoke.metrics import extraction_metrics, iou, mean_iou, psnr
+from wildsmoke.metrics import SSIM_C1, extraction_metrics, iou, mean_iou, psnr, ssim
 
 
 def test_psnr_known_answers():
@@ -33,3 +34,13 @@ def test_extraction_metrics_report_baselines_beside_each_figure():
     assert metrics["opacity_psnr_all_zero"] < 20 and "background_psnr_in_smoke_frame_itself" in metrics
     dense = extraction_metrics(frames, alpha, alpha, alpha, None, alpha, alpha, frames, 0.03)
     assert "background_psnr_in_smoke" not in dense
+
+
+def test_ssim_known_answers():
+    rng = np.random.default_rng(0)
+    image = rng.random((32, 32))
+    assert ssim(image, image) == pytest.approx(1.0)
+    c1 = SSIM_C1
+    assert ssim(np.full((16, 16), 0.2), np.full((16, 16), 0.4)) == pytest.approx((2 * 0.08 + c1) / (0.04 + 0.16 + c1))
+    noisy = [ssim(image, np.clip(image + s * rng.standard_normal(image.shape), 0, 1)) for s in (0.01, 0.05, 0.2)]
+    assert noisy[0] > noisy[1] > noisy[2]

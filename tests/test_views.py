@@ -23,7 +23,6 @@ from wildsmoke.views import (
     light_transmittance,
     orbit_pose,
     render_density,
-    ssim,
     view_scores,
 )
 
@@ -362,16 +361,6 @@ def test_import_sv4d_dark_smoke_default_and_missing_views():
 # ---------------------------------------------------------------------------------------------
 # Scores, preview, layering
 # ---------------------------------------------------------------------------------------------
-def test_ssim_known_answers():
-    rng = np.random.default_rng(0)
-    image = rng.random((32, 32))
-    assert ssim(image, image) == pytest.approx(1.0)
-    c1 = views.SSIM_C1
-    assert ssim(np.full((16, 16), 0.2), np.full((16, 16), 0.4)) == pytest.approx((2 * 0.08 + c1) / (0.04 + 0.16 + c1))
-    noisy = [ssim(image, np.clip(image + s * rng.standard_normal(image.shape), 0, 1)) for s in (0.01, 0.05, 0.2)]
-    assert noisy[0] > noisy[1] > noisy[2]
-
-
 def test_contact_sheet_layout():
     images = np.random.default_rng(1).random((10, 4, 8, 12)).astype(np.float32) * 1.5
     sheet = contact_sheet(images, np.zeros((10, 8, 12), np.float32), frames=6)

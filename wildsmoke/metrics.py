@@ -3,6 +3,7 @@
 All images are float arrays in [0, 1]; shapes are broadcast-compatible.
 """
 
+import cv2
 import numpy as np
 
 # PSNR of identical images is infinite; report it capped at this mean squared error floor
@@ -10,6 +11,11 @@ import numpy as np
 MSE_FLOOR = 1e-10
 # IoU of two empty masks is 1 by convention; this floor guards the union.
 UNION_FLOOR = 1
+# SSIM constants for peak 1 (Wang et al. 2004): K1 = 0.01, K2 = 0.03, Gaussian window 11, sigma 1.5.
+SSIM_C1 = 0.01**2
+SSIM_C2 = 0.03**2
+SSIM_WINDOW = 11
+SSIM_SIGMA = 1.5
 
 
 def psnr(prediction: np.ndarray, target: np.ndarray, where: np.ndarray | None = None) -> float:
@@ -25,6 +31,28 @@ def psnr(prediction: np.ndarray, target: np.ndarray, where: np.ndarray | None = 
             return float("nan")
         sq = sq[region]
     return float(10.0 * np.log10(1.0 / max(float(sq.mean()), MSE_FLOOR)))
+
+
+def ssim(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean SSIM of images (..., H, W) in [0,1] (peak 1): Gaussian window 11, sigma 1.5, valid region."""
+    a = np.asarray(a, np.float64).reshape(-1, *np.shape(a)[-2:])
+    b = np.asarray(b, np.float64).reshape(a.shape)
+    g = cv2.getGaussianKernel(SSIM_WINDOW, SSIM_SIGMA)
+    half = SSIM_WINDOW // 2
+    if min(a.shape[-2:]) < SSIM_WINDOW:
+        raise ValueError(f"ssim: images {a.shape[-2:]}: expected at least {SSIM_WINDOW} px each side")
+
+    def blur(x: np.ndarray) -> np.ndarray:
+        return cv2.sepFilter2D(x, cv2.CV_64F, g, g)[half:-half, half:-half]
+
+    scores = []
+    for x, y in zip(a, b):
+        mx, my = blur(x), blur(y)
+        vx, vy, cxy = blur(x * x) - mx**2, blur(y * y) - my**2, blur(x * y) - mx * my
+        num = (2 * mx * my + SSIM_C1) * (2 * cxy + SSIM_C2)
+        den = (mx**2 + my**2 + SSIM_C1) * (vx + vy + SSIM_C2)
+        scores.append(np.mean(num / den))  # den >= SSIM_C1 * SSIM_C2 > 0
+    return float(np.mean(scores))
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:

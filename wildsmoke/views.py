@@ -11,7 +11,7 @@ relative to each frame's camera, about the centre of the initial point cloud. He
   moved, composited as an emission-absorption medium and averaged over a range of centre depths.
 - :func:`import_sv4d` converts real SV4D 2.0 outputs (white background, 576x576) to smoke on black.
 - :func:`render_density` ray-marches a density volume (the ground truth of the synthetic scenes)
-  so that views can be scored; :func:`ssim`, :func:`view_scores` and :func:`contact_sheet` score
+  so that views can be scored; :func:`view_scores` (SSIM from ``metrics``) and :func:`contact_sheet` score
   and show them.
 
 Conventions: cameras are OpenGL camera-to-world 4x4 (x right, y up, looking along -z), ``K`` 3x3
@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 
 from wildsmoke.imaging import resize_stack, to_gray
-from wildsmoke.metrics import psnr
+from wildsmoke.metrics import psnr, ssim
 from wildsmoke.preview import pick_frames
 
 # ---------------------------------------------------------------------------------------------
@@ -66,11 +66,6 @@ MIN_COLOUR_CONTRAST = 0.02
 MARCH_CHUNK = 1 << 21
 # SV4D azimuths (deg) closer than this to a wanted offset are taken as that offset.
 AZIMUTH_TOLERANCE_DEG = 0.5
-# SSIM constants for peak 1 (Wang et al. 2004): K1 = 0.01, K2 = 0.03, Gaussian window 11, sigma 1.5.
-SSIM_C1 = 0.01**2
-SSIM_C2 = 0.03**2
-SSIM_WINDOW = 11
-SSIM_SIGMA = 1.5
 # Shading of render_density, fitted on dev_light's input frames (see fit_shading): emission per
 # unit optical depth = SHADING_AMBIENT + SHADING_LIGHT * (transmittance to the top of the grid).
 SHADING_LIGHT = 0.350
@@ -570,28 +565,6 @@ def fit_shading(key: np.ndarray, alpha: np.ndarray, smoke: np.ndarray) -> tuple[
 # ---------------------------------------------------------------------------------------------
 # Scores and preview
 # ---------------------------------------------------------------------------------------------
-def ssim(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean SSIM of images (..., H, W) in [0,1] (peak 1): Gaussian window 11, sigma 1.5, valid region."""
-    a = np.asarray(a, np.float64).reshape(-1, *np.shape(a)[-2:])
-    b = np.asarray(b, np.float64).reshape(a.shape)
-    g = cv2.getGaussianKernel(SSIM_WINDOW, SSIM_SIGMA)
-    half = SSIM_WINDOW // 2
-    if min(a.shape[-2:]) < SSIM_WINDOW:
-        raise ValueError(f"ssim: images {a.shape[-2:]}: expected at least {SSIM_WINDOW} px each side")
-
-    def blur(x: np.ndarray) -> np.ndarray:
-        return cv2.sepFilter2D(x, cv2.CV_64F, g, g)[half:-half, half:-half]
-
-    scores = []
-    for x, y in zip(a, b):
-        mx, my = blur(x), blur(y)
-        vx, vy, cxy = blur(x * x) - mx**2, blur(y * y) - my**2, blur(x * y) - mx * my
-        num = (2 * mx * my + SSIM_C1) * (2 * cxy + SSIM_C2)
-        den = (mx**2 + my**2 + SSIM_C1) * (vx + vy + SSIM_C2)
-        scores.append(np.mean(num / den))  # den >= SSIM_C1 * SSIM_C2 > 0
-    return float(np.mean(scores))
-
-
 def view_scores(images: np.ndarray, alpha: np.ndarray, true_images: np.ndarray, true_alpha: np.ndarray,
                 offsets: tuple[float, ...]) -> dict[str, dict[str, float]]:
     """PSNR (dB, peak 1) and SSIM per offset of views (T,V,H,W) against the truth (T,V,H,W).

@@ -15,6 +15,9 @@ include: "rules/dehaze.smk"
 include: "rules/extract.smk"
 include: "rules/cameras.smk"
 include: "rules/views.smk"
+include: "rules/physical.smk"
+include: "rules/visual.smk"
+include: "rules/asset.smk"
 include: "rules/evaluate.smk"
 
 

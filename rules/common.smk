@@ -117,3 +117,24 @@ def gt_input(wildcards):
     if not gt:
         raise WorkflowError(f"scene {wildcards.scene!r} has no `gt`: metrics against ground truth need it")
     return gt
+
+
+def views_input(wildcards):
+    """The generated views, when multi-view supervision is on (ablation.multiview)."""
+    return {"views": f"results/{wildcards.scene}/views.h5"} if config["ablation"]["multiview"] else {}
+
+
+def evaluate_input(wildcards):
+    """Ground truth when the scene has it; the recovered background of a light scene (composite score)."""
+    inputs = {}
+    gt = scene(wildcards).get("gt")
+    if gt:
+        inputs["gt"] = gt
+    if smoke_type(wildcards) == "light":
+        inputs["background"] = f"results/{wildcards.scene}/background.h5"
+    return inputs
+
+
+def frame_counts(wildcards):
+    frames = scene(wildcards)["frames"]
+    return frames["train"], frames["total"]

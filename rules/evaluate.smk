@@ -16,3 +16,26 @@ rule evaluate_extraction:
     threads: 1
     script:
         "../scripts/evaluate_extraction.py"
+
+
+rule evaluate:
+    """Renders along the input path and from frame 0's camera; reconstruction, novel-view and future scores."""
+    input:
+        unpack(evaluate_input),
+        asset="results/{scene}/asset.h5",
+        smoke="results/{scene}/smoke.h5",
+        frames="results/{scene}/frames.h5",
+    output:
+        predictions="results/{scene}/predictions.h5",
+        metrics="results/{scene}/metrics.json",
+        input_movie="results/{scene}/input_view.mp4",
+        novel_movie="results/{scene}/novel_view.mp4",
+    params:
+        code=script_digest("evaluate"),
+    log:
+        "logs/{scene}/evaluate.log",
+    benchmark:
+        "benchmarks/{scene}/evaluate.tsv"
+    threads: 1
+    script:
+        "../scripts/evaluate.py"

@@ -159,6 +159,89 @@ properties:
       seed: {type: integer}
       inference_batch: {type: integer}
       flip_average: {type: boolean}
+  physical:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: PhysicalConfig fields (wildsmoke/physical.py); `pbf` holds PBFConfig (wildsmoke/pbf.py)
+    properties:
+      copies_per_point: {type: integer}
+      init_spread: {type: number}
+      render_scale: {type: number}
+      init_opacity: {type: number}
+      first_frame_iterations: {type: integer}
+      iterations_per_frame: {type: integer}
+      first_position_lr: {type: number}
+      position_lr: {type: number}
+      color_lr: {type: number}
+      opacity_lr: {type: number}
+      buoyancy_lr: {type: number}
+      buoyancy_init: {type: number}
+      density_weight: {type: number}
+      alpha_weight: {type: number}
+      seed: {type: integer}
+      pbf:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: position-based fluids, FluidNexus defaults, PBF units
+        properties:
+          kernel_radius: {type: number}
+          rest_density: {type: number}
+          relaxation: {type: number}
+          solver_iterations: {type: integer}
+          dt: {type: number}
+          max_neighbours: {type: integer}
+          scorr_k: {type: number}
+          scorr_n: {type: integer}
+          scorr_dq: {type: number}
+          gas_drag: {type: number}
+          constraint_averaging: {type: boolean}
+          unilateral: {type: boolean}
+          gravity: {type: number}
+          buoyancy_min: {type: number}
+          buoyancy_max: {type: number}
+  visual:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: VisualConfig fields; defaults, units and ranges are documented there (wildsmoke/visual.py)
+    properties:
+      copies_per_point: {type: integer}
+      init_spread: {type: number}
+      init_scale: {type: number}
+      init_opacity: {type: number}
+      first_frame_iterations: {type: integer}
+      iterations_per_frame: {type: integer}
+      first_position_lr: {type: number}
+      position_lr: {type: number}
+      color_lr: {type: number}
+      opacity_lr: {type: number}
+      scale_lr: {type: number}
+      rotation_lr: {type: number}
+      alpha_weight: {type: number}
+      fft_weight: {type: number}
+      fft_warmup: {type: integer}
+      perturb_dt_min: {type: integer}
+      perturb_dt_max: {type: integer}
+      perturb_start: {type: number}
+      seed: {type: integer}
+  ablation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: the paper's ablation switches (Table 4), read by the physical and visual stages
+    properties:
+      extraction: {type: boolean, default: true, description: fit the extracted smoke (false - the raw grey frames)}
+      point_init: {type: boolean, default: true, description: seed particles from the initial points (false - uniform in a cube)}
+      perturbation: {type: boolean, default: true, description: local pose perturbation}
+      multiview: {type: boolean, default: true, description: generated views join the loss}
+  asset:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      grid_resolution: {type: integer, minimum: 4, maximum: 512, default: 64, description: grid cells along the longest axis of the asset's box}
   evaluate:
     type: object
     additionalProperties: false

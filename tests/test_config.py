@@ -63,14 +63,23 @@ def test_schema_lists_every_stage_setting_with_its_type():
     from wildsmoke.cameras import CameraConfig
     from wildsmoke.dehaze import DehazeConfig
     from wildsmoke.masks import MaskConfig
+    from wildsmoke.particles import Switches
+    from wildsmoke.pbf import PBFConfig
+    from wildsmoke.physical import PhysicalConfig
     from wildsmoke.views import ViewsConfig
+    from wildsmoke.visual import VisualConfig
 
     with open(SCHEMA) as handle:
         sections = yaml.safe_load(handle)["properties"]
     types = {int: "integer", float: "number", bool: "boolean", str: "string"}
     for key, cls, extra in [("masks", MaskConfig, set()), ("dehaze", DehazeConfig, {"weights"}),
-                            ("cameras", CameraConfig, {"backend"}), ("views", ViewsConfig, set())]:
-        properties = sections[key]["properties"]
+                            ("cameras", CameraConfig, {"backend"}), ("views", ViewsConfig, set()),
+                            ("physical", PhysicalConfig, {"pbf"}), ("physical.pbf", PBFConfig, set()),
+                            ("visual", VisualConfig, set()), ("ablation", Switches, set())]:
+        section = sections
+        for part in key.split("."):
+            section = section[part] if part in section else section["properties"][part]
+        properties = section["properties"]
         hints = typing.get_type_hints(cls)
         assert set(properties) - extra == {f.name for f in dataclasses.fields(cls)}, key
         for name, hint in hints.items():

@@ -7,7 +7,8 @@ import pytest
 
 from tests.conftest import REPO
 
-NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview", "cameras", "views"]
+NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview", "cameras", "views", "losses",
+            "splat", "pbf", "particles", "physical", "visual", "asset", "evaluation"]
 
 
 @pytest.mark.parametrize("module", NUMERICS)

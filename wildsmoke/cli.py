@@ -49,6 +49,12 @@ def inspect(path: Path) -> str:
     provenance, lines = None, []
     if suffix == ".h5":
         lines, provenance = _h5_lines(path)
+        with h5py.File(path, "r") as f:
+            is_asset = all(group in f for group in ("cameras", "visual", "physical", "grid"))
+        if is_asset:
+            from wildsmoke.io.asset import summary
+
+            lines = summary(path) + lines
     elif suffix == ".png":
         text = read_png_text(path).get(PROVENANCE_KEY.decode())
         provenance = json.loads(text) if text else None

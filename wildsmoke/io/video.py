@@ -60,3 +60,27 @@ def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, floa
     if len(frames) < count:
         raise ValueError(f"{source}: decoded {len(frames)} frames, expected at least frames.total = {count}")
     return np.stack(frames), (float(fps) if fps and fps > 0 else None)
+
+
+def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: float) -> None:
+    """Write (T,H,W) grey or (T,H,W,3) RGB frames in [0,1] as an mp4v MP4, atomically.
+
+    (OpenCV here writes mp4v, MJPG and FFV1, not H.264; mp4v plays in VLC, Blender and ffmpeg.)
+    """
+    from wildsmoke.io.atomic import atomic_path
+
+    frames = np.asarray(frames, np.float32)
+    if frames.ndim == 3:
+        frames = np.repeat(frames[..., None], 3, axis=-1)
+    height, width = frames.shape[1:3]
+    with atomic_path(path) as tmp:
+        target = tmp.with_suffix(".mp4")  # OpenCV picks the container from the suffix
+        writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
+        if not writer.isOpened():
+            raise ValueError(f"{path}: OpenCV cannot open an mp4v writer")
+        try:
+            for frame in frames:
+                writer.write(np.ascontiguousarray((np.clip(frame, 0.0, 1.0) * 255 + 0.5).astype(np.uint8)[..., ::-1]))
+        finally:
+            writer.release()
+        os.replace(target, tmp)

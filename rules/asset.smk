@@ -1,0 +1,22 @@
+rule asset:
+    """The ready-to-use asset: cameras, visual and physical particles, density and velocity grids (docs/asset.md)."""
+    input:
+        visual="results/{scene}/visual.h5",
+        physical="results/{scene}/physical.h5",
+        cameras="results/{scene}/cameras.h5",
+    output:
+        asset="results/{scene}/asset.h5",
+        preview="results/{scene}/asset.png",
+    params:
+        settings=config["asset"],
+        train=lambda w: frame_counts(w)[0],
+        total=lambda w: frame_counts(w)[1],
+        code=script_digest("asset"),
+    log:
+        "logs/{scene}/asset.log",
+    benchmark:
+        "benchmarks/{scene}/asset.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/asset.py"

@@ -1,0 +1,25 @@
+rule physical:
+    """Physical particles: PBF (taichi) fitted to the smoke per frame, learnable buoyancy, then the future."""
+    input:
+        unpack(views_input),
+        smoke="results/{scene}/smoke.h5",
+        frames="results/{scene}/frames.h5",
+        cameras="results/{scene}/cameras.h5",
+        points="results/{scene}/points.h5",
+    output:
+        physical="results/{scene}/physical.h5",
+        preview="results/{scene}/physical.png",
+    params:
+        settings=config["physical"],
+        switches=config["ablation"],
+        train=lambda w: frame_counts(w)[0],
+        total=lambda w: frame_counts(w)[1],
+        code=script_digest("physical"),
+    log:
+        "logs/{scene}/physical.log",
+    benchmark:
+        "benchmarks/{scene}/physical.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/physical.py"

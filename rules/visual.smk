@@ -1,0 +1,26 @@
+rule visual:
+    """Visual particles: grey Gaussians fitted per frame (input + generated views, FFT, pose perturbation), advected after."""
+    input:
+        unpack(views_input),
+        smoke="results/{scene}/smoke.h5",
+        frames="results/{scene}/frames.h5",
+        cameras="results/{scene}/cameras.h5",
+        points="results/{scene}/points.h5",
+        physical="results/{scene}/physical.h5",
+    output:
+        visual="results/{scene}/visual.h5",
+        preview="results/{scene}/visual.png",
+    params:
+        settings=config["visual"],
+        switches=config["ablation"],
+        train=lambda w: frame_counts(w)[0],
+        total=lambda w: frame_counts(w)[1],
+        code=script_digest("visual"),
+    log:
+        "logs/{scene}/visual.log",
+    benchmark:
+        "benchmarks/{scene}/visual.tsv"
+    threads: 1
+    cache: CACHING
+    script:
+        "../scripts/visual.py"

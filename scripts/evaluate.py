@@ -1,0 +1,77 @@
+"""evaluate: render the asset along the input path and from frame 0's camera -> predictions.h5, metrics.json, MP4s.
+
+With ground truth: reconstruction (training frames, input view), novel view (camera of frame
+0, training frames), future prediction at the input and at the novel view (future frames).
+Without: the future at the input view against the extracted smoke of the real future frames,
+and the composite (render over the recovered background) against the real frames.
+"""
+
+import json
+
+import cv2
+import numpy as np
+from wildsmoke.evaluation import composite, gt_scores, render_predictions, score, side_by_side
+from wildsmoke.io.asset import read_frames_of
+from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.video import write_mp4
+
+log = start(snakemake.log[0], "evaluate")
+set_threads(snakemake.threads)
+from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+
+init(snakemake.threads)
+
+import h5py  # noqa: E402
+
+with h5py.File(snakemake.input.asset, "r") as f:
+    c2w, K = f["cameras"]["c2w"][()], f["cameras"]["K"][()]
+    width, height, fps = int(f["cameras"].attrs["width"]), int(f["cameras"].attrs["height"]), float(f["cameras"].attrs["fps"])
+    train = int(f.attrs["train_frames"])
+frames = read_frames_of(snakemake.input.asset, "visual")
+total = len(frames)
+
+with progress(total, "rendering") as bar:
+    outputs = render_predictions(frames, c2w, K, width, height, on_frame=lambda t: bar.update(1))
+
+smoke, smoke_alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
+(video,) = read_h5(snakemake.input.frames, "frames")
+past, future = slice(0, train), slice(train, total)
+metrics = {"train_frames": train, "future_frames": total - train,
+           "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past])}
+movies = {}
+if "gt" in snakemake.input.keys():
+    with np.load(snakemake.input.gt) as gt:
+        truth = {k: gt[k][:total].astype(np.float32) for k in ("smoke_input", "smoke_novel")}
+    if truth["smoke_input"].shape[1:] != (height, width):
+        truth = {k: np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in v]) for k, v in truth.items()}
+    metrics.update(gt_scores(outputs, truth["smoke_input"], truth["smoke_novel"], train))
+    movies["input"] = side_by_side(outputs["input_view"], truth["smoke_input"])
+    movies["novel"] = side_by_side(outputs["novel_view"], truth["smoke_novel"])
+else:
+    metrics["future_input_vs_extracted"] = score(outputs["input_view"][future], smoke[future])
+    movies["input"] = side_by_side(outputs["input_view"], smoke)
+    movies["novel"] = side_by_side(outputs["novel_view"])
+if "background" in snakemake.input.keys():
+    (background,) = read_h5(snakemake.input.background, "background")
+    over = composite(outputs["input_view"], outputs["input_alpha"], background[:total])
+    grey = lambda rgb: rgb.mean(axis=-1)  # noqa: E731
+    metrics["composite"] = score(grey(over), grey(video[:total]))
+for name, value in metrics.items():
+    log.info("%s: %s", name, value)
+
+provenance = make_provenance("evaluate", dict(snakemake.params.items()), dict(snakemake.input.items()))
+units = "premultiplied grey radiance on black, [0, 1]"
+write_h5(snakemake.output.predictions, outputs, provenance, attrs={"train_frames": train},
+         dataset_attrs={
+             "input_view": {"units": units + ", along the estimated input cameras", "shape": "(T, H, W)"},
+             "input_alpha": {"units": "opacity [0, 1], along the estimated input cameras", "shape": "(T, H, W)"},
+             "novel_view": {"units": units + ", from the estimated camera of frame 0", "shape": "(T, H, W)"},
+             "novel_alpha": {"units": "opacity [0, 1], from the estimated camera of frame 0", "shape": "(T, H, W)"},
+         })
+with atomic_path(snakemake.output.metrics) as tmp:
+    tmp.write_text(json.dumps({"metrics": metrics, "provenance": provenance}, indent=2, sort_keys=True))
+write_mp4(snakemake.output.input_movie, movies["input"], fps)
+write_mp4(snakemake.output.novel_movie, movies["novel"], fps)

@@ -1,0 +1,52 @@
+"""physical: PBF particles fitted to the smoke, then simulated into the future -> physical.h5, physical.png."""
+
+import numpy as np
+
+from wildsmoke.config import stage_config
+from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.scene import read_supervision
+from wildsmoke.particles import Switches
+from wildsmoke.pbf import PBFConfig
+from wildsmoke.physical import PhysicalConfig, train_physical
+from wildsmoke.preview import curve
+
+log = start(snakemake.log[0], "physical")
+set_threads(snakemake.threads)
+from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+
+init(snakemake.threads)
+
+settings = dict(snakemake.params.settings)
+pbf_config = stage_config(PBFConfig, settings.pop("pbf", {}), "physical.pbf")
+config = stage_config(PhysicalConfig, settings, "physical")
+switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
+train, total = snakemake.params.train, snakemake.params.total
+views = snakemake.input.get("views") if switches.multiview else None
+supervision, fps = read_supervision(snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches)
+(points,) = read_h5(snakemake.input.points, "points")
+
+with progress(total, "physical frames") as bar:
+    result = train_physical(supervision, points, fps, config, pbf_config, switches, total, on_frame=lambda t: bar.update(1))
+log.info("buoyancy %.4g (PBF units), world scale %.4g, %d particles, final loss %.4f",
+         result.buoyancy, result.world_scale, result.positions.shape[1], float(result.losses[-1]))
+
+provenance = make_provenance("physical", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.physical,
+    {"positions": result.positions, "velocities": result.velocities, "losses": result.losses,
+     "frame_of_step": result.frame_of_step, "buoyancy_per_frame": result.buoyancy_per_frame},
+    provenance,
+    attrs={"buoyancy": result.buoyancy, "world_scale": result.world_scale, "render_scale": result.render_scale,
+           "kernel_radius": result.kernel_radius, "train_frames": train, "fps": fps},
+    dataset_attrs={
+        "positions": {"units": "world units", "shape": "(T, M, 3)"},
+        "velocities": {"units": "world units per second (displacement per frame x fps)", "shape": "(T, M, 3)"},
+        "losses": {"units": "training loss per step", "shape": "(steps,)"},
+        "frame_of_step": {"units": "frame fitted at each step", "shape": "(steps,)"},
+        "buoyancy_per_frame": {"units": "PBF buoyancy after each training frame", "shape": "(T_train,)"},
+    },
+)
+write_png(snakemake.output.preview, curve(np.log10(np.maximum(result.losses, 1e-8)).tolist()), provenance)

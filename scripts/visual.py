@@ -1,0 +1,61 @@
+"""visual: grey Gaussians fitted per frame and advected by the physical particles -> visual.h5, visual.png."""
+
+import numpy as np
+import torch
+
+from wildsmoke.config import stage_config
+from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.png import write_png
+from wildsmoke.io.provenance import make_provenance
+from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.scene import read_supervision
+from wildsmoke.particles import Switches
+from wildsmoke.preview import strip
+from wildsmoke.splat import render
+from wildsmoke.visual import VisualConfig, train_visual
+
+log = start(snakemake.log[0], "visual")
+set_threads(snakemake.threads)
+from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+
+init(snakemake.threads)
+
+config = stage_config(VisualConfig, dict(snakemake.params.settings), "visual")
+switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
+train, total = snakemake.params.train, snakemake.params.total
+views = snakemake.input.get("views") if switches.multiview else None
+supervision, fps = read_supervision(snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches)
+(points,) = read_h5(snakemake.input.points, "points")
+(physical,) = read_h5(snakemake.input.physical, "positions")
+kernel_radius = float(read_attrs(snakemake.input.physical)["kernel_radius"])
+
+with progress(total, "visual frames") as bar:
+    result = train_visual(supervision, points, physical, kernel_radius, config, switches, total, on_frame=lambda t: bar.update(1))
+log.info("%d Gaussians a frame, final loss %.4f", len(result.frames[0]["positions"]), float(result.losses[-1]))
+
+stacked = {name: np.stack([f[name] for f in result.frames]) for name in result.frames[0]}
+provenance = make_provenance("visual", dict(snakemake.params.items()), dict(snakemake.input.items()))
+write_h5(
+    snakemake.output.visual,
+    {**stacked, "losses": result.losses, "frame_of_step": result.frame_of_step},
+    provenance,
+    attrs={"train_frames": train, "fps": fps},
+    dataset_attrs={
+        "positions": {"units": "world units", "shape": "(T, N, 3)"},
+        "scales": {"units": "std-dev, world units", "shape": "(T, N, 3)"},
+        "rotations": {"units": "unit quaternion (w, x, y, z)", "shape": "(T, N, 4)"},
+        "opacities": {"units": "[0, 1]", "shape": "(T, N)"},
+        "colors": {"units": "grey radiance [0, 1]", "shape": "(T, N)"},
+        "losses": {"units": "training loss per step", "shape": "(steps,)"},
+        "frame_of_step": {"units": "frame fitted at each step", "shape": "(steps,)"},
+    },
+)
+c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
+height, width = supervision.images.shape[-2:]
+renders = []
+with torch.no_grad():
+    for t, f in enumerate(result.frames):
+        image, _ = render(*(torch.as_tensor(f[k]) for k in ("positions", "scales", "rotations", "opacities", "colors")),
+                          torch.as_tensor(c2w[t : t + 1], dtype=torch.float32), torch.as_tensor(K[t : t + 1], dtype=torch.float32), width, height)
+        renders.append(image[0].numpy())
+write_png(snakemake.output.preview, strip([supervision.images, np.stack(renders)[:train]]), provenance)

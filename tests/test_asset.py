@@ -1,0 +1,91 @@
+"""Asset grids (density, velocity) and the asset.h5 format: writer, validator, inspect."""
+
+import h5py
+import numpy as np
+import pytest
+
+from wildsmoke.asset import density_grid, grid_bounds, velocity_grid
+from wildsmoke.cli import inspect
+from wildsmoke.io.asset import read_frames_of, validate_asset, write_asset
+
+
+def _frame(n, rng, scale=0.05):
+    q = rng.standard_normal((n, 4)).astype(np.float32)
+    return {
+        "positions": rng.uniform(-0.3, 0.3, (n, 3)).astype(np.float32),
+        "colors": rng.uniform(0, 1, n).astype(np.float32),
+        "scales": np.full((n, 3), scale, np.float32),
+        "opacities": rng.uniform(0.1, 0.9, n).astype(np.float32),
+        "rotations": q / np.linalg.norm(q, axis=1, keepdims=True),
+    }
+
+
+def test_density_of_one_isotropic_gaussian_matches_the_formula():
+    frame = {"positions": np.zeros((1, 3), np.float32), "scales": np.full((1, 3), 0.05, np.float32),
+             "rotations": np.array([[1, 0, 0, 0]], np.float32), "opacities": np.array([0.5], np.float32)}
+    origin, voxel, shape = grid_bounds([frame], 24)
+    density = density_grid(frame, origin, voxel, shape)
+    centres = origin + (np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), -1) + 0.5) * voxel
+    expected = 0.5 * np.exp(-0.5 * (centres**2).sum(-1) / 0.05**2)
+    assert np.abs(density - expected).max() < 1e-5
+    # the grid holds the particle's 3-sigma extent
+    assert np.all(origin <= -3 * 0.05 + 1e-6) and np.all(origin + np.array(shape) * voxel >= 3 * 0.05 - 1e-6)
+
+
+def test_zero_quaternion_and_tiny_scales_give_finite_density():
+    rng = np.random.default_rng(0)
+    frame = _frame(20, rng)
+    frame["rotations"][:5] = 0.0
+    frame["scales"][5:10] = 1e-9
+    origin, voxel, shape = grid_bounds([frame], 16)
+    assert np.isfinite(density_grid(frame, origin, voxel, shape)).all()
+
+
+def test_velocity_is_the_particles_velocity_where_they_are_and_zero_in_empty_cells():
+    rng = np.random.default_rng(1)
+    positions = rng.uniform(-0.05, 0.05, (50, 3)).astype(np.float32)
+    velocities = np.tile(np.array([[0.1, 0.2, -0.3]], np.float32), (50, 1))
+    origin, voxel, shape = np.full(3, -1.0, np.float32), 0.05, (40, 40, 40)
+    v = velocity_grid(positions, velocities, 0.02, origin, voxel, shape)
+    assert np.allclose(v[20, 20, 20], [0.1, 0.2, -0.3], atol=1e-4)
+    assert np.all(np.isfinite(v)) and np.abs(v[0, 0, 0]).max() == 0.0
+    assert np.abs(v).max() <= 0.3 + 1e-5  # a normalised average never exceeds the particles' speeds
+
+
+def _write(path, frames_total=3, train=2, rng=None):
+    rng = rng or np.random.default_rng(2)
+    visual = [_frame(30, rng) for _ in range(frames_total)]
+    physical = [{"positions": rng.uniform(-0.2, 0.2, (10, 3)).astype(np.float32),
+                 "velocities": rng.standard_normal((10, 3)).astype(np.float32)} for _ in range(frames_total)]
+    origin, voxel, shape = grid_bounds(visual, 12)
+    grid = {"density": np.stack([density_grid(f, origin, voxel, shape) for f in visual]),
+            "velocity": np.stack([velocity_grid(p["positions"], p["velocities"], 0.05, origin, voxel, shape) for p in physical]),
+            "origin": origin, "voxel_size": voxel}
+    cameras = {"c2w": np.tile(np.eye(4), (frames_total, 1, 1)), "K": np.tile(np.eye(3), (frames_total, 1, 1)),
+               "width": 32, "height": 32, "fps": 24.0}
+    write_asset(path, cameras, visual, physical, grid, {"train_frames": train, "future_frames": frames_total - train,
+                                                         "buoyancy": 0.5}, {"stage": "asset"})
+    return visual
+
+
+def test_written_asset_is_valid_round_trips_and_inspects(tmp_path):
+    path = tmp_path / "asset.h5"
+    visual = _write(path)
+    assert validate_asset(path) == []
+    back = read_frames_of(path, "visual")
+    assert len(back) == 3 and np.array_equal(back[1]["positions"], visual[1]["positions"])
+    text = inspect(path)
+    assert "2 training + 1 future frames" in text and "valid asset" in text and "INVALID" not in text
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda f: f["grid/density"].__setitem__((0, 0, 0, 0), np.nan), "/grid/density: holds NaN"),
+    (lambda f: f.attrs.__delitem__("buoyancy"), "missing root attribute buoyancy"),
+    (lambda f: f["visual/offsets"].attrs.__delitem__("units"), "/visual/offsets: no 'units' attribute"),
+])
+def test_validator_names_what_is_wrong(tmp_path, damage, message):
+    path = tmp_path / "asset.h5"
+    _write(path)
+    with h5py.File(path, "r+") as f:
+        damage(f)
+    assert any(message in p for p in validate_asset(path)), validate_asset(path)

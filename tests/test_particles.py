@@ -1,0 +1,103 @@
+"""Physical and visual particle training on a tiny synthetic scene rendered by the renderer itself."""
+
+import numpy as np
+import pytest
+import torch
+
+from wildsmoke.particles import Supervision, Switches
+from wildsmoke.pbf import PBFConfig
+from wildsmoke.physical import PhysicalConfig, train_physical
+from wildsmoke.splat import render
+from wildsmoke.views import orbit_pose
+from wildsmoke.visual import VisualConfig, perturbation_offset, train_visual
+
+SIZE = 32
+FRAMES, TRAIN = 5, 4
+RISE = 0.01  # world units per frame
+
+
+def _look_at_origin(azimuth_deg: float) -> np.ndarray:
+    c2w = np.eye(4)
+    c2w[2, 3] = 1.0  # camera at +z looking along -z at the origin
+    return orbit_pose(c2w, np.zeros(3), azimuth_deg)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A rising cloud of 60 Gaussians seen by a camera orbiting 4 deg a frame, plus 2 views a frame."""
+    rng = np.random.default_rng(0)
+    centres = rng.normal(0, 0.06, (60, 3)).astype(np.float32)
+    K = np.array([[40.0, 0, SIZE / 2], [0, 40.0, SIZE / 2], [0, 0, 1]], np.float32)
+    c2w = np.stack([_look_at_origin(4.0 * t) for t in range(FRAMES)]).astype(np.float32)
+    view_c2w = np.stack([[_look_at_origin(4.0 * t + a) for a in (-10.0, 20.0)] for t in range(FRAMES)]).astype(np.float32)
+    images, alphas, view_images, view_alphas = [], [], [], []
+    for t in range(FRAMES):
+        means = torch.as_tensor(centres + np.array([0, RISE * t, 0], np.float32))
+        args = (means, torch.full((60, 3), 0.03), torch.tensor([[1.0, 0, 0, 0]]).repeat(60, 1), torch.full((60,), 0.4), torch.full((60,), 0.8))
+        im, al = render(*args, torch.as_tensor(c2w[t : t + 1]), torch.as_tensor(K[None]), SIZE, SIZE)
+        vim, val = render(*args, torch.as_tensor(view_c2w[t]), torch.as_tensor(np.stack([K, K])), SIZE, SIZE)
+        images.append(im[0].numpy()), alphas.append(al[0].numpy()), view_images.append(vim.numpy()), view_alphas.append(val.numpy())
+    sup = Supervision(images=np.stack(images)[:TRAIN], alphas=np.stack(alphas)[:TRAIN], c2w=c2w[:TRAIN], K=np.repeat(K[None], TRAIN, 0),
+                      view_images=np.stack(view_images)[:TRAIN], view_alphas=np.stack(view_alphas)[:TRAIN],
+                      view_c2w=view_c2w[:TRAIN], view_weights=np.ones((TRAIN, 2), np.float32))
+    return sup, centres[::3].copy()
+
+
+FAST_PHYSICAL = PhysicalConfig(copies_per_point=3, first_frame_iterations=40, iterations_per_frame=5)
+FAST_VISUAL = VisualConfig(copies_per_point=3, first_frame_iterations=60, iterations_per_frame=10, fft_warmup=20)
+
+
+@pytest.fixture(scope="module")
+def physical(scene):
+    sup, points = scene
+    return train_physical(sup, points, 24.0, FAST_PHYSICAL, PBFConfig(), Switches(), FRAMES)
+
+
+def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
+    assert physical.positions.shape == (FRAMES, 60, 3) and physical.velocities.shape == (FRAMES, 60, 3)
+    assert np.isfinite(physical.positions).all() and np.isfinite(physical.velocities).all()
+    frame0 = physical.losses[physical.frame_of_step == 0]
+    assert frame0[-5:].mean() < 0.8 * frame0[:5].mean()
+    config = PBFConfig()
+    assert config.buoyancy_min <= physical.buoyancy <= config.buoyancy_max
+    assert np.all(physical.velocities[0] == 0)  # frame 0 has no previous frame
+
+
+def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
+    sup, points = scene
+    result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
+    assert len(result.frames) == FRAMES
+    frame0 = result.losses[result.frame_of_step == 0]
+    assert frame0[-5:].mean() < 0.6 * frame0[:5].mean()
+    last, future = result.frames[TRAIN - 1], result.frames[TRAIN]
+    for name in ("colors", "opacities", "scales", "rotations"):
+        assert np.array_equal(last[name], future[name]), name  # held, never fitted
+    assert not np.array_equal(last["positions"], future["positions"])  # moved by the physical particles
+    assert set(np.unique(result.frame_of_step)) == set(range(TRAIN))
+    for f in result.frames:
+        assert all(np.isfinite(v).all() for v in f.values())
+        assert np.allclose(np.linalg.norm(f["rotations"], axis=1), 1.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("switches", [Switches(perturbation=False, multiview=False), Switches(point_init=False)])
+def test_ablation_switches_run(scene, physical, switches):
+    sup, points = scene
+    if not switches.multiview:
+        sup = Supervision(images=sup.images, alphas=sup.alphas, c2w=sup.c2w, K=sup.K)
+    config = VisualConfig(copies_per_point=2, first_frame_iterations=10, iterations_per_frame=2)
+    result = train_visual(sup, points, physical.positions, physical.kernel_radius, config, switches, FRAMES)
+    assert np.isfinite(result.losses).all() and len(result.frames) == FRAMES
+
+
+def test_coincident_initial_points_give_finite_particles(scene):
+    sup, points = scene
+    same = np.repeat(points[:1], 20, axis=0)
+    config = PhysicalConfig(copies_per_point=2, first_frame_iterations=5, iterations_per_frame=2)
+    result = train_physical(sup, same, 24.0, config, PBFConfig(), Switches(), FRAMES)
+    assert np.isfinite(result.positions).all() and np.isfinite(result.losses).all()
+
+
+def test_perturbation_offset_grows_from_two_to_four():
+    config = VisualConfig()
+    offsets = [perturbation_offset(t, 56, config) for t in range(56)]
+    assert offsets[0] == 2 and offsets[-1] == 4 and offsets == sorted(offsets)

@@ -1,0 +1,178 @@
+"""Visual particles: grey 3D Gaussians fitted frame by frame, advected by the physical particles.
+
+Frame 0 starts from the initial points (``copies_per_point`` jittered Gaussians per point) and
+is fitted for ``first_frame_iterations``; each later training frame starts from the previous
+one moved by the physical particles' displacement, interpolated at each Gaussian as
+``sum_j W(|p - x_j|) d_j / max(sum_j W, 1e-8)`` (poly6 kernel W of the PBF kernel radius),
+and is fitted for ``iterations_per_frame``. Fitted per frame: grey value, opacity, scale,
+rotation, and a position refinement (``position_lr``; 0 keeps the advected positions).
+
+Loss per step: photometric ``0.8 L1 + 0.2 D-SSIM`` on the input frame and on the generated
+views times their weights, an opacity L1 (``alpha_weight``), the FFT loss on the input frame
+only (lambda ``fft_weight`` with a linear warm-up over ``fft_warmup`` steps), and, for local
+pose perturbation, after ``perturb_start`` of a frame's steps, the cameras of frames
+``(t + dt) mod T`` with the render at that moment as their target, dt growing from
+``perturb_dt_min`` to ``perturb_dt_max`` over the training frames.
+
+Future frames (after the training frames) are never fitted: the last fitted particles are
+advected by the physical displacement, their other attributes held.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+
+from wildsmoke.particles import (
+    FitWeights,
+    Gaussians,
+    Supervision,
+    Switches,
+    Targets,
+    fit,
+    make_optimizer,
+    mean_spacing,
+    random_points,
+    render_targets,
+    seed_gaussians,
+)
+from wildsmoke.losses import warmup
+from wildsmoke.pbf import visual_velocity
+
+
+@dataclass(frozen=True)
+class VisualConfig:
+    copies_per_point: int = 8  # Gaussians seeded around each initial point
+    init_spread: float = 0.5  # std-dev of the seeding jitter, in mean point spacings
+    init_scale: float = 0.5  # initial std-dev of each Gaussian, in mean point spacings
+    init_opacity: float = 0.1  # initial opacity, (0, 1)
+    first_frame_iterations: int = 300  # Adam steps on frame 0
+    iterations_per_frame: int = 60  # Adam steps on each later training frame
+    first_position_lr: float = 0.002  # world units per step, frame 0
+    position_lr: float = 0.0002  # position refinement after advection, later frames
+    color_lr: float = 0.0025  # FluidNexus visual learning rates (logit / log units)
+    opacity_lr: float = 0.05
+    scale_lr: float = 0.005
+    rotation_lr: float = 0.001
+    alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
+    fft_weight: float = 0.001  # lambda of the FFT loss (paper)
+    fft_warmup: int = 100  # steps of linear warm-up of the FFT loss, counted over all frames
+    perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
+    perturb_dt_max: int = 4  # ... and at the last training frame
+    perturb_start: float = 0.5  # fraction of a frame's steps before the perturbed targets join
+    seed: int = 0
+
+
+def check_config(config: VisualConfig) -> None:
+    if config.copies_per_point < 1 or config.first_frame_iterations < 1 or config.iterations_per_frame < 0:
+        raise ValueError(f"visual: copies_per_point, first_frame_iterations >= 1 and iterations_per_frame >= 0 expected, got {config}")
+    if not 1 <= config.perturb_dt_min <= config.perturb_dt_max:
+        raise ValueError(f"visual: expected 1 <= perturb_dt_min <= perturb_dt_max, got {config.perturb_dt_min}, {config.perturb_dt_max}")
+    if not 0.0 <= config.perturb_start < 1.0:
+        raise ValueError(f"visual: perturb_start = {config.perturb_start}: expected [0, 1)")
+
+
+@dataclass
+class VisualResult:
+    frames: list[dict[str, np.ndarray]]  # per frame: positions, scales, rotations, opacities, colors
+    losses: np.ndarray  # (steps,) loss of every step, all frames in order
+    frame_of_step: np.ndarray  # (steps,) the frame each step fitted
+
+
+def perturbation_offset(t: int, frames: int, config: VisualConfig) -> int:
+    """dt of frame t: perturb_dt_min at the first frame, growing linearly to perturb_dt_max."""
+    span = max(frames - 1, 1)
+    return int(round(config.perturb_dt_min + (config.perturb_dt_max - config.perturb_dt_min) * t / span))
+
+
+def advect(gaussians: Gaussians, before: np.ndarray, after: np.ndarray, radius: float) -> Gaussians:
+    """Move the Gaussians by the physical particles' displacement ``after - before`` (M,3), kernel ``radius`` (world)."""
+    moved = gaussians.detached()
+    positions = moved.positions.numpy()
+    shift = visual_velocity(positions, before, after - before, radius)
+    moved.positions = torch.as_tensor(positions + shift, dtype=torch.float32)
+    return moved
+
+
+def _perturbed(gaussians: Gaussians, supervision: Supervision, t: int, dt: int) -> Targets:
+    """The camera of frame (t + dt) mod T with the current render as its target (no gradient)."""
+    s = (t + dt) % supervision.frames
+    cams = Targets(
+        c2w=torch.as_tensor(supervision.c2w[s : s + 1], dtype=torch.float32),
+        K=torch.as_tensor(supervision.K[s : s + 1], dtype=torch.float32),
+        images=torch.zeros(1, *supervision.images.shape[-2:]),
+        alphas=torch.zeros(1, *supervision.images.shape[-2:]),
+        weights=torch.ones(1),
+        fft=torch.zeros(1, dtype=torch.bool),
+    )
+    with torch.no_grad():
+        cams.images, cams.alphas = render_targets(gaussians, cams)
+    return cams
+
+
+def train_visual(
+    supervision: Supervision,
+    points: np.ndarray,
+    physical_positions: np.ndarray,
+    kernel_radius: float,
+    config: VisualConfig,
+    switches: Switches,
+    total_frames: int,
+    on_frame: Callable[[int], None] | None = None,
+) -> VisualResult:
+    """Fit the training frames of ``supervision`` and advect into the future (module docstring).
+
+    ``points`` (N,3) initial smoke points; ``physical_positions`` (total_frames, M, 3) world;
+    ``kernel_radius`` the PBF kernel radius in world units. Returns every frame's particles.
+    """
+    check_config(config)
+    generator = torch.Generator().manual_seed(config.seed)
+    seeds = points if switches.point_init else random_points(points, generator)
+    spacing = mean_spacing(seeds)
+    gaussians = seed_gaussians(seeds, config.copies_per_point, config.init_spread * spacing, config.init_scale * spacing,
+                               config.init_opacity, supervision.mean_color(), isotropic=False, generator=generator)
+    alpha_weight = config.alpha_weight if supervision.alphas is not None else 0.0
+    frames, losses, frame_of_step = [], [], []
+    step_count = [0]
+
+    def weights(_step: int) -> FitWeights:
+        return FitWeights(alpha=alpha_weight, fft=config.fft_weight * warmup(step_count[0], config.fft_warmup))
+
+    def count(_step: int, _loss: float) -> None:
+        step_count[0] += 1
+
+    for t in range(supervision.frames):
+        if t > 0:
+            gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius)
+        first = t == 0
+        steps = config.first_frame_iterations if first else config.iterations_per_frame
+        rates = {
+            "positions": config.first_position_lr if first else config.position_lr,
+            "log_scales": config.scale_lr,
+            "quats": config.rotation_lr,
+            "opacity_logits": config.opacity_lr,
+            "color_logits": config.color_lr,
+        }
+        optimizer = make_optimizer(gaussians, rates)
+        targets = supervision.targets(t)
+        plain = int(math.ceil(steps * config.perturb_start)) if switches.perturbation else steps
+        history = fit(gaussians, optimizer, targets, plain, weights, on_step=count)
+        if switches.perturbation and steps > plain:
+            dt = perturbation_offset(t, supervision.frames, config)
+            targets = targets.extended(_perturbed(gaussians, supervision, t, dt))
+            history += fit(gaussians, optimizer, targets, steps - plain, weights, on_step=count)
+        losses += history
+        frame_of_step += [t] * len(history)
+        frames.append(gaussians.export())
+        if on_frame is not None:
+            on_frame(t)
+    for t in range(supervision.frames, total_frames):
+        gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius)
+        frames.append(gaussians.export())
+        if on_frame is not None:
+            on_frame(t)
+    return VisualResult(frames=frames, losses=np.asarray(losses, np.float32), frame_of_step=np.asarray(frame_of_step, np.int32))

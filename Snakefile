@@ -19,6 +19,7 @@ include: "rules/physical.smk"
 include: "rules/visual.smk"
 include: "rules/asset.smk"
 include: "rules/evaluate.smk"
+include: "rules/ablation.smk"
 
 
 # A --cache run takes results from the between-workflow cache, where Snakemake allows no
@@ -28,8 +29,9 @@ if CACHING:
 
 
 rule all:
-    """Clean smoke, cameras and novel views for every scene; metrics where it has ground truth."""
+    """The asset and its evaluation for every scene; stage metrics where it has ground truth."""
     default_target: True
     input:
-        expand("results/{scene}/views.h5", scene=SCENES),
+        expand("results/{scene}/asset.h5", scene=SCENES),
+        expand("results/{scene}/metrics.json", scene=SCENES),
         [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera", "view")],

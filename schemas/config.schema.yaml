@@ -179,6 +179,7 @@ properties:
       buoyancy_init: {type: number}
       density_weight: {type: number}
       alpha_weight: {type: number}
+      view_weight: {type: number}
       seed: {type: integer}
       pbf:
         type: object
@@ -220,6 +221,7 @@ properties:
       scale_lr: {type: number}
       rotation_lr: {type: number}
       alpha_weight: {type: number}
+      view_weight: {type: number}
       fft_weight: {type: number}
       fft_warmup: {type: integer}
       perturb_dt_min: {type: integer}

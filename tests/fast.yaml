@@ -9,3 +9,6 @@ scenes:
     gt: data/toy/gt.npz
 dehaze:
   iterations: 60
+physical: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 2}
+visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 2}
+asset: {grid_resolution: 24}

@@ -18,7 +18,9 @@ from tests.conftest import REPO
 SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy", "tests/fast.yaml"]
 TARGET = "results/toy/extraction_metrics.json"
 VIEWS = "results/toy/views.h5"
-ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views"}
+ASSET_METRICS = "results/toy/metrics.json"
+ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "physical", "visual",
+              "asset", "evaluate"}
 
 
 def checkout(root):
@@ -62,7 +64,7 @@ def planned(output):
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = checkout(tmp_path_factory.mktemp("checkout"))
-    snakemake(root, TARGET, VIEWS)
+    snakemake(root, TARGET, VIEWS, ASSET_METRICS)
     return root
 
 
@@ -71,7 +73,7 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
         assert (built / "logs" / "toy" / f"{stage}.log").exists(), stage
         assert (built / "benchmarks" / "toy" / f"{stage}.tsv").exists(), stage
     for preview in ["frames.png", "reference_overlay.png", "masks.png", "background.png", "smoke.png", "dehaze/loss.png",
-                    "cameras.png", "views.png"]:
+                    "cameras.png", "views.png", "physical.png", "visual.png", "asset.png", "input_view.mp4", "novel_view.mp4"]:
         assert (built / "results" / "toy" / preview).stat().st_size > 0, preview
     metrics = json.loads((built / TARGET).read_text())["metrics"]
     assert 0.0 <= metrics["mask_iou"] <= 1.0
@@ -79,7 +81,17 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
 
 
 def test_second_run_runs_nothing(built):
-    assert planned(snakemake(built, TARGET, VIEWS)) == {}
+    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS)) == {}
+
+
+def test_the_asset_is_valid_and_evaluated_against_ground_truth(built):
+    from wildsmoke.io.asset import validate_asset
+
+    assert validate_asset(built / "results" / "toy" / "asset.h5") == []
+    metrics = json.loads((built / ASSET_METRICS).read_text())["metrics"]
+    for key in ("reconstruction", "novel_view", "future_input_view", "future_novel_view", "composite"):
+        assert 0 < metrics[key]["psnr"] < 100 and 0 < metrics[key]["black_psnr"] < 100, key
+    assert metrics["future_input_view"]["frames"] == 4 and metrics["reconstruction"]["frames"] == 28
 
 
 def test_touching_inputs_runs_nothing(built):
@@ -100,6 +112,12 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
     override.write_text("cameras: {conf_threshold: 3.0}\n")
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"cameras": 1, "views": 1}
+    override.write_text("visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 3}\n")
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
+    override.write_text("asset: {grid_resolution: 20}\n")
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"asset": 1, "evaluate": 1}
+    override.write_text("ablation: {perturbation: false}\n")
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"physical": 1, "visual": 1, "asset": 1, "evaluate": 1}
 
 
 def test_editing_library_code_reruns_the_stages_that_use_it(built):
@@ -116,7 +134,8 @@ def test_editing_library_code_reruns_the_stages_that_use_it(built):
 def test_every_output_carries_provenance(built):
     env = dict(os.environ, PYTHONPATH=str(built))
     for name in ["frames.h5", "reference_mask.png", "masks.h5", "background.h5", "dehaze/model.pt", "smoke.h5",
-                 "extraction_metrics.json", "smoke.png", "cameras.h5", "points.h5", "views.h5"]:
+                 "extraction_metrics.json", "smoke.png", "cameras.h5", "points.h5", "views.h5", "physical.h5", "visual.h5",
+                 "asset.h5", "predictions.h5", "metrics.json"]:
         shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
                                cwd=built, env=env, capture_output=True, text=True, check=True).stdout
         assert "stage: " in shown and "wildsmoke version: 0.1.0" in shown and "params: " in shown, name
@@ -132,7 +151,7 @@ def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_pat
     second = checkout(tmp_path / "second")
     output = snakemake(second, "results/toy_copy/smoke.h5", "--cache", cache=cache)
     # every stage came from the cache: no job ran, so every log is empty
-    for stage in ALL_STAGES - {"evaluate_extraction", "cameras", "views"}:
+    for stage in {"ingest", "annotate", "masks", "dehaze", "extract"}:
         assert (second / "logs" / "toy_copy" / f"{stage}.log").stat().st_size == 0, stage
     assert "Symlinking output file results/toy_copy/smoke.h5 from cache" in output
     assert (second / "results" / "toy_copy" / "smoke.h5").read_bytes() == (first / "results" / "toy" / "smoke.h5").read_bytes()

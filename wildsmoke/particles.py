@@ -212,8 +212,9 @@ class Supervision:
     def frames(self) -> int:
         return len(self.images)
 
-    def targets(self, t: int) -> Targets:
-        """The input view of frame t (FFT loss on), then its generated views (FFT loss off)."""
+    def targets(self, t: int, view_weight: float = 1.0) -> Targets:
+        """The input view of frame t (FFT loss on), then its generated views (FFT loss off), their
+        weights ``w_t`` times ``view_weight``."""
         image = torch.as_tensor(self.images[t : t + 1], dtype=torch.float32)
         alpha = image if self.alphas is None else torch.as_tensor(self.alphas[t : t + 1], dtype=torch.float32)
         targets = Targets(
@@ -232,7 +233,7 @@ class Supervision:
             K=torch.as_tensor(np.repeat(self.K[t : t + 1], count, axis=0), dtype=torch.float32),
             images=torch.as_tensor(self.view_images[t], dtype=torch.float32),
             alphas=torch.as_tensor(self.view_alphas[t], dtype=torch.float32),
-            weights=torch.as_tensor(self.view_weights[t], dtype=torch.float32),
+            weights=view_weight * torch.as_tensor(self.view_weights[t], dtype=torch.float32),
             fft=torch.zeros(count, dtype=torch.bool),
         )
         return targets.extended(views)

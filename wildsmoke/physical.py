@@ -57,6 +57,7 @@ class PhysicalConfig:
     buoyancy_init: float = 0.5  # initial buoyancy, as a fraction of [buoyancy_min, buoyancy_max]
     density_weight: float = 1.0  # weight of the PBF density-constraint loss
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
+    view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
     seed: int = 0
 
 
@@ -102,7 +103,7 @@ def train_physical(
     rates = {"positions": config.first_position_lr, "opacity_logits": config.opacity_lr, "color_logits": config.color_lr}
     losses, frame_of_step = [], []
 
-    history = fit(gaussians, make_optimizer(gaussians, rates), supervision.targets(0), config.first_frame_iterations, lambda _: plain)
+    history = fit(gaussians, make_optimizer(gaussians, rates), supervision.targets(0, config.view_weight), config.first_frame_iterations, lambda _: plain)
     losses += history
     frame_of_step += [0] * len(history)
     if on_frame is not None:
@@ -140,7 +141,7 @@ def train_physical(
                 extra=[{"params": [correction], "lr": config.position_lr}, {"params": [raw_buoyancy], "lr": config.buoyancy_lr}],
             )
 
-            history = fit(gaussians, optimizer, supervision.targets(t), config.iterations_per_frame, lambda _: plain, extra,
+            history = fit(gaussians, optimizer, supervision.targets(t, config.view_weight), config.iterations_per_frame, lambda _: plain, extra,
                           prepare=place)
             place()
             current = gaussians.positions.detach().numpy().copy()

@@ -59,6 +59,7 @@ class VisualConfig:
     scale_lr: float = 0.005
     rotation_lr: float = 0.001
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
+    view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
     fft_weight: float = 0.001  # lambda of the FFT loss (paper)
     fft_warmup: int = 100  # steps of linear warm-up of the FFT loss, counted over all frames
     perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
@@ -158,7 +159,7 @@ def train_visual(
             "color_logits": config.color_lr,
         }
         optimizer = make_optimizer(gaussians, rates)
-        targets = supervision.targets(t)
+        targets = supervision.targets(t, config.view_weight)
         plain = int(math.ceil(steps * config.perturb_start)) if switches.perturbation else steps
         history = fit(gaussians, optimizer, targets, plain, weights, on_step=count)
         if switches.perturbation and steps > plain:

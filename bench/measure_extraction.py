@@ -53,9 +53,10 @@ def scene_entry(name: str) -> dict:
     }
 
 
-def stage_seconds(workdir: Path, scene: str) -> dict:
+def stage_seconds(workdir: Path, scene: str, stages: list[str] = STAGES) -> dict:
+    """Seconds of each stage's Snakemake benchmark for ``scene`` (stages without one are left out)."""
     times = {}
-    for stage in STAGES:
+    for stage in stages:
         path = workdir / "benchmarks" / scene / f"{stage}.tsv"
         if path.exists():
             with open(path) as handle:

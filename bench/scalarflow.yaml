@@ -11,3 +11,7 @@ scenes:
     transforms: ../shared/data/scalarflow/info.json
 ingest:
   max_size: 192
+cameras:
+  # One static view cannot see depth: the smoke's depth in front of train00 (source units) is
+  # where the rig's render_center (info.json) lies along its principal axis, 1.31.
+  single_view_depth: 1.31

@@ -101,3 +101,14 @@ def test_perturbation_offset_grows_from_two_to_four():
     config = VisualConfig()
     offsets = [perturbation_offset(t, 56, config) for t in range(56)]
     assert offsets[0] == 2 and offsets[-1] == 4 and offsets == sorted(offsets)
+
+
+def test_empty_smoke_frames_train_to_finite_faint_particles(scene):
+    sup, points = scene
+    empty = Supervision(images=np.zeros_like(sup.images), alphas=np.zeros_like(sup.alphas), c2w=sup.c2w, K=sup.K)
+    physical = train_physical(empty, points, 24.0, PhysicalConfig(copies_per_point=2, first_frame_iterations=10, iterations_per_frame=2),
+                              PBFConfig(), Switches(), FRAMES)
+    visual = train_visual(empty, points, physical.positions, physical.kernel_radius,
+                          VisualConfig(copies_per_point=2, first_frame_iterations=30, iterations_per_frame=2), Switches(), FRAMES)
+    assert np.isfinite(physical.positions).all() and np.isfinite(visual.losses).all()
+    assert visual.frames[0]["opacities"].mean() < VisualConfig().init_opacity  # fitting nothing fades the particles

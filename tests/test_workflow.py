@@ -203,3 +203,15 @@ def test_a_typo_in_the_config_stops_before_any_job(built, tmp_path):
     assert code != 0
     assert "scenes.typo.smoke = 'ligth'" in output and "light" in output
     assert not (built / "results" / "typo").exists()
+
+
+def test_ablation_table_has_every_row_and_finite_scores(built):
+    snakemake(built, "results/toy/ablation.md")
+    table = (built / "results" / "toy" / "ablation.md").read_text()
+    rows = json.loads((built / "results" / "toy" / "ablation.json").read_text())["rows"]
+    assert [r["row"] for r in rows] == ["baseline", "+ smoke extraction", "+ point initialisation", "+ local pose perturbation",
+                                        "+ multi-view supervision"]
+    for row in rows:
+        for key in ("novel_view", "future_input_view", "future_novel_view"):
+            assert 0 < row["scores"][key]["psnr"] < 100, (row["row"], key)
+        assert row["row"] in table

@@ -71,28 +71,34 @@ def _rotations(quats: torch.Tensor) -> torch.Tensor:
 
 def _splat(centres: np.ndarray, inverse_cov: torch.Tensor, values: torch.Tensor, sigma_max: torch.Tensor,
            origin: np.ndarray, voxel: float, shape: tuple[int, int, int]) -> torch.Tensor:
-    """sum_i values_i exp(-0.5 d^T inverse_cov_i d) on the grid; values (N, C). Returns (X*Y*Z, C)."""
+    """sum_i values_i exp(-0.5 d^T inverse_cov_i d) on the grid; values (N, C). Returns (X*Y*Z, C) float64.
+
+    Particles are taken in chunks of similar size (sorted by ``sigma_max``), each chunk with the
+    window its largest kernel needs, so small Gaussians cost small windows.
+    """
     n, channels = values.shape
     out = torch.zeros(int(np.prod(shape)), channels, dtype=torch.float64)
     if n == 0:
         return out
-    half = int(min(WINDOW_HALF_CELLS, max(1, math.ceil(KERNEL_SIGMAS * float(sigma_max.max()) / voxel))))
-    r = torch.arange(-half, half + 1)
-    offsets = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)  # (W,3)
-    p = torch.as_tensor(centres, dtype=torch.float64)
-    cell = torch.floor((p - torch.as_tensor(origin, dtype=torch.float64)) / voxel).long()  # (N,3)
+    order = torch.argsort(sigma_max)
+    p = torch.as_tensor(centres, dtype=torch.float32)[order]
+    inverse_cov, values, sigma_max = inverse_cov[order].float(), values[order].float(), sigma_max[order]
+    lo = torch.as_tensor(origin, dtype=torch.float32)
+    cell = torch.floor((p - lo) / voxel).long()  # (N,3)
     dims = torch.tensor(shape)
     for s in range(0, n, CHUNK):
+        half = int(min(WINDOW_HALF_CELLS, max(1, math.ceil(KERNEL_SIGMAS * float(sigma_max[s : s + CHUNK].max()) / voxel))))
+        r = torch.arange(-half, half + 1)
+        offsets = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)  # (W,3)
         idx = cell[s : s + CHUNK, None, :] + offsets[None]  # (n,W,3)
         inside = ((idx >= 0) & (idx < dims)).all(dim=-1)
-        centre = torch.as_tensor(origin, dtype=torch.float64) + (idx.double() + 0.5) * voxel
-        d = centre - p[s : s + CHUNK, None, :]
+        d = lo + (idx.float() + 0.5) * voxel - p[s : s + CHUNK, None, :]
         q = torch.einsum("nwi,nij,nwj->nw", d, inverse_cov[s : s + CHUNK], d)
         weight = torch.exp(-0.5 * q) * inside
         flat = (idx[..., 0] * shape[1] + idx[..., 1]) * shape[2] + idx[..., 2]
         flat = torch.where(inside, flat, torch.zeros_like(flat))
         contrib = weight[..., None] * values[s : s + CHUNK, None, :]
-        out.index_add_(0, flat.reshape(-1), contrib.reshape(-1, channels))
+        out.index_add_(0, flat.reshape(-1), contrib.reshape(-1, channels).double())
     return out
 
 

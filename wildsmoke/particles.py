@@ -86,27 +86,34 @@ def mean_spacing(points: np.ndarray) -> float:
 
 
 def seed_gaussians(points: np.ndarray, copies: int, spread: float, scale: float, opacity: float, color: float,
-                   isotropic: bool, generator: torch.Generator) -> Gaussians:
-    """``copies`` Gaussians around each of the (N,3) points, jittered by a normal of std ``spread``.
+                   isotropic: bool, random_init: bool, seed: int) -> tuple["Gaussians", float]:
+    """``copies`` Gaussians around each of the (N,3) points; returns them and the points' mean spacing.
 
-    ``scale`` is the initial std-dev (world units), ``opacity`` and ``color`` the initial values
-    in (0, 1). Isotropic sets (physical particles) keep one scale per particle in all three axes.
+    ``spread`` (std-dev of the jitter) and ``scale`` (initial std-dev) are in mean point spacings
+    (world units = spacing x value); ``opacity`` and ``color`` the initial values in (0, 1).
+    ``random_init`` replaces the points by as many uniform in a cube (the ablation's baseline).
+    Isotropic sets (physical particles) keep one scale per particle in all three axes.
     """
+    generator = torch.Generator().manual_seed(seed)
+    if random_init:
+        points = random_points(points, generator)
+    spacing = mean_spacing(points)
     base = torch.as_tensor(points, dtype=torch.float32).repeat_interleave(copies, dim=0)
     n = len(base)
-    positions = base + spread * torch.randn(n, 3, generator=generator)
-    log_scales = torch.full((n, 1 if isotropic else 3), math.log(max(scale, SCALE_FLOOR)))
+    positions = base + spread * spacing * torch.randn(n, 3, generator=generator)
+    log_scales = torch.full((n, 1 if isotropic else 3), math.log(max(scale * spacing, SCALE_FLOOR)))
     if isotropic:
         log_scales = log_scales.expand(n, 3).clone()
     quats = torch.zeros(n, 4)
     quats[:, 0] = 1.0
-    return Gaussians(
+    gaussians = Gaussians(
         positions=positions,
         log_scales=log_scales,
         quats=quats,
         opacity_logits=inverse_sigmoid(torch.full((n,), float(opacity))),
         color_logits=inverse_sigmoid(torch.full((n,), float(color))),
     )
+    return gaussians, spacing
 
 
 @dataclass

@@ -35,8 +35,6 @@ from wildsmoke.particles import (
     Switches,
     fit,
     make_optimizer,
-    mean_spacing,
-    random_points,
     seed_gaussians,
 )
 
@@ -48,7 +46,7 @@ class PhysicalConfig:
     render_scale: float = 0.7  # isotropic render std-dev, in mean point spacings
     init_opacity: float = 0.2  # initial opacity of a particle's Gaussian, (0, 1)
     first_frame_iterations: int = 200  # Adam steps on frame 0
-    iterations_per_frame: int = 30  # Adam steps on each later training frame
+    iterations_per_frame: int = 20  # Adam steps on each later training frame
     first_position_lr: float = 0.002  # world units per step, frame 0
     position_lr: float = 0.001  # correction of the PBF prediction, world units per step
     color_lr: float = 0.0025
@@ -93,11 +91,8 @@ def train_physical(
 ) -> PhysicalResult:
     """Fit the physical particles to the training frames and simulate the rest (module docstring)."""
     check_config(config)
-    generator = torch.Generator().manual_seed(config.seed)
-    seeds = points if switches.point_init else random_points(points, generator)
-    spacing = mean_spacing(seeds)
-    gaussians = seed_gaussians(seeds, config.copies_per_point, config.init_spread * spacing, config.render_scale * spacing,
-                               config.init_opacity, supervision.mean_color(), isotropic=True, generator=generator)
+    gaussians, spacing = seed_gaussians(points, config.copies_per_point, config.init_spread, config.render_scale, config.init_opacity,
+                                        supervision.mean_color(), isotropic=True, random_init=not switches.point_init, seed=config.seed)
     alpha_weight = config.alpha_weight if supervision.alphas is not None else 0.0
     plain = FitWeights(alpha=alpha_weight, fft=0.0)
     rates = {"positions": config.first_position_lr, "opacity_logits": config.opacity_lr, "color_logits": config.color_lr}

@@ -35,8 +35,6 @@ from wildsmoke.particles import (
     Targets,
     fit,
     make_optimizer,
-    mean_spacing,
-    random_points,
     render_targets,
     seed_gaussians,
 )
@@ -51,7 +49,7 @@ class VisualConfig:
     init_scale: float = 0.5  # initial std-dev of each Gaussian, in mean point spacings
     init_opacity: float = 0.1  # initial opacity, (0, 1)
     first_frame_iterations: int = 300  # Adam steps on frame 0
-    iterations_per_frame: int = 60  # Adam steps on each later training frame
+    iterations_per_frame: int = 40  # Adam steps on each later training frame
     first_position_lr: float = 0.002  # world units per step, frame 0
     position_lr: float = 0.0002  # position refinement after advection, later frames
     color_lr: float = 0.0025  # FluidNexus visual learning rates (logit / log units)
@@ -131,11 +129,8 @@ def train_visual(
     ``kernel_radius`` the PBF kernel radius in world units. Returns every frame's particles.
     """
     check_config(config)
-    generator = torch.Generator().manual_seed(config.seed)
-    seeds = points if switches.point_init else random_points(points, generator)
-    spacing = mean_spacing(seeds)
-    gaussians = seed_gaussians(seeds, config.copies_per_point, config.init_spread * spacing, config.init_scale * spacing,
-                               config.init_opacity, supervision.mean_color(), isotropic=False, generator=generator)
+    gaussians, _ = seed_gaussians(points, config.copies_per_point, config.init_spread, config.init_scale, config.init_opacity,
+                                  supervision.mean_color(), isotropic=False, random_init=not switches.point_init, seed=config.seed)
     alpha_weight = config.alpha_weight if supervision.alphas is not None else 0.0
     frames, losses, frame_of_step = [], [], []
     step_count = [0]

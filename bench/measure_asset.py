@@ -11,14 +11,13 @@ evaluate stage's metrics (PSNR / SSIM, all-black PSNR for scale).
 import argparse
 import json
 import os
-import shutil
 import sys
 from pathlib import Path
 
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure_extraction import REPO, SHIPPED, scene_entry, snakemake, stage_seconds  # noqa: E402
+from measure_extraction import REPO, copy_checkout, scene_entry, snakemake, stage_seconds  # noqa: E402
 
 STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "cameras", "views", "physical", "visual", "asset", "evaluate"]
 COLUMNS = ["reconstruction", "novel_view", "future_input_view", "future_novel_view"]
@@ -31,11 +30,7 @@ def main() -> None:
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/wildsmoke-asset-bench"))
     args = parser.parse_args()
 
-    shutil.rmtree(args.workdir, ignore_errors=True)
-    for name in SHIPPED:
-        source, target = REPO / name, args.workdir / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
+    copy_checkout(args.workdir)
     config = {"scenes": {name: scene_entry(name) for name in args.scenes if name != "toy"}}
     (args.workdir / "bench.yaml").write_text(yaml.safe_dump(config))
     report = {"machine": f"{os.cpu_count()} cores", "load_average_start": os.getloadavg(), "scenes": {}}

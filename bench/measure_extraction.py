@@ -31,6 +31,15 @@ SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", 
 STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "evaluate_cameras", "evaluate_views"]
 
 
+def copy_checkout(workdir: Path) -> None:
+    """A fresh copy of what ships (SHIPPED) at ``workdir``, so a run reuses no earlier result."""
+    shutil.rmtree(workdir, ignore_errors=True)
+    for name in SHIPPED:
+        source, target = REPO / name, workdir / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
+
+
 def snakemake(workdir: Path, *args: str) -> float:
     start = time.perf_counter()
     env = dict(os.environ, PYTHONPATH=str(workdir))
@@ -90,11 +99,7 @@ def main() -> None:
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/wildsmoke-bench"))
     args = parser.parse_args()
 
-    shutil.rmtree(args.workdir, ignore_errors=True)
-    for name in SHIPPED:
-        source, target = REPO / name, args.workdir / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
+    copy_checkout(args.workdir)
     report = {"machine": f"{os.cpu_count()} cores", "toy_first_run_s": snakemake(args.workdir, "results/toy/smoke.h5")}
     report["toy_rerun_nothing_changed_s"] = snakemake(args.workdir, "results/toy/smoke.h5")
 

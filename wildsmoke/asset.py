@@ -19,6 +19,8 @@ import math
 import numpy as np
 import torch
 
+from wildsmoke.splat import quat_to_rotmat
+
 # Paper: V = sum phi' u / (sum phi' + 1e-8).
 VELOCITY_EPS = 1e-8
 # Particles below this opacity are invisible (they do not stretch the grid's bounds).
@@ -28,7 +30,6 @@ WINDOW_HALF_CELLS = 12  # cap of a kernel's window half-width, cells
 # Quantile of the particles' largest std-dev used to pad the bounds (a few huge Gaussians
 # must not blow the grid up).
 PAD_QUANTILE = 0.95
-QUAT_FLOOR = 1e-8  # quaternions shorter than this are the identity
 CHUNK = 256  # particles per vectorised chunk (memory: CHUNK x window^3 floats)
 
 
@@ -55,18 +56,6 @@ def grid_bounds(frames: list[dict[str, np.ndarray]], resolution: int) -> tuple[n
     voxel = max(voxel, 1e-6)  # a single point still gets a finite cell
     shape = tuple(int(max(1, math.ceil(e / voxel))) for e in extent)
     return lo.astype(np.float32), voxel, shape
-
-
-def _rotations(quats: torch.Tensor) -> torch.Tensor:
-    """(N,3,3) rotation matrices of (N,4) w,x,y,z quaternions (normalised; zero -> identity)."""
-    norm = quats.norm(dim=-1, keepdim=True)
-    q = torch.where(norm > QUAT_FLOOR, quats / norm.clamp_min(QUAT_FLOOR), torch.tensor([1.0, 0, 0, 0], dtype=quats.dtype))
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(-1, 3, 3)
 
 
 def _splat(centres: np.ndarray, inverse_cov: torch.Tensor, values: torch.Tensor, sigma_max: torch.Tensor,
@@ -109,7 +98,7 @@ SCALE_FLOOR = 1e-6
 def density_grid(frame: dict[str, np.ndarray], origin: np.ndarray, voxel: float, shape: tuple[int, int, int]) -> np.ndarray:
     """(X,Y,Z) float32 density ``sum_i o_i phi_i`` of one frame's visual particles."""
     scales = torch.as_tensor(frame["scales"], dtype=torch.float64).clamp_min(SCALE_FLOOR)
-    rot = _rotations(torch.as_tensor(frame["rotations"], dtype=torch.float64))
+    rot = quat_to_rotmat(torch.as_tensor(frame["rotations"], dtype=torch.float64))
     inverse_cov = rot @ torch.diag_embed(scales**-2) @ rot.transpose(1, 2)
     values = torch.as_tensor(frame["opacities"], dtype=torch.float64)[:, None]
     out = _splat(frame["positions"], inverse_cov, values, scales.max(dim=1).values, origin, voxel, shape)

@@ -26,6 +26,9 @@ SCALE_FLOOR = 1e-4
 SCALE_CEIL = 1.0
 # Floor of the mean spacing used to size new particles (world units), for coincident points.
 SPACING_FLOOR = 1e-3
+# A quaternion shorter than this is treated as the identity rotation when exported.
+QUAT_FLOOR = 1e-8
+IDENTITY = torch.tensor([1.0, 0.0, 0.0, 0.0])
 
 
 @dataclass
@@ -69,10 +72,6 @@ class Gaussians:
             "colors": colors.detach().cpu().numpy().astype(np.float32),
         }
 
-
-# A quaternion shorter than this is treated as the identity rotation when exported.
-QUAT_FLOOR = 1e-8
-IDENTITY = torch.tensor([1.0, 0.0, 0.0, 0.0])
 
 
 def mean_spacing(points: np.ndarray) -> float:
@@ -223,6 +222,7 @@ class Supervision:
         """The input view of frame t (FFT loss on), then its generated views (FFT loss off), their
         weights ``w_t`` times ``view_weight``."""
         image = torch.as_tensor(self.images[t : t + 1], dtype=torch.float32)
+        # without an opacity target (extraction ablated) the callers switch the opacity term off
         alpha = image if self.alphas is None else torch.as_tensor(self.alphas[t : t + 1], dtype=torch.float32)
         targets = Targets(
             c2w=torch.as_tensor(self.c2w[t : t + 1], dtype=torch.float32),

@@ -68,9 +68,10 @@ lines = [f"# Cumulative ablation on {snakemake.wildcards.scene}", "",
          "PSNR (dB) / SSIM against the ground truth; each row adds one component to the row above.", "",
          "| | " + " | ".join(title for _, title in COLUMNS) + " | seconds |", "|---" * (len(COLUMNS) + 2) + "|"]
 for row in rows:
-    cells = [f"{row['scores'][key]['psnr']:.2f} / {row['scores'][key]['ssim']:.3f}" for key, _ in COLUMNS]
+    cells = [f"{row['scores'][key]['psnr']:.2f} / {row['scores'][key]['ssim']:.3f}" if row["scores"][key]["frames"] else "no frames"
+             for key, _ in COLUMNS]
     lines.append(f"| {row['row']} | " + " | ".join(cells) + f" | {row['seconds']:.0f} |")
-black = [f"{rows[-1]['scores'][key]['black_psnr']:.2f}" for key, _ in COLUMNS]
+black = [f"{rows[-1]['scores'][key].get('black_psnr', float('nan')):.2f}" for key, _ in COLUMNS]
 lines += ["", "All-black prediction PSNR for scale: " + ", ".join(f"{title} {b}" for (_, title), b in zip(COLUMNS, black)), ""]
 provenance = make_provenance("ablation", dict(snakemake.params.items()), dict(snakemake.input.items()))
 with atomic_path(snakemake.output.json) as tmp:

@@ -2,7 +2,8 @@
 
 Grid layout: ``(X, Y, Z)`` cells of edge ``voxel`` (world units); cell ``(i, j, k)`` has its
 centre at ``origin + (i + 0.5, j + 0.5, k + 0.5) * voxel``; y is up. One grid for all
-frames, bounded by the visible visual particles of every frame (padded by their 3-sigma extent).
+frames, bounded by the visible visual particles of every frame (their centres between the
+0.5% and 99.5% quantiles per axis, padded by their 3-sigma extent: stray floaters fall outside).
 
 - density ``rho(x) = sum_i o_i phi_i(x)``, ``phi_i`` the unnormalised anisotropic Gaussian of
   visual particle i (peak 1; units: opacity per particle, summed);
@@ -30,6 +31,9 @@ WINDOW_HALF_CELLS = 12  # cap of a kernel's window half-width, cells
 # Quantile of the particles' largest std-dev used to pad the bounds (a few huge Gaussians
 # must not blow the grid up).
 PAD_QUANTILE = 0.95
+# The bounds hold the visible particles' centres between these per-axis quantiles of each frame:
+# a few stray particles (floaters far from the smoke) must not spend the grid's resolution.
+BOUND_QUANTILES = (0.005, 0.995)
 CHUNK = 256  # particles per vectorised chunk (memory: CHUNK x window^3 floats)
 
 
@@ -43,8 +47,8 @@ def grid_bounds(frames: list[dict[str, np.ndarray]], resolution: int) -> tuple[n
     for f in frames:
         seen = f["opacities"] > VISIBLE_OPACITY
         if seen.any():
-            lows.append(f["positions"][seen].min(axis=0))
-            highs.append(f["positions"][seen].max(axis=0))
+            lows.append(np.quantile(f["positions"][seen], BOUND_QUANTILES[0], axis=0))
+            highs.append(np.quantile(f["positions"][seen], BOUND_QUANTILES[1], axis=0))
             pads.append(np.quantile(f["scales"][seen].max(axis=1), PAD_QUANTILE))
     if not lows:
         lo, hi = np.full(3, -0.5), np.full(3, 0.5)

@@ -2,15 +2,14 @@
 
 import numpy as np
 
-from wildsmoke.config import stage_config
+from wildsmoke.config import physical_configs, stage_config
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles import Switches
-from wildsmoke.pbf import PBFConfig
-from wildsmoke.physical import PhysicalConfig, train_physical
+from wildsmoke.physical import train_physical
 from wildsmoke.preview import curve
 
 log = start(snakemake.log[0], "physical")
@@ -19,9 +18,7 @@ from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi 
 
 init(snakemake.threads)
 
-settings = dict(snakemake.params.settings)
-pbf_config = stage_config(PBFConfig, settings.pop("pbf", {}), "physical.pbf")
-config = stage_config(PhysicalConfig, settings, "physical")
+config, pbf_config = physical_configs(snakemake.params.settings)
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
 train, total = snakemake.params.train, snakemake.params.total
 views = snakemake.input.get("views") if switches.multiview else None

@@ -1,17 +1,16 @@
 """visual: grey Gaussians fitted per frame and advected by the physical particles -> visual.h5, visual.png."""
 
 import numpy as np
-import torch
 
 from wildsmoke.config import stage_config
+from wildsmoke.evaluation import render_predictions
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles import Switches
-from wildsmoke.preview import strip
-from wildsmoke.splat import render
+from wildsmoke.preview import pick_frames, strip
 from wildsmoke.visual import VisualConfig, train_visual
 
 log = start(snakemake.log[0], "visual")
@@ -52,10 +51,6 @@ write_h5(
 )
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 height, width = supervision.images.shape[-2:]
-renders = []
-with torch.no_grad():
-    for t, f in enumerate(result.frames):
-        image, _ = render(*(torch.as_tensor(f[k]) for k in ("positions", "scales", "rotations", "opacities", "colors")),
-                          torch.as_tensor(c2w[t : t + 1], dtype=torch.float32), torch.as_tensor(K[t : t + 1], dtype=torch.float32), width, height)
-        renders.append(image[0].numpy())
-write_png(snakemake.output.preview, strip([supervision.images, np.stack(renders)[:train]]), provenance)
+shown = pick_frames(train)  # render only the training frames the strip shows
+renders = render_predictions([result.frames[t] for t in shown], c2w[shown], K[shown], width, height)["input_view"]
+write_png(snakemake.output.preview, strip([supervision.images[shown], renders]), provenance)

@@ -57,3 +57,13 @@ def stage_config(cls, section: dict, key: str):
     if unknown:
         raise ConfigError(f"config: {key}.{unknown[0]} is not a setting of {key}; allowed: {', '.join(fields)}")
     return cls(**section)
+
+
+def physical_configs(section: dict) -> tuple:
+    """(PhysicalConfig, PBFConfig) from config section ``physical`` (its ``pbf`` subsection is the PBF's)."""
+    from wildsmoke.pbf import PBFConfig
+    from wildsmoke.physical import PhysicalConfig
+
+    settings = dict(section)
+    pbf = stage_config(PBFConfig, settings.pop("pbf", {}), "physical.pbf")
+    return stage_config(PhysicalConfig, settings, "physical"), pbf

@@ -1,0 +1,238 @@
+"""The taichi smoke solver against its numpy reference, and the properties a simulator must keep."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from wildsmoke import eulerian as E
+from wildsmoke import eulerian_reference as R
+from wildsmoke import taichi_runtime
+
+SHAPE = (7, 6, 5)
+# float32 kernels against the float64 reference: a few ulps of values of order 1 per operation.
+ATOL = 2e-5
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _taichi():
+    taichi_runtime.init(1)
+
+
+def _random_state(seed: int, shape=SHAPE, speed: float = 2.0):
+    rng = np.random.default_rng(seed)
+    density = rng.random(shape).astype(np.float32)
+    u = (speed * rng.standard_normal((shape[0] + 1, shape[1], shape[2]))).astype(np.float32)
+    v = (speed * rng.standard_normal((shape[0], shape[1] + 1, shape[2]))).astype(np.float32)
+    w = (speed * rng.standard_normal((shape[0], shape[1], shape[2] + 1))).astype(np.float32)
+    return density, u, v, w
+
+
+def _state(density, u, v, w) -> E.SmokeState:
+    t = lambda a: torch.as_tensor(np.ascontiguousarray(a, dtype=np.float32))  # noqa: E731
+    return E.SmokeState(density=t(density), u=t(u), v=t(v), w=t(w), pressure=torch.zeros(density.shape))
+
+
+def _arrays(state: E.SmokeState):
+    return tuple(q.numpy() for q in (state.density, state.u, state.v, state.w))
+
+
+@pytest.mark.parametrize("boundary", E.BOUNDARIES)
+@pytest.mark.parametrize("advection,limiter", [("maccormack", "revert"), ("maccormack", "clamp"), ("semi_lagrangian", "revert")])
+def test_advection_matches_reference(boundary, advection, limiter):
+    arrays = _random_state(1)
+    config = E.SolverConfig(boundary=boundary, advection=advection, velocity_advection=advection, limiter=limiter)
+    ours = _arrays(E.advect(_state(*arrays), 0.7, config))
+    reference = R.advect(*[a.astype(np.float64) for a in arrays], 0.7, boundary, advection, limiter)
+    for name, a, b in zip(("density", "u", "v", "w"), ours, reference):
+        np.testing.assert_allclose(a, b, atol=ATOL, err_msg=name)
+
+
+def test_maccormack_limiter_keeps_values_in_range():
+    arrays = _random_state(2, speed=5.0)
+    for limiter in E.LIMITERS:
+        density = _arrays(E.advect(_state(*arrays), 0.9, E.SolverConfig(limiter=limiter)))[0]
+        assert density.min() >= -1e-6 and density.max() <= arrays[0].max() + 1e-6
+
+
+def test_forces_match_reference():
+    density, u, v, w = _random_state(3)
+    sphere = E.Sphere((3.0, 2.5, 2.0), 2.2)
+    effects = E.Effects(buoyancy=4.0, reference_density=0.8, wind=(0.5, 0.0, -0.25), local_wind=(0.0, 1.0, 0.0),
+                        local_wind_region=sphere)
+    state, ran = E.apply_forces(_state(density, u, v, w), 0.3, effects)
+    assert ran == ("buoyancy", "wind", "local_wind")
+    ref_v = R.buoyancy(v, density, 0.3, 4.0, 0.8)
+    ref_u = R.force(u, 0, 0.3 * 0.5)
+    ref_w = R.force(w, 2, 0.3 * -0.25)
+    ref_v = R.force(ref_v, 1, 0.3 * 1.0, sphere.centre, sphere.radius)
+    for a, b in zip(_arrays(state)[1:], (ref_u, ref_v, ref_w)):
+        np.testing.assert_allclose(a, b, atol=ATOL)
+
+
+@pytest.mark.parametrize("centre", [(3.0, 3.0, 2.5), (0.5, 3.0, 2.5)], ids=["inside", "touching_boundary"])
+def test_obstacle_matches_reference(centre):
+    arrays = _random_state(4)
+    solid = E.sphere_mask(SHAPE, E.Sphere(centre, 1.8))
+    assert solid.sum() > 0
+    ours = _arrays(E.apply_obstacle(_state(*arrays), solid))
+    reference = R.obstacle(*arrays, solid.numpy())
+    for a, b in zip(ours, reference):
+        np.testing.assert_allclose(a, b, atol=0)
+
+
+@pytest.mark.parametrize("boundary", E.BOUNDARIES)
+@pytest.mark.parametrize("with_obstacle", [False, True])
+def test_projection_matches_exact_solve(boundary, with_obstacle):
+    density, u, v, w = _random_state(5)
+    if boundary == "closed":  # the walls' own faces carry no flux (advect enforces it)
+        u[[0, -1]], v[:, [0, -1]], w[:, :, [0, -1]] = 0.0, 0.0, 0.0
+    arrays = density, u, v, w
+    solid = E.sphere_mask(SHAPE, E.Sphere((0.5, 3.0, 2.5), 1.8)) if with_obstacle else None
+    state = _state(*arrays)
+    if solid is not None:
+        state = E.apply_obstacle(state, solid)
+    config = E.SolverConfig(boundary=boundary, cg_rel_tol=1e-7, cg_abs_tol=0.0)
+    projected = E.project(state, config, solid)
+    assert projected.stats.cg_converged and projected.stats.cg_iterations > 0
+    ref_u, ref_v, ref_w, _ = R.project(*[q.numpy().astype(np.float64) for q in (state.u, state.v, state.w)], boundary,
+                                       None if solid is None else solid.numpy())
+    for a, b in zip(_arrays(projected)[1:], (ref_u, ref_v, ref_w)):
+        np.testing.assert_allclose(a, b, atol=1e-4)
+    divergence = np.diff(ref_u, axis=0) + np.diff(ref_v, axis=1) + np.diff(ref_w, axis=2)
+    ours = projected.u.numpy(), projected.v.numpy(), projected.w.numpy()
+    ours_div = np.diff(ours[0], axis=0) + np.diff(ours[1], axis=1) + np.diff(ours[2], axis=2)
+    fluid = np.ones(SHAPE, bool) if solid is None else ~solid.numpy().astype(bool)
+    assert np.abs(divergence[fluid]).max() < 1e-8
+    assert np.abs(ours_div[fluid]).max() < 1e-4
+
+
+def test_projection_warm_start_needs_fewer_iterations():
+    arrays = _random_state(6, shape=(16, 16, 16))
+    config = E.SolverConfig(boundary="closed")
+    cold = E.project(_state(*arrays), config)
+    warm_state = E.SmokeState(*[torch.as_tensor(a) for a in arrays], pressure=cold.pressure.clone())
+    warm = E.project(warm_state, config)
+    assert warm.stats.cg_iterations < cold.stats.cg_iterations // 4
+
+
+@pytest.mark.parametrize("effects,expected", [
+    (E.Effects(), ("advect", "project")),
+    (E.Effects(buoyancy=1.0), ("advect", "buoyancy", "project")),
+    (E.Effects(wind=(5.0, 0.0, 0.0)), ("advect", "wind", "project")),
+    (E.Effects(local_wind=(5.0, 0.0, 0.0), local_wind_region=E.Sphere((4, 4, 4), 3)), ("advect", "local_wind", "project")),
+    (E.Effects(obstacle=E.Sphere((4, 4, 4), 2)), ("advect", "obstacle", "project")),
+], ids=["nothing", "buoyancy", "wind", "local_wind", "obstacle"])
+def test_only_the_listed_effects_run(effects, expected):
+    setup = E.make_setup((8, 8, 8), effects, E.SolverConfig())
+    assert (setup.solid is None) == (effects.obstacle is None)
+    state = E.initial_state(np.zeros((8, 8, 8), np.float32), np.zeros((8, 8, 8, 3), np.float32), setup)
+    assert E.step(state, 0.1, setup).stats.operators == expected
+
+
+def _blob(shape, centre, width):
+    x = np.stack(np.meshgrid(*[np.arange(n) + 0.5 for n in shape], indexing="ij"), axis=-1)
+    return np.exp(-((x - np.array(centre)) ** 2).sum(-1) / (2 * width**2)).astype(np.float32)
+
+
+def test_still_air_and_constant_density_stay_put():
+    setup = E.make_setup((8, 8, 8), E.Effects(), E.SolverConfig(boundary="closed"))
+    state = E.initial_state(np.full((8, 8, 8), 0.5, np.float32), np.zeros((8, 8, 8, 3), np.float32), setup)
+    for _ in range(5):
+        state = E.step(state, 0.5, setup)
+    np.testing.assert_allclose(state.density.numpy(), 0.5, atol=1e-6)
+    assert float(state.u.abs().max()) == 0.0
+
+
+def test_uniform_flow_carries_a_blob():
+    shape = (24, 12, 12)
+    density = _blob(shape, (8, 6, 6), 1.5)
+    velocity = np.zeros(shape + (3,), np.float32)
+    velocity[..., 0] = 2.0
+    setup = E.make_setup(shape, E.Effects(), E.SolverConfig(boundary="open"))
+    state = E.initial_state(density, velocity, setup)
+    for _ in range(10):
+        state = E.step(state, 0.25, setup)
+    moved = state.density.numpy()
+    x = np.arange(shape[0]) + 0.5
+    centre = (moved.sum(axis=(1, 2)) * x).sum() / moved.sum()
+    assert abs(centre - 13.0) < 0.3  # 8 + 2 cells/s * 2.5 s
+
+
+def test_buoyancy_lifts_the_smoke_and_wind_pushes_it():
+    shape = (16, 16, 16)
+    density = _blob(shape, (8, 5, 8), 2.0)
+    still = np.zeros(shape + (3,), np.float32)
+    effects = E.Effects(buoyancy=4.0, reference_density=float(density.max()), wind=(3.0, 0.0, 0.0))
+    setup = E.make_setup(shape, effects, E.SolverConfig(boundary="open"))
+    state = E.initial_state(density, still, setup)
+    for _ in range(10):
+        state = E.step(state, 0.2, setup)
+    d = state.density.numpy()
+    grid = np.stack(np.meshgrid(*[np.arange(n) + 0.5 for n in shape], indexing="ij"), axis=-1)
+    centre = (grid * d[..., None]).sum(axis=(0, 1, 2)) / d.sum()
+    assert centre[1] > 6.0 and centre[0] > 9.0
+
+
+def test_mass_is_kept_in_a_closed_box():
+    shape = (24, 24, 24)
+    density = _blob(shape, (12, 10, 12), 3.0)
+    x = np.stack(np.meshgrid(*[np.arange(n) + 0.5 for n in shape], indexing="ij"), axis=-1) - 12.0
+    swirl = np.stack([-x[..., 1], x[..., 0], np.zeros_like(x[..., 0])], axis=-1).astype(np.float32) * 0.3
+    setup = E.make_setup(shape, E.Effects(), E.SolverConfig(boundary="closed"))
+    state = E.initial_state(density, swirl, setup)
+    mass = float(state.density.double().sum())
+    for _ in range(50):
+        state = E.step(state, 0.2, setup)
+    assert abs(float(state.density.double().sum()) / mass - 1.0) < 0.01
+
+
+def test_strong_wind_substeps_and_extreme_wind_warns():
+    shape = (12, 12, 12)
+    velocity = np.zeros(shape + (3,), np.float32)
+    velocity[..., 0] = 30.0
+    setup = E.make_setup(shape, E.Effects(), E.SolverConfig(boundary="open", max_cfl=1.0))
+    state = E.initial_state(_blob(shape, (6, 6, 6), 2.0), velocity, setup)
+    state = E.step(state, 0.1, setup)
+    assert state.stats.cfl > 1.0 and state.stats.substeps == math.ceil(state.stats.cfl)
+    with pytest.warns(RuntimeWarning, match="substeps"):
+        E.step(state, 100.0, setup)
+
+
+def test_long_run_with_a_wall_touching_obstacle_stays_bounded():
+    shape = (12, 12, 12)
+    density = _blob(shape, (6, 3, 6), 2.0)
+    effects = E.Effects(buoyancy=3.0, reference_density=1.0, wind=(2.0, 0.0, 0.0), obstacle=E.Sphere((6.0, 8.0, 0.5), 3.0))
+    setup = E.make_setup(shape, effects, E.SolverConfig(boundary="closed", cg_max_iterations=200))
+    state = E.initial_state(density, np.zeros(shape + (3,), np.float32), setup)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for _ in range(1000):
+            state = E.step(state, 0.1, setup)
+    for q in (state.density, state.u, state.v, state.w, state.pressure):
+        assert torch.isfinite(q).all()
+    assert float(state.density.max()) <= float(density.max()) + 1e-5 and float(state.density.min()) >= -1e-5
+    assert float(state.density[setup.solid.bool()].abs().max()) == 0.0
+
+
+def test_empty_density_field():
+    shape = (8, 8, 8)
+    setup = E.make_setup(shape, E.Effects(buoyancy=2.0, reference_density=0.0), E.SolverConfig())
+    state = E.initial_state(np.zeros(shape, np.float32), np.zeros(shape + (3,), np.float32), setup)
+    for _ in range(3):
+        state = E.step(state, 0.1, setup)
+    assert float(state.density.abs().max()) == 0.0 and torch.isfinite(state.v).all()
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match="boundary"):
+        E.SolverConfig(boundary="periodic")
+    setup = E.make_setup((4, 4, 4), E.Effects(), E.SolverConfig())
+    bad = np.zeros((4, 4, 4), np.float32)
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        E.initial_state(bad, np.zeros((4, 4, 4, 3), np.float32), setup)
+    with pytest.raises(ValueError, match="dt"):
+        E.step(E.initial_state(np.zeros((4, 4, 4), np.float32), np.zeros((4, 4, 4, 3), np.float32), setup), 0.0, setup)

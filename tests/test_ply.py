@@ -1,0 +1,71 @@
+"""Gaussian splat .ply (the 3DGS / INRIA layout): round trip, header, degenerate inputs."""
+
+import numpy as np
+import pytest
+
+from wildsmoke.io.ply import PROPERTIES, SH_C0, read_splat_ply, write_splat_ply
+
+
+def _gaussians(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q = rng.standard_normal((n, 4))
+    return {
+        "positions": rng.uniform(-1, 1, (n, 3)),
+        "colors": rng.uniform(0, 1, n),
+        "scales": rng.uniform(1e-3, 0.1, (n, 3)),
+        "opacities": rng.uniform(0.01, 0.99, n),
+        "rotations": q / np.linalg.norm(q, axis=1, keepdims=True),
+    }
+
+
+def test_round_trip_within_float32_tolerance(tmp_path):
+    gaussians = _gaussians(50)
+    write_splat_ply(tmp_path / "s.ply", **gaussians)
+    back = read_splat_ply(tmp_path / "s.ply")
+    for name, value in gaussians.items():
+        assert back[name].shape == value.shape
+        assert np.allclose(back[name], value, rtol=1e-5, atol=1e-6), name  # float32 storage, ~6e-8 relative
+
+
+def test_header_lists_exactly_the_standard_properties_in_order(tmp_path):
+    write_splat_ply(tmp_path / "s.ply", **_gaussians(3))
+    data = (tmp_path / "s.ply").read_bytes()
+    header, body = data.split(b"end_header\n")
+    lines = header.decode("ascii").splitlines()
+    assert lines[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
+    assert lines[3:] == [f"property float {name}" for name in PROPERTIES]
+    assert PROPERTIES == ("x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
+                          "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3")
+    table = np.frombuffer(body, "<f4").reshape(3, len(PROPERTIES))
+    assert np.all(table[:, 3:6] == 0)  # normals unused
+    # a mid-grey Gaussian stores f_dc = 0 and opacity 0.5 a logit of 0 (known answers)
+    write_splat_ply(tmp_path / "g.ply", np.zeros((1, 3)), [0.5], np.ones((1, 3)), [0.5], [[1, 0, 0, 0]])
+    row = np.frombuffer((tmp_path / "g.ply").read_bytes().split(b"end_header\n")[1], "<f4")
+    assert np.allclose(row[6:10], 0) and np.allclose(row[10:13], 0) and np.allclose(row[13:], [1, 0, 0, 0])
+    assert np.isclose(SH_C0, 1 / (2 * np.sqrt(np.pi)))
+
+
+def test_zero_quaternion_and_opacity_zero_or_one_give_finite_values(tmp_path):
+    gaussians = _gaussians(4)
+    gaussians["rotations"][0] = 0.0
+    gaussians["rotations"][1] *= 3.0  # not unit: normalised on write
+    gaussians["opacities"][:3] = [0.0, 1.0, 0.0]
+    gaussians["scales"][2] = 0.0
+    write_splat_ply(tmp_path / "s.ply", **gaussians)
+    table = np.frombuffer((tmp_path / "s.ply").read_bytes().split(b"end_header\n")[1], "<f4")
+    assert np.isfinite(table).all()
+    back = read_splat_ply(tmp_path / "s.ply")
+    assert np.allclose(back["rotations"][0], [1, 0, 0, 0])
+    assert np.allclose(np.linalg.norm(back["rotations"], axis=1), 1)
+    assert np.allclose(back["opacities"][:3], [0, 1, 0], atol=1e-5)
+    assert np.all(back["scales"][2] < 1e-6)
+
+
+def test_an_empty_frame_and_bad_shapes(tmp_path):
+    write_splat_ply(tmp_path / "e.ply", np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros((0, 4)))
+    assert read_splat_ply(tmp_path / "e.ply")["positions"].shape == (0, 3)
+    gaussians = _gaussians(5)
+    gaussians["scales"] = gaussians["scales"][:, :2]
+    with pytest.raises(ValueError, match="^scales:"):
+        write_splat_ply(tmp_path / "bad.ply", **gaussians)
+    assert not (tmp_path / "bad.ply").exists()

@@ -1,0 +1,166 @@
+"""OpenVDB sequences: write_vdb_sequence (through the system's pyopenvdb) read back by the independent reader.
+
+The writer needs /usr/bin/python3 with pyopenvdb (apt-get install python3-openvdb): a system
+requirement, so the tests that write fail, never skip, without it.
+"""
+
+import struct
+import subprocess
+import sys
+import zlib
+
+import numpy as np
+import pytest
+
+from wildsmoke.io.vdb import (COMPRESS_ACTIVE_MASK, COMPRESS_ZIP, NO_MASK_OR_INACTIVE_VALS, SYSTEM_PYTHON, _Stream,
+                               _Tree, read_vdb, write_vdb_sequence)
+
+SHAPE = (12, 10, 9)
+ORIGIN = np.array([-0.3, 0.1, 0.25])
+VOXEL = 0.05
+
+
+def _fields(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(3,12,10,9) density: a sparse random blob, an all-zero frame, a blob in the far corner; velocity on it."""
+    rng = np.random.default_rng(seed)
+    density = np.zeros((3, *SHAPE), np.float32)
+    density[0, 2:7, 3:8, 1:5] = rng.uniform(0.1, 1.0, (5, 5, 4)) * (rng.uniform(size=(5, 5, 4)) < 0.6)
+    density[0, 11, 0, 8] = 0.5
+    density[2, 8:, 6:, 5:] = rng.uniform(0.1, 1.0, (4, 4, 4))
+    velocity = rng.standard_normal((3, *SHAPE, 3)).astype(np.float32) * (density > 0)[..., None]
+    return density, velocity
+
+
+def _full(grid, shape: tuple) -> np.ndarray:
+    """A read grid's dense values placed back on the whole (X,Y,Z) array (zero outside its active box)."""
+    full = np.zeros(shape + grid.values.shape[3:], np.float32)
+    lo = grid.index_min
+    assert np.all(lo >= 0) and np.all(lo + grid.active.shape <= np.array(shape))
+    full[tuple(slice(a, a + n) for a, n in zip(lo, grid.active.shape))] = grid.values
+    return full
+
+
+def test_round_trip_of_a_sparse_and_an_empty_frame(tmp_path):
+    density, velocity = _fields()
+    paths = write_vdb_sequence(tmp_path / "vdb", density, velocity, ORIGIN, VOXEL)
+    assert [p.name for p in paths] == ["density.0001.vdb", "density.0002.vdb", "density.0003.vdb"]
+    assert sorted(p.name for p in (tmp_path / "vdb").iterdir()) == [p.name for p in paths]  # no temporaries left
+    for t, path in enumerate(paths):
+        grids = read_vdb(path)
+        assert set(grids) == {"density", "vel"}
+        for name, value_type, field in (("density", "float", density[t]), ("vel", "vec3s", velocity[t])):
+            grid = grids[name]
+            assert grid.name == name and grid.value_type == value_type
+            assert np.allclose(grid.voxel_size, VOXEL) and np.allclose(grid.translation, ORIGIN + 0.5 * VOXEL)
+            assert grid.metadata["up_axis"] == "y" and grid.metadata["units"]
+            on = field != 0 if field.ndim == 3 else np.any(field != 0, axis=-1)
+            assert grid.active.sum() == on.sum() == grid.metadata["file_voxel_count"]
+            if on.any():
+                assert np.array_equal(_full(grid, SHAPE), field)  # blosc is lossless: float32 exactly
+                assert np.array_equal(grid.index_min, np.argwhere(on).min(0))
+            else:
+                assert grid.values.size == 0
+        assert grids["vel"].metadata["vector_type"] == "contravariant relative"
+    # the world position of a voxel centre: origin + (index + 0.5) * voxel
+    grid = read_vdb(paths[2])["density"]
+    world = grid.translation + (grid.index_min + [1, 2, 3]) * grid.voxel_size
+    assert np.allclose(world, ORIGIN + (np.array([8 + 1, 6 + 2, 5 + 3]) + 0.5) * VOXEL)
+    assert grid.values[1, 2, 3] == density[2, 9, 8, 8]
+
+
+def test_reads_pyopenvdb_level_sets_half_floats_tiles_and_scale_maps(tmp_path):
+    """Files our writer does not make: inactive values at -background (level set) or other than the
+    background (every per-node mask code, 0-6, occurs), 16-bit values, active tiles, a ScaleMap."""
+    code = """if True:
+        import sys, numpy as np, pyopenvdb as vdb
+        sphere = vdb.createLevelSetSphere(radius=3.0, center=(1, 2, 3), voxelSize=0.25, halfWidth=3.0)
+        sphere.name, sphere.saveFloatAsHalf = "sphere", True
+        box = vdb.FloatGrid()
+        box.fill((-20, 0, 3), (20, 16, 9), 2.0)
+        box.name = "box"
+        box.transform = vdb.createLinearTransform([[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 3, 0], [0, 0, 0, 1]])
+        odd = vdb.FloatGrid()  # four leaves, one active voxel each, inactive values not all the background
+        odd.name, accessor = "odd", odd.getAccessor()
+        for n, inactive in enumerate([(0.3,), (0.3, 0.7), (0.3, 0.7, 0.9)]):
+            odd.fill((16 * n, 0, 0), (16 * n + 7, 7, 7), inactive[0], False)
+            for m, value in enumerate(inactive[1:]):
+                accessor.setValueOff((16 * n, 1, m), value)
+            accessor.setValueOn((16 * n + 1, 2, 3), 1.0 + n)
+        accessor.setValueOff((48, 1, 0), 0.3)
+        accessor.setValueOn((49, 2, 3), 4.0)
+        vdb.write(sys.argv[1] + "/other.vdb", grids=[sphere, box, odd])
+        on = [(item["min"], item["value"]) for item in sphere.iterOnValues()]
+        np.savez(sys.argv[1] + "/sphere.npz", ijk=np.array([ijk for ijk, _ in on]), value=np.array([v for _, v in on]))
+    """
+    subprocess.run([SYSTEM_PYTHON, "-I", "-c", code, str(tmp_path)], check=True)
+    grids = read_vdb(tmp_path / "other.vdb")
+    sphere, expected = grids["sphere"], np.load(tmp_path / "sphere.npz")
+    assert sphere.metadata["class"] == "level set" and np.allclose(sphere.voxel_size, 0.25)
+    assert sphere.active.sum() == len(expected["ijk"])
+    local = tuple((expected["ijk"] - sphere.index_min).T)
+    assert sphere.active[local].all()
+    assert np.allclose(sphere.values[local], expected["value"], atol=1e-3 * np.abs(expected["value"]).max())
+    box = grids["box"]
+    assert np.array_equal(box.index_min, [-20, 0, 3]) and box.active.shape == (41, 17, 7) and box.active.all()
+    assert np.all(box.values == 2.0) and np.allclose(box.voxel_size, [1, 2, 3])
+    odd = grids["odd"]
+    assert np.array_equal(odd.index_min, [1, 2, 3]) and odd.active.shape == (49, 1, 1)
+    assert np.array_equal(np.flatnonzero(odd.active), [0, 16, 32, 48])
+    assert np.array_equal(odd.values[odd.active], [1, 2, 3, 4]) and np.all(odd.values[~odd.active] == 0)
+
+
+@pytest.mark.parametrize("argument, change", [
+    ("density", lambda d, v, o, s: (d[0], v, o, s)),
+    ("density", lambda d, v, o, s: (np.where(d > 0.5, np.nan, d), v, o, s)),
+    ("velocity", lambda d, v, o, s: (d, v[..., :2], o, s)),
+    ("origin", lambda d, v, o, s: (d, v, o[:2], s)),
+    ("voxel_size", lambda d, v, o, s: (d, v, o, float("nan"))),
+    ("voxel_size", lambda d, v, o, s: (d, v, o, float("inf"))),
+    ("voxel_size", lambda d, v, o, s: (d, v, o, 0.0)),
+])
+def test_bad_input_raises_value_error_naming_the_argument(tmp_path, argument, change):
+    with pytest.raises(ValueError, match=f"^{argument}:"):
+        write_vdb_sequence(tmp_path, *change(*_fields(), ORIGIN, VOXEL))
+
+
+def test_missing_interpreter_or_binding_says_what_to_install(tmp_path):
+    density, velocity = _fields()
+    missing = tmp_path / "no-such-python"
+    with pytest.raises(RuntimeError, match="apt-get install python3-openvdb") as error:
+        write_vdb_sequence(tmp_path / "a", density, velocity, ORIGIN, VOXEL, python=str(missing))
+    assert str(missing) in str(error.value)
+    # an interpreter that runs but cannot import pyopenvdb (hidden from it, whatever is installed)
+    hiding = tmp_path / "python-without-openvdb"
+    hiding.write_text(f"""#!/bin/sh
+shift  # the -I that write_vdb_sequence passes
+exec "{sys.executable}" -I -c "import runpy, sys; sys.modules['pyopenvdb'] = None; sys.argv = sys.argv[1:]; \\
+runpy.run_path(sys.argv[0], run_name='__main__')" "$@"
+""")
+    hiding.chmod(0o755)
+    with pytest.raises(RuntimeError, match="cannot import pyopenvdb.*apt-get install python3-openvdb") as error:
+        write_vdb_sequence(tmp_path / "b", density, velocity, ORIGIN, VOXEL, python=str(hiding))
+    assert str(hiding) in str(error.value)
+    assert list((tmp_path / "b").iterdir()) == []  # nothing half-written
+
+
+def test_zip_and_uncompressed_value_blocks(tmp_path):
+    """pyopenvdb always writes Blosc: the other encodings of a node's values, made by hand."""
+    active = np.zeros(64, bool)
+    active[[3, 10, 40]] = True
+    values = np.zeros(64, np.float32)
+    values[active] = [1.5, -2.0, 7.25]
+    raw, zipped = values.tobytes(), zlib.compress(values.tobytes())
+    sparse = values[active].tobytes()
+    for compression, block in ((0, raw), (COMPRESS_ZIP, struct.pack("<q", len(zipped)) + zipped),
+                               (COMPRESS_ZIP | COMPRESS_ACTIVE_MASK, struct.pack("<q", -len(sparse)) + sparse)):
+        (tmp_path / "block").write_bytes(struct.pack("<b", NO_MASK_OR_INACTIVE_VALS) + block)
+        tree = _Tree(_Stream(tmp_path / "block"), "g", compression, np.dtype("<f4"), np.dtype("<f4"),
+                     np.float32(0), [], [])
+        assert np.array_equal(tree.values(64, active), values)
+
+
+def test_reader_names_the_file_it_cannot_read(tmp_path):
+    path = tmp_path / "not.vdb"
+    path.write_bytes(b"ply\nformat binary_little_endian 1.0\n")
+    with pytest.raises(ValueError, match="not.vdb: not an OpenVDB file"):
+        read_vdb(path)

@@ -1,0 +1,333 @@
+"""OpenVDB sequences of the asset grids: a writer (through the system's pyopenvdb) and an independent reader.
+
+Writing needs the OpenVDB Python binding, which PyPI lacks: ``write_vdb_sequence`` runs
+``vdb_system_writer.py`` under the system interpreter (Debian: ``apt-get install python3-openvdb``).
+``read_vdb`` is pure numpy (plus python-blosc for Blosc-compressed files) and reads what
+OpenVDB 10 writes: file format 222-224, float and vec3s trees of the standard 5-4-3 layout.
+"""
+
+import json
+import os
+import struct
+import subprocess
+import tempfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wildsmoke.io import vdb_system_writer
+
+SYSTEM_PYTHON = "/usr/bin/python3"
+INSTALL_HINT = "install OpenVDB's Python binding for it: apt-get install python3-openvdb"
+GRID_METADATA = {  # stored on every grid beside the transform
+    "density": {"units": "sum of o_i phi_i(x) over visual particles (opacity units)", "up_axis": "y"},
+    "vel": {"units": "world units per second, components (x, y, z)", "up_axis": "y"},
+}
+
+VDB_MAGIC = 0x56444220  # " BDV" as a little-endian int64
+FILE_VERSIONS = range(222, 225)  # 222: per-grid compression and per-node mask bytes; 224: what OpenVDB 10 writes
+UUID_CHARS = 36
+UNIQUE_NAME_SEPARATOR = "\x1e"  # a grid's unique name is its name, then this and a count for duplicates
+HALF_SUFFIX = "_HalfFloat"  # grid type suffix: values stored as 16-bit floats
+TREE_TYPES = {"Tree_float_5_4_3": ("float", ()), "Tree_vec3s_5_4_3": ("vec3s", (3,))}
+NODE_LOG2 = (5, 4, 3)  # log2 of the edge, in children, of the two internal node levels and the leaf
+LEAF_SIZE = 1 << 3 * NODE_LOG2[-1]  # voxels in a leaf, 8^3
+MAX_DENSE_VOXELS = 1 << 28  # active bounding boxes larger than this are refused (1 GiB of float32)
+COMPRESS_ZIP, COMPRESS_ACTIVE_MASK, COMPRESS_BLOSC = 0x1, 0x2, 0x4
+(NO_MASK_OR_INACTIVE_VALS, NO_MASK_AND_MINUS_BG, NO_MASK_AND_ONE_INACTIVE_VAL, MASK_AND_NO_INACTIVE_VALS,
+ MASK_AND_ONE_INACTIVE_VAL, MASK_AND_TWO_INACTIVE_VALS, NO_MASK_AND_ALL_VALS) = range(7)  # per-node byte
+META_FORMATS = {"bool": "<?", "int32": "<i", "int64": "<q", "float": "<f", "double": "<d",
+                "vec3i": "<3i", "vec3s": "<3f", "vec3d": "<3d"}  # other metadata types are kept as bytes
+
+
+def write_vdb_sequence(folder: str | os.PathLike, density: np.ndarray, velocity: np.ndarray, origin: np.ndarray,
+                       voxel_size: float, python: str = SYSTEM_PYTHON) -> list[Path]:
+    """Write ``folder/density.0001.vdb``, ``density.0002.vdb``, ... (one a frame) and return their paths.
+
+    ``density`` (S,X,Y,Z) and ``velocity`` (S,X,Y,Z,3) on the asset grid: array axes (X, Y, Z) are
+    world x, y, z, world y up; ``origin`` (3,) is the corner of cell 0 and ``voxel_size`` the cell
+    edge, world units. Each file holds the FloatGrid ``density`` and the Vec3SGrid ``vel``
+    (contravariant relative), whose transforms put voxel (i,j,k)'s centre at
+    ``origin + (i+0.5, j+0.5, k+0.5) * voxel_size``; zero voxels (density 0, velocity (0,0,0)) are
+    inactive. ``python`` (run isolated, ``-I``) must import pyopenvdb.
+    """
+    density, velocity = np.asarray(density, np.float32), np.asarray(velocity, np.float32)
+    origin, voxel_size = np.asarray(origin, np.float64), float(voxel_size)
+    if density.ndim != 4 or 0 in density.shape:
+        raise ValueError(f"density: expected (S, X, Y, Z) with every size > 0, got shape {density.shape}")
+    if velocity.shape != density.shape + (3,):
+        raise ValueError(f"velocity: expected shape {density.shape + (3,)} to match density, got {velocity.shape}")
+    if origin.shape != (3,) or not np.isfinite(origin).all():
+        raise ValueError(f"origin: expected 3 finite numbers, got {origin.tolist()}")
+    if not (np.isfinite(voxel_size) and voxel_size > 0):
+        raise ValueError(f"voxel_size: expected a finite number > 0, got {voxel_size}")
+    for name, values in (("density", density), ("velocity", velocity)):
+        if not np.isfinite(values).all():
+            raise ValueError(f"{name}: holds NaN or Inf")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / f"density.{t + 1:04d}.vdb" for t in range(len(density))]
+    script = Path(vdb_system_writer.__file__)
+    with tempfile.TemporaryDirectory(prefix=".vdb_arrays.", dir=folder) as tmp:
+        arrays = Path(tmp) / "grids.npz"
+        np.savez(arrays, density=density, velocity=velocity, translation=origin + 0.5 * voxel_size,
+                 voxel_size=np.float64(voxel_size), paths=np.array([str(p) for p in paths]),
+                 metadata=np.array(json.dumps(GRID_METADATA)))
+        try:
+            run = subprocess.run([python, "-I", str(script), str(arrays)], capture_output=True, text=True)
+        except OSError as error:
+            raise RuntimeError(f"cannot run {python!r} to write .vdb files ({error}); it must be a Python "
+                               f"interpreter with pyopenvdb: {INSTALL_HINT}") from error
+    if run.returncode == vdb_system_writer.MISSING_BINDING_EXIT:
+        raise RuntimeError(f"{python} cannot import pyopenvdb, needed to write .vdb files: "
+                           f"{INSTALL_HINT}\n{run.stderr}")
+    if run.returncode != 0:
+        raise RuntimeError(f"{python} {script} failed (exit status {run.returncode}) writing {folder}:\n{run.stderr}")
+    return paths
+
+
+@dataclass(frozen=True)
+class VdbGrid:
+    """One grid of a .vdb file, dense over the bounding box of its active voxels.
+
+    ``values[a, b, c]`` is voxel ``index_min + (a, b, c)``, whose centre is at world
+    ``translation + index * voxel_size``; shape (X,Y,Z) for float grids, (X,Y,Z,3) for vec3s, all
+    sizes 0 for a grid with no active voxel. Inactive voxels hold ``background``.
+    """
+
+    name: str
+    value_type: str  # "float" or "vec3s"
+    voxel_size: np.ndarray  # (3,) world units
+    translation: np.ndarray  # (3,) world position of voxel (0,0,0)
+    index_min: np.ndarray  # (3,) int64
+    values: np.ndarray  # float32 (X,Y,Z) or (X,Y,Z,3)
+    active: np.ndarray  # bool (X,Y,Z)
+    background: np.ndarray  # float32 () or (3,)
+    metadata: dict
+
+
+class _Stream:
+    """A read position in the bytes of ``path``; running off the end is a ValueError naming the file."""
+
+    def __init__(self, path):
+        self.path, self.data, self.pos = path, Path(path).read_bytes(), 0
+
+    def error(self, what: str) -> ValueError:
+        return ValueError(f"{self.path}: {what}")
+
+    def take(self, count: int) -> bytes:
+        if count < 0 or self.pos + count > len(self.data):
+            raise self.error(f"truncated: {count} bytes wanted at offset {self.pos} of {len(self.data)}")
+        self.pos += count
+        return self.data[self.pos - count : self.pos]
+
+    def unpack(self, fmt: str):
+        values = struct.unpack(fmt, self.take(struct.calcsize(fmt)))
+        return values[0] if len(values) == 1 else values
+
+    def string(self) -> str:
+        return self.take(self.unpack("<I")).decode()
+
+    def array(self, dtype: np.dtype, count: int) -> np.ndarray:
+        return np.frombuffer(self.take(dtype.itemsize * count), dtype, count)
+
+    def mask(self, size: int) -> np.ndarray:
+        """A NodeMask of ``size`` bits (little-endian 64-bit words) as (size,) bool."""
+        return np.unpackbits(self.array(np.dtype(np.uint8), size // 8), bitorder="little").astype(bool)
+
+    def metamap(self) -> dict:
+        meta = {}
+        for _ in range(self.unpack("<I")):
+            key, kind = self.string(), self.string()
+            raw = self.take(self.unpack("<I"))
+            if kind == "string":
+                meta[key] = raw.decode()
+            elif kind in META_FORMATS and len(raw) == struct.calcsize(META_FORMATS[kind]):
+                value = struct.unpack(META_FORMATS[kind], raw)
+                meta[key] = value[0] if len(value) == 1 else value
+            else:
+                meta[key] = raw
+        return meta
+
+
+def read_vdb(path: str | os.PathLike) -> dict[str, VdbGrid]:
+    """Every grid of a .vdb file, by name (see the module docstring for what is supported)."""
+    stream = _Stream(path)
+    magic, version, _major, _minor, has_offsets = stream.unpack("<qIIIB")
+    if magic != VDB_MAGIC:
+        raise stream.error("not an OpenVDB file (bad magic number)")
+    if version not in FILE_VERSIONS:
+        raise stream.error(f"file format version {version} unsupported (reads {FILE_VERSIONS[0]}-{FILE_VERSIONS[-1]})")
+    if not has_offsets:
+        raise stream.error("written without grid offsets (as a stream): unsupported")
+    stream.take(UUID_CHARS)
+    stream.metamap()  # file-level metadata
+    grids = {}
+    for _ in range(stream.unpack("<i")):
+        unique, grid_type, parent = stream.string(), stream.string(), stream.string()
+        grid_pos, block_pos, end_pos = stream.unpack("<qqq")
+        name = unique.split(UNIQUE_NAME_SEPARATOR)[0]
+        if parent:
+            raise stream.error(f"grid {name!r} is an instance of {parent!r}: instancing unsupported")
+        if name in grids:
+            raise stream.error(f"two grids named {name!r}: unsupported")
+        tree = grid_type.removesuffix(HALF_SUFFIX)
+        if tree not in TREE_TYPES:
+            raise stream.error(f"grid {name!r}: tree type {grid_type!r} unsupported (reads {', '.join(TREE_TYPES)})")
+        stream.pos = grid_pos
+        grids[name] = _read_grid(stream, name, tree, grid_type.endswith(HALF_SUFFIX), block_pos)
+        stream.pos = end_pos
+    return grids
+
+
+def _read_transform(stream: _Stream, grid: str) -> tuple[np.ndarray, np.ndarray]:
+    """(voxel_size (3,), translation (3,)) of the grid's map: index -> world = index * voxel_size + translation."""
+    kind, vec3d = stream.string(), np.dtype("<3f8")
+    if kind in ("UniformScaleTranslateMap", "ScaleTranslateMap"):
+        fields = stream.array(vec3d, 6)  # translation, scale, voxel size, inverse scale, 1/scale^2, 1/(2 scale)
+        return fields[2].copy(), fields[0].copy()
+    if kind in ("UniformScaleMap", "ScaleMap"):
+        fields = stream.array(vec3d, 5)  # scale, voxel size, inverse scale, 1/scale^2, 1/(2 scale)
+        return fields[1].copy(), np.zeros(3)
+    if kind == "TranslationMap":
+        return np.ones(3), stream.array(vec3d, 1)[0].copy()
+    raise stream.error(f"grid {grid!r}: transform {kind!r} unsupported (reads scale and translation maps)")
+
+
+@dataclass
+class _Tree:
+    """Reading state of one tree: the stream, how its values are stored, and what was found so far."""
+
+    stream: _Stream
+    grid: str
+    compression: int
+    value: np.dtype  # in memory: float32 or (float32, 3)
+    stored: np.dtype  # on disk: the same, or its 16-bit half
+    background: np.ndarray
+    tiles: list  # active tiles: (origin (3,), edge in voxels, value)
+    leaves: list  # (origin (3,), value mask (512,)) in file order
+
+    def values(self, count: int, active: np.ndarray) -> np.ndarray:
+        """A node's ``count`` values (``active`` its value mask), undoing the compression of Compression.h."""
+        stream = self.stream
+        code = stream.unpack("<b")
+        if not NO_MASK_OR_INACTIVE_VALS <= code <= NO_MASK_AND_ALL_VALS:
+            raise stream.error(f"grid {self.grid!r}: unknown per-node compression byte {code} at {stream.pos - 1}")
+        inactive = [self.background if code == NO_MASK_OR_INACTIVE_VALS else -self.background, self.background]
+        if code in (NO_MASK_AND_ONE_INACTIVE_VAL, MASK_AND_ONE_INACTIVE_VAL, MASK_AND_TWO_INACTIVE_VALS):
+            inactive[0] = stream.array(self.value, 1)[0]  # full precision even in half-float grids
+        if code == MASK_AND_TWO_INACTIVE_VALS:
+            inactive[1] = stream.array(self.value, 1)[0]
+        selected = np.zeros(count, bool)
+        if code in (MASK_AND_NO_INACTIVE_VALS, MASK_AND_ONE_INACTIVE_VAL, MASK_AND_TWO_INACTIVE_VALS):
+            selected = stream.mask(count)
+        sparse = bool(self.compression & COMPRESS_ACTIVE_MASK) and code != NO_MASK_AND_ALL_VALS
+        stored = self._chunk(int(active.sum()) if sparse else count)
+        if len(stored) == count:
+            return stored
+        values = np.empty((count, *self.value.shape), np.float32)
+        values[:] = inactive[0]
+        values[selected] = inactive[1]
+        values[active] = stored
+        return values
+
+    def _chunk(self, count: int) -> np.ndarray:
+        """``count`` stored values: raw, or an int64 byte count (negative: raw follows) and a zip/Blosc block."""
+        stream, nbytes = self.stream, count * self.stored.itemsize
+        if count == 0 and self.stored != self.value:
+            return np.zeros((0, *self.value.shape), np.float32)  # half floats: nothing is written for no values
+        if not self.compression & (COMPRESS_ZIP | COMPRESS_BLOSC):
+            raw = stream.take(nbytes)
+        else:
+            size = stream.unpack("<q")
+            if size <= 0:
+                raw = stream.take(-size)
+            elif self.compression & COMPRESS_BLOSC:
+                import blosc  # only Blosc-compressed files need python-blosc
+
+                raw = blosc.decompress(stream.take(size))
+            else:
+                raw = zlib.decompress(stream.take(size))
+            if len(raw) != nbytes:
+                raise stream.error(f"grid {self.grid!r}: a value block holds {len(raw)} bytes, expected {nbytes}")
+        return np.frombuffer(raw, self.stored, count).astype(np.float32)
+
+    def internal(self, origin: np.ndarray, level: int) -> None:
+        """Read the topology of the internal node at ``origin`` (level 0: the 32^3 node under the root)."""
+        log2, child_edge = NODE_LOG2[level], 1 << sum(NODE_LOG2[level + 1 :])
+        size = 1 << 3 * log2
+        children, active = self.stream.mask(size), self.stream.mask(size)
+        values = self.values(size, active)
+        for offset in np.flatnonzero(active & ~children):
+            self.tiles.append((origin + _offset_to_xyz(offset, log2) * child_edge, child_edge, values[offset]))
+        for offset in np.flatnonzero(children):
+            child = origin + _offset_to_xyz(offset, log2) * child_edge
+            if level + 2 == len(NODE_LOG2):
+                self.leaves.append((child, self.stream.mask(LEAF_SIZE)))
+            else:
+                self.internal(child, level + 1)
+
+
+def _offset_to_xyz(offset: int, log2: int) -> np.ndarray:
+    """Child (x, y, z) of a node's linear offset: x-major, ``offset = (x << 2 log2) | (y << log2) | z``."""
+    return (np.int64(offset) >> np.array([2 * log2, log2, 0])) & ((1 << log2) - 1)
+
+
+def _read_grid(stream: _Stream, name: str, tree_type: str, half: bool, block_pos: int) -> VdbGrid:
+    compression = stream.unpack("<I")
+    metadata = stream.metamap()
+    voxel_size, translation = _read_transform(stream, name)
+    value_type, shape = TREE_TYPES[tree_type]
+    value = np.dtype((np.dtype("<f4"), shape))
+    if stream.unpack("<i") != 1:
+        raise stream.error(f"grid {name!r}: multi-buffer trees unsupported")
+    background = stream.array(value, 1)[0].astype(np.float32)
+    tree = _Tree(stream, name, compression, value, np.dtype((np.dtype("<f2"), shape)) if half else value,
+                 background, [], [])
+    root_edge = 1 << sum(NODE_LOG2)
+    tile_count, child_count = stream.unpack("<II")
+    for _ in range(tile_count):
+        origin, tile_value, tile_active = np.array(stream.unpack("<3i")), stream.array(value, 1)[0], stream.unpack("<?")
+        if tile_active:
+            tree.tiles.append((origin, root_edge, tile_value))
+    for _ in range(child_count):
+        tree.internal(np.array(stream.unpack("<3i"), np.int64), 0)
+    stream.pos = block_pos
+    leaves = []
+    for origin, mask in tree.leaves:
+        if not np.array_equal(stream.mask(LEAF_SIZE), mask):
+            raise stream.error(f"grid {name!r}: leaf at {origin.tolist()} has a buffer mask unlike its topology")
+        leaves.append((origin, mask, tree.values(LEAF_SIZE, mask)))
+    return _densify(stream, name, value_type, voxel_size, translation, background, metadata, tree.tiles, leaves)
+
+
+def _densify(stream, name, value_type, voxel_size, translation, background, metadata, tiles, leaves) -> VdbGrid:
+    """Gather active tiles and leaf voxels into one dense array over their bounding box."""
+    edge = 1 << NODE_LOG2[-1]
+    boxes = [(origin, origin + size - 1) for origin, size, _ in tiles]
+    for origin, mask, _ in leaves:
+        ijk = np.argwhere(mask.reshape(edge, edge, edge))
+        if len(ijk):
+            boxes.append((origin + ijk.min(0), origin + ijk.max(0)))
+    lo = np.min([b[0] for b in boxes], 0) if boxes else np.zeros(3, np.int64)
+    dims = (np.max([b[1] for b in boxes], 0) - lo + 1) if boxes else np.zeros(3, np.int64)
+    if np.prod(dims) > MAX_DENSE_VOXELS:
+        raise stream.error(f"grid {name!r}: active bounding box {dims.tolist()} is too large to make dense")
+    values = np.empty((*dims, *background.shape), np.float32)
+    values[:] = background
+    active = np.zeros(dims, bool)
+    for origin, size, tile_value in tiles:
+        box = tuple(slice(a, a + size) for a in origin - lo)
+        values[box], active[box] = tile_value, True
+    for origin, mask, leaf_values in leaves:
+        start, stop = np.maximum(origin, lo), np.minimum(origin + edge, lo + dims)
+        if np.any(stop <= start):
+            continue  # no active voxel
+        inside = tuple(slice(a, b) for a, b in zip(start - origin, stop - origin))
+        box = tuple(slice(a, b) for a, b in zip(start - lo, stop - lo))
+        on = mask.reshape(edge, edge, edge)[inside]
+        values[box][on] = leaf_values.reshape(edge, edge, edge, *background.shape)[inside][on]
+        active[box] |= on
+    return VdbGrid(name, value_type, voxel_size, translation, lo.astype(np.int64), values, active, background, metadata)

@@ -20,6 +20,8 @@ include: "rules/visual.smk"
 include: "rules/asset.smk"
 include: "rules/evaluate.smk"
 include: "rules/ablation.smk"
+include: "rules/simulate.smk"
+include: "rules/export.smk"
 
 
 # A --cache run takes results from the between-workflow cache, where Snakemake allows no
@@ -29,9 +31,10 @@ if CACHING:
 
 
 rule all:
-    """The asset and its evaluation for every scene; stage metrics where it has ground truth."""
+    """The asset, its evaluation and its export (with every scenario simulated) for every scene; stage metrics where it has ground truth."""
     default_target: True
     input:
         expand("results/{scene}/asset.h5", scene=SCENES),
         expand("results/{scene}/metrics.json", scene=SCENES),
+        expand("results/{scene}/export.done", scene=SCENES),
         [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera", "view")],

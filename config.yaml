@@ -9,3 +9,12 @@ scenes:
     frames: {total: 32, train: 28}
     dust3r: data/toy/dust3r.npz
     gt: data/toy/gt.npz
+    simulate:  # results/toy/sim/{name}.h5; units in wildsmoke/simulation.py (cells, video frames)
+      wind:
+        steps: 40
+        effects: {buoyancy: asset, wind: [0.02, 0, 0]}
+      obstacle:
+        steps: 40
+        effects:
+          buoyancy: asset
+          obstacle: {centre: [27, 72, 21], radius: 8}  # above the plume

@@ -36,6 +36,7 @@ def drop_benchmarks(rules):
 
 wildcard_constraints:
     scene="|".join(SCENES) if SCENES else "^$",
+    scenario="[A-Za-z][A-Za-z0-9_-]*",
 
 
 def scene(wildcards):
@@ -138,3 +139,20 @@ def evaluate_input(wildcards):
 def frame_counts(wildcards):
     frames = scene(wildcards)["frames"]
     return frames["train"], frames["total"]
+
+
+def scenarios(name):
+    """The simulation scenarios of scene ``name`` (empty: no simulation job in its DAG)."""
+    return SCENES[name].get("simulate", {})
+
+
+def scenario_settings(wildcards):
+    found = scenarios(wildcards.scene)
+    if wildcards.scenario not in found:
+        raise WorkflowError(f"scene {wildcards.scene!r} has no simulation scenario {wildcards.scenario!r} "
+                            f"(config scenes.{wildcards.scene}.simulate lists: {', '.join(found) or 'none'})")
+    return found[wildcards.scenario]
+
+
+def simulation_outputs(wildcards):
+    return {name: f"results/{wildcards.scene}/sim/{name}.h5" for name in scenarios(wildcards.scene)}

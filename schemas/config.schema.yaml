@@ -253,6 +253,61 @@ properties:
       view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the GT costs)}
 $defs:
   path: {type: string, minLength: 1}
+  vector3:
+    type: array
+    items: {type: number}
+    minItems: 3
+    maxItems: 3
+  scenario:
+    type: object
+    additionalProperties: false
+    properties:
+      steps: {type: integer, minimum: 1, default: 100, description: solver steps}
+      dt: {type: number, exclusiveMinimum: 0, default: 1.0, description: video frames per step}
+      frame: {type: integer, minimum: 0, description: "asset frame to start from (default: the last training frame)"}
+      padding: {type: integer, minimum: 0, maximum: 256, default: 8, description: cells of clean air added on every side of the asset grid}
+      effects:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: only the effects listed here are simulated
+        properties:
+          buoyancy:
+            description: "asset (the learned value) or an upward acceleration in cells / frame^2 at the initial peak density"
+            oneOf:
+              - {const: asset}
+              - {type: number}
+          wind: {$ref: "#/$defs/vector3", description: "global constant acceleration, cells / frame^2 (the paper: [0.005, 0, 0])"}
+          local_wind:
+            type: object
+            additionalProperties: false
+            required: [force]
+            properties:
+              force: {$ref: "#/$defs/vector3", description: cells / frame^2}
+              radius: {type: number, exclusiveMinimum: 0, default: 30, description: cells}
+              centre: {$ref: "#/$defs/vector3", description: "cells from the simulation grid's corner (default: its centre)"}
+          obstacle:
+            type: object
+            additionalProperties: false
+            required: [centre]
+            properties:
+              centre: {$ref: "#/$defs/vector3", description: "cells from the simulation grid's corner"}
+              radius: {type: number, exclusiveMinimum: 0, default: 10, description: cells}
+      solver:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          boundary: {enum: [open, closed], default: open, description: all six sides of the simulation grid}
+          advection: {enum: [maccormack, semi_lagrangian], default: maccormack, description: density advection}
+          velocity_advection: {enum: [maccormack, semi_lagrangian], default: maccormack}
+          limiter: {enum: [revert, clamp], default: revert, description: "MacCormack limiter: revert = semi-Lagrangian fallback, clamp = PhiFlow's"}
+          cg_rel_tol: {type: number, exclusiveMinimum: 0, default: 1.0e-5, description: "pressure CG stops at |r| <= max(rel |b|, abs)"}
+          cg_abs_tol: {type: number, minimum: 0, default: 1.0e-7}
+          cg_max_iterations: {type: integer, minimum: 1, default: 1000}
+          preconditioner: {enum: [multigrid, jacobi], default: multigrid, description: "CG's preconditioner: a multigrid V-cycle or the diagonal"}
+          max_cfl: {type: number, exclusiveMinimum: 0, default: 1.0, description: steps whose CFL number exceeds this are split into substeps}
+          conserve_mass: {type: boolean, default: true, description: "scale the advected density to the mass before the step less the outflow through open sides"}
   scene:
     type: object
     additionalProperties: false
@@ -284,4 +339,8 @@ $defs:
       masks: {$ref: "#/$defs/path", description: folder of png masks to import, one a frame in name order}
       views: {$ref: "#/$defs/path", description: folder of SV4D 2.0 mp4 outputs to import}
       gt: {$ref: "#/$defs/path", description: gt.npz ground truth (synthetic scenes)}
-      simulate: {type: object, description: simulation scenarios}
+      simulate:
+        type: object
+        description: "simulation scenarios, by name: results/{scene}/sim/{name}.h5 (wildsmoke/simulation.py for the units)"
+        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_-]*$", not: {const: reconstruction}}
+        additionalProperties: {$ref: "#/$defs/scenario"}

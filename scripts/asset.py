@@ -42,9 +42,10 @@ write_asset(
     visual=frames,
     physical=[{"positions": physical_positions[t], "velocities": physical_velocities[t]} for t in range(total)],
     grid={"density": density, "velocity": velocity, "origin": origin, "voxel_size": voxel},
-    attrs={"train_frames": train, "future_frames": total - train, "buoyancy": float(physical_attrs["buoyancy"]),
-           "buoyancy_units": "PBF acceleration (see wildsmoke/pbf.py), world scale "
-                             f"{float(physical_attrs['world_scale']):.6g} PBF units per world unit",
+    attrs={"train_frames": train, "future_frames": total - train,
+           "buoyancy": float(physical_attrs["buoyancy"]) / float(physical_attrs["world_scale"]),
+           "buoyancy_units": "world units / s^2, the learned upward acceleration of the smoke (PBF's, over its world "
+                             f"scale {float(physical_attrs['world_scale']):.6g} PBF units per world unit)",
            "up_axis": "y"},
     provenance=provenance,
 )

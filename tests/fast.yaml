@@ -1,6 +1,10 @@
 # Test settings: the toy scene twice (toy_copy has identical inputs, for the cache test) and a
 # short dehazing fine-tune. Merged over config.yaml with --configfile.
 scenes:
+  toy:
+    simulate:
+      wind: {steps: 6}
+      obstacle: {steps: 6, effects: {buoyancy: asset, obstacle: {centre: [13, 30, 13], radius: 5}}}
   toy_copy:
     video: data/toy/video.mp4
     reference_mask: data/toy/reference_mask.png

@@ -14,6 +14,19 @@ with the given tolerances, warm-started from the last pressure.
 import numpy as np
 from phi import math
 from phi.flow import CenteredGrid, Solve, StaggeredGrid, advect, extrapolation, fluid, spatial, dual
+from phiml.backend._numpy_backend import NumPyBackend
+
+_ravel_multi_index = NumPyBackend.ravel_multi_index
+
+
+def _ravel_multi_index_int64(self, multi_index, shape, mode="undefined"):
+    """phiml 1.16 casts the linear index of the (N, N) pressure matrix back to the int32 of its
+    input, which overflows beyond 46,340 cells (a 36^3 grid fails, 64^3 cannot be built): keep int64."""
+    return _ravel_multi_index(self, np.asarray(multi_index, np.int64), shape, mode)
+
+
+NumPyBackend.ravel_multi_index = _ravel_multi_index_int64
+COLD_RESTARTS: list[int] = []  # steps whose warm-started PhiFlow CG diverged and was redone from zero
 
 
 def _staggered(u, v, w):
@@ -38,6 +51,10 @@ def run(density: np.ndarray, u: np.ndarray, v: np.ndarray, w: np.ndarray, steps:
         if buoyancy:
             lift = smoke * (0, dt * buoyancy / reference_density, 0)
             velocity = velocity + lift @ velocity
-        velocity, pressure = fluid.make_incompressible(velocity, (), Solve("CG", rel_tol, abs_tol, x0=pressure))
+        try:
+            velocity, pressure = fluid.make_incompressible(velocity, (), Solve("CG", rel_tol, abs_tol, x0=pressure))
+        except math.Diverged:  # PhiFlow's warm-started CG "diverged" on some steps of the closed 64^3 box
+            COLD_RESTARTS.append(len(out))  # (within 11-35 iterations); from zero it converges
+            velocity, pressure = fluid.make_incompressible(velocity, (), Solve("CG", rel_tol, abs_tol))
         out.append(smoke.values.numpy("x,y,z"))
     return np.stack(out)

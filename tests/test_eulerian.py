@@ -119,11 +119,12 @@ def test_projection_warm_start_needs_fewer_iterations():
 
 
 @pytest.mark.parametrize("effects,expected", [
-    (E.Effects(), ("advect", "project")),
-    (E.Effects(buoyancy=1.0), ("advect", "buoyancy", "project")),
-    (E.Effects(wind=(5.0, 0.0, 0.0)), ("advect", "wind", "project")),
-    (E.Effects(local_wind=(5.0, 0.0, 0.0), local_wind_region=E.Sphere((4, 4, 4), 3)), ("advect", "local_wind", "project")),
-    (E.Effects(obstacle=E.Sphere((4, 4, 4), 2)), ("advect", "obstacle", "project")),
+    (E.Effects(), ("advect", "conserve_mass", "project")),
+    (E.Effects(buoyancy=1.0), ("advect", "conserve_mass", "buoyancy", "project")),
+    (E.Effects(wind=(5.0, 0.0, 0.0)), ("advect", "conserve_mass", "wind", "project")),
+    (E.Effects(local_wind=(5.0, 0.0, 0.0), local_wind_region=E.Sphere((4, 4, 4), 3)),
+     ("advect", "conserve_mass", "local_wind", "project")),
+    (E.Effects(obstacle=E.Sphere((4, 4, 4), 2)), ("advect", "conserve_mass", "obstacle", "project")),
 ], ids=["nothing", "buoyancy", "wind", "local_wind", "obstacle"])
 def test_only_the_listed_effects_run(effects, expected):
     setup = E.make_setup((8, 8, 8), effects, E.SolverConfig())
@@ -176,17 +177,44 @@ def test_buoyancy_lifts_the_smoke_and_wind_pushes_it():
     assert centre[1] > 6.0 and centre[0] > 9.0
 
 
-def test_mass_is_kept_in_a_closed_box():
-    shape = (24, 24, 24)
-    density = _blob(shape, (12, 10, 12), 3.0)
+def _noisy_swirl(shape, seed=7):
+    """A sparse, noisy density (like an asset's sum of small Gaussians) in a swirl, cells / s."""
+    rng = np.random.default_rng(seed)
+    density = _blob(shape, (12, 10, 12), 3.0) * rng.random(shape).astype(np.float32) ** 4
     x = np.stack(np.meshgrid(*[np.arange(n) + 0.5 for n in shape], indexing="ij"), axis=-1) - 12.0
     swirl = np.stack([-x[..., 1], x[..., 0], np.zeros_like(x[..., 0])], axis=-1).astype(np.float32) * 0.3
-    setup = E.make_setup(shape, E.Effects(), E.SolverConfig(boundary="closed"))
+    return density, swirl
+
+
+@pytest.mark.parametrize("conserve", [True, False])
+def test_mass_in_a_closed_box(conserve):
+    """The raw schemes drift on a noisy field; with the correction the mass holds to rounding."""
+    density, swirl = _noisy_swirl((24, 24, 24))
+    setup = E.make_setup(density.shape, E.Effects(), E.SolverConfig(boundary="closed", conserve_mass=conserve))
     state = E.initial_state(density, swirl, setup)
     mass = float(state.density.double().sum())
-    for _ in range(50):
+    for _ in range(30):
         state = E.step(state, 0.2, setup)
-    assert abs(float(state.density.double().sum()) / mass - 1.0) < 0.01
+    drift = abs(float(state.density.double().sum()) / mass - 1.0)
+    assert (drift < 1e-5) if conserve else (drift > 1e-3)
+
+
+def test_mass_correction_accounts_for_outflow():
+    shape = (16, 8, 8)
+    density = _blob(shape, (12, 4, 4), 1.5)
+    velocity = np.zeros(shape + (3,), np.float32)
+    velocity[..., 0] = 2.0  # towards the open x+ side
+    setup = E.make_setup(shape, E.Effects(), E.SolverConfig(boundary="open", advection="semi_lagrangian",
+                                                            velocity_advection="semi_lagrangian"))
+    state = E.initial_state(density, velocity, setup)
+    mass = [float(state.density.double().sum())]
+    outflow = 0.0
+    for _ in range(4):
+        outflow += E.boundary_outflow(state, 0.5)
+        state = E.step(state, 0.5, setup)
+        mass.append(float(state.density.double().sum()))
+    assert mass[-1] < 0.9 * mass[0]  # smoke left through the open side
+    assert abs(mass[-1] - (mass[0] - outflow)) < 1e-4 * mass[0]
 
 
 def test_strong_wind_substeps_and_extreme_wind_warns():
@@ -236,3 +264,20 @@ def test_bad_input_is_named():
         E.initial_state(bad, np.zeros((4, 4, 4, 3), np.float32), setup)
     with pytest.raises(ValueError, match="dt"):
         E.step(E.initial_state(np.zeros((4, 4, 4), np.float32), np.zeros((4, 4, 4, 3), np.float32), setup), 0.0, setup)
+
+
+@pytest.mark.parametrize("boundary", E.BOUNDARIES)
+def test_multigrid_and_jacobi_preconditioners_agree(boundary):
+    density, u, v, w = _random_state(8, shape=(20, 17, 12))
+    if boundary == "closed":
+        u[[0, -1]], v[:, [0, -1]], w[:, :, [0, -1]] = 0.0, 0.0, 0.0
+    solid = E.sphere_mask(density.shape, E.Sphere((2.0, 8.0, 6.0), 4.0))  # touches the x = 0 wall
+    state = E.apply_obstacle(_state(density, u, v, w), solid)
+    results = {}
+    for name in E.PRECONDITIONERS:
+        config = E.SolverConfig(boundary=boundary, preconditioner=name, cg_rel_tol=1e-6, cg_abs_tol=0.0)
+        results[name] = E.project(state, config, solid)
+        assert results[name].stats.cg_converged, name
+    for a, b in zip(_arrays(results["multigrid"])[1:], _arrays(results["jacobi"])[1:]):
+        np.testing.assert_allclose(a, b, atol=1e-4)
+    assert results["multigrid"].stats.cg_iterations * 3 < results["jacobi"].stats.cg_iterations

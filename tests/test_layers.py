@@ -8,7 +8,8 @@ import pytest
 from tests.conftest import REPO
 
 NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview", "cameras", "views", "losses",
-            "splat", "pbf", "particles", "physical", "visual", "asset", "evaluation"]
+            "splat", "pbf", "particles", "physical", "visual", "asset", "evaluation",
+            "eulerian", "eulerian_reference", "simulation"]
 
 
 @pytest.mark.parametrize("module", NUMERICS)

@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from tests.conftest import REPO
@@ -19,6 +20,8 @@ SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", 
 TARGET = "results/toy/extraction_metrics.json"
 VIEWS = "results/toy/views.h5"
 ASSET_METRICS = "results/toy/metrics.json"
+EXPORT = "results/toy/export.done"
+SCENARIOS = ("wind", "obstacle")  # config.yaml's toy scenarios
 ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "physical", "visual",
               "asset", "evaluate"}
 
@@ -64,7 +67,7 @@ def planned(output):
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = checkout(tmp_path_factory.mktemp("checkout"))
-    snakemake(root, TARGET, VIEWS, ASSET_METRICS)
+    snakemake(root, TARGET, VIEWS, ASSET_METRICS, EXPORT)
     return root
 
 
@@ -81,7 +84,46 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
 
 
 def test_second_run_runs_nothing(built):
-    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS)) == {}
+    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS, EXPORT)) == {}
+
+
+def test_scenarios_run_only_their_effects_and_export_reads_back(built):
+    import h5py
+
+    from wildsmoke.io.ply import read_splat_ply
+    from wildsmoke.io.vdb import read_vdb, verify_vdb_file
+
+    toy = built / "results" / "toy"
+    for name, wanted, unwanted in (("wind", "wind", "obstacle"), ("obstacle", "obstacle", "wind")):
+        with h5py.File(toy / "sim" / f"{name}.h5") as f:
+            operators = json.loads(f.attrs["operators"])
+            assert wanted in operators and "buoyancy" in operators and unwanted not in operators, name
+            density, velocity = f["density"][()], f["velocity"][()]
+            origin, voxel = f.attrs["origin"], float(f.attrs["voxel_size"])
+        assert density.shape[0] == 7 and velocity.shape == density.shape + (3,) and np.isfinite(velocity).all()
+        for preview in (f"{name}.camera.mp4", f"{name}.top.mp4", f"{name}.png"):
+            assert (toy / "sim" / preview).stat().st_size > 0
+        assert (built / "logs" / "toy" / f"simulate_{name}.log").exists()
+    files = sorted((toy / "vdb" / "obstacle").glob("density.*.vdb"))
+    assert [p.name for p in files[:2]] == ["density.0001.vdb", "density.0002.vdb"] and len(files) == 7
+    grids = read_vdb(files[-1])  # the independent reader, not libopenvdb
+    assert set(grids) == {"density", "vel"} and grids["density"].value_type == "float" and grids["vel"].value_type == "vec3s"
+    np.testing.assert_allclose(grids["density"].voxel_size, voxel, rtol=1e-9)
+    report = verify_vdb_file(files[-1], density[-1], velocity[-1], origin, voxel)
+    assert report["density"]["value_error"] <= 1e-6 and report["density"]["active_voxels"] > 0
+    done = json.loads((toy / "export.done").read_text())
+    assert set(done["vdb"]) == {"reconstruction", *SCENARIOS} and done["vdb"]["reconstruction"]["files"] == 32
+    env = dict(os.environ, PYTHONPATH=str(built))
+    shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", str(files[-1])], cwd=built, env=env,
+                           capture_output=True, text=True, check=True).stdout
+    assert "grid density (float)" in shown and "grid vel (vec3s)" in shown
+    plys = sorted((toy / "ply").glob("frame.*.ply"))
+    assert len(plys) == 32 and len(read_splat_ply(plys[0])["positions"]) == done["ply"]["splats"][0]
+
+
+def test_a_scene_without_scenarios_has_no_simulation_job(built):
+    jobs = planned(snakemake(built, "results/toy_copy/export.done", "-n"))
+    assert "export" in jobs and "simulate" not in jobs
 
 
 def test_the_asset_is_valid_and_evaluated_against_ground_truth(built):
@@ -116,6 +158,8 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
     override.write_text("asset: {grid_resolution: 20}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"asset": 1, "evaluate": 1}
+    override.write_text("scenes: {toy: {simulate: {wind: {steps: 5}}}}\n")
+    assert planned(snakemake(built, EXPORT, "-n", configs=configs)) == {"simulate": 1, "export": 1}
     override.write_text("ablation: {perturbation: false}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"physical": 1, "visual": 1, "asset": 1, "evaluate": 1}
 
@@ -135,7 +179,7 @@ def test_every_output_carries_provenance(built):
     env = dict(os.environ, PYTHONPATH=str(built))
     for name in ["frames.h5", "reference_mask.png", "masks.h5", "background.h5", "dehaze/model.pt", "smoke.h5",
                  "extraction_metrics.json", "smoke.png", "cameras.h5", "points.h5", "views.h5", "physical.h5", "visual.h5",
-                 "asset.h5", "predictions.h5", "metrics.json"]:
+                 "asset.h5", "predictions.h5", "metrics.json", "sim/wind.h5", "sim/obstacle.png", "export.done"]:
         shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
                                cwd=built, env=env, capture_output=True, text=True, check=True).stdout
         assert "stage: " in shown and "wildsmoke version: 0.1.0" in shown and "params: " in shown, name

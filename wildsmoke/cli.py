@@ -42,7 +42,7 @@ def _h5_lines(path: Path) -> tuple[list[str], dict | None]:
 
 
 def inspect(path: Path) -> str:
-    """A human-readable summary of a results file (h5, png, json or pt) and its provenance."""
+    """A human-readable summary of a results file (h5, png, json, done, pt, vdb or ply) and its provenance."""
     if not path.exists():
         raise ValueError(f"{path}: no such file")
     suffix = path.suffix.lower()
@@ -58,10 +58,26 @@ def inspect(path: Path) -> str:
     elif suffix == ".png":
         text = read_png_text(path).get(PROVENANCE_KEY.decode())
         provenance = json.loads(text) if text else None
-    elif suffix == ".json":
+    elif suffix in (".json", ".done"):
         content = json.loads(path.read_text())
         provenance = content.get("provenance")
         lines = [f"{k}: {v}" for k, v in sorted(content.get("metrics", {}).items())]
+        lines += [f"vdb {name}: {v['files']} files from {v['first']}, read back with largest value error {v['max_value_error']}"
+                  for name, v in content.get("vdb", {}).items()]
+        if "ply" in content:
+            lines.append(f"ply: {content['ply']['files']} files from {content['ply']['first']}")
+    elif suffix == ".vdb":
+        from wildsmoke.io.vdb import read_vdb
+
+        for name, grid in read_vdb(path).items():
+            lines.append(f"grid {name} ({grid.value_type}): {int(grid.active.sum()) if grid.values.size else 0} active voxels "
+                         f"from index {grid.index_min.tolist()}, voxel size {grid.voxel_size.tolist()}, "
+                         f"translation {np.round(grid.translation, 6).tolist()}, metadata "
+                         f"{ {k: v for k, v in grid.metadata.items() if isinstance(v, str)} }")
+    elif suffix == ".ply":
+        from wildsmoke.io.ply import read_splat_ply
+
+        lines = [f"splats: {len(read_splat_ply(path)['positions'])} (3D Gaussian splatting layout)"]
     elif suffix == ".pt":
         import torch
 
@@ -70,7 +86,7 @@ def inspect(path: Path) -> str:
         state = content.get("state_dict", {})
         lines = [f"tensors: {len(state)}, parameters: {sum(v.numel() for v in state.values())}"]
     else:
-        raise ValueError(f"{path}: unknown type {suffix!r}, expected .h5, .png, .json or .pt")
+        raise ValueError(f"{path}: unknown type {suffix!r}, expected .h5, .png, .json, .done, .pt, .vdb or .ply")
     head = [f"{path}"] + (_provenance_lines(provenance) if provenance else ["provenance: none"])
     return "\n".join(head + lines)
 

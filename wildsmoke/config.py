@@ -45,6 +45,11 @@ def check_scenes(config: dict) -> None:
                 f"config: scenes.{name}.frames.train = {frames['train']}: expected at most "
                 f"frames.total = {frames['total']}"
             )
+        for scenario, settings in scene.get("simulate", {}).items():
+            start = settings.get("frame")
+            if start is not None and start >= frames["total"]:
+                raise ConfigError(f"config: scenes.{name}.simulate.{scenario}.frame = {start}: expected a frame of the "
+                                  f"asset, below frames.total = {frames['total']}")
         box = scene.get("box")
         if box is not None and (box[2] <= box[0] or box[3] <= box[1]):
             raise ConfigError(f"config: scenes.{name}.box = {box}: expected [x0, y0, x1, y1] with x1 > x0 and y1 > y0")

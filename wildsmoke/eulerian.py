@@ -1,6 +1,7 @@
 """Eulerian smoke on a staggered (MAC) grid in taichi: the simulator that edits an asset. Pure numerics.
 
-Grid layout (lengths in cells, time in seconds, velocity in cells / s):
+Grid layout (lengths in cells; time in the caller's unit, "s" below: the simulate stage steps in video
+frames; velocity in cells / s):
 
 - ``density (X, Y, Z)`` and ``pressure (X, Y, Z)`` at cell centres; cell ``(i, j, k)`` has its
   centre at ``(i + 0.5, j + 0.5, k + 0.5)``, the domain is ``[0, X] x [0, Y] x [0, Z]``.
@@ -19,10 +20,13 @@ One :func:`step` of ``dt`` (split into substeps when the CFL number exceeds ``ma
 2. forces, each only when the effects list it: buoyancy ``a = buoyancy * rho / reference_density``
    (upward, on the v faces, rho averaged from the two cells), global wind (a constant
    acceleration on every face) and local wind (the same inside a sphere).
+   With ``conserve_mass`` the advected density is then scaled to the mass before the step less
+   the outflow through open sides (the schemes are not conservative; see :func:`conserve_mass`).
 3. obstacle (only when there is one): faces touching a solid cell get zero velocity, solid cells
    zero density.
-4. pressure projection: ``A p = -div u`` with the 7-point Laplacian (``A = -L``), Jacobi-
-   preconditioned conjugate gradients from the previous step's pressure (warm start), stopped at
+4. pressure projection: ``A p = -div u`` with the 7-point Laplacian (``A = -L``), conjugate
+   gradients preconditioned by a multigrid V-cycle (or Jacobi) from the previous step's pressure
+   (warm start), stopped at
    ``|r|_2 <= max(cg_rel_tol |b|_2, cg_abs_tol)``; then ``u -= grad p`` on every face between two
    fluid cells. The pressure absorbs ``dt`` and the density of air (unit).
 
@@ -66,6 +70,18 @@ RHS_FLOOR = 1e-20
 # accumulated in float64): a requested tolerance below it is raised to it instead of iterating on
 # rounding noise, where CG's step sizes lose all meaning.
 CG_PRECISION_FLOOR = 1e-7
+# Total density (cells^3 x density units) below which a field counts as empty and its mass is
+# not corrected (a ratio of two near-zero sums means nothing).
+MASS_FLOOR = 1e-9
+# The mass correction changes the density by at most this factor a step: a larger mismatch is a
+# sign of something else (an outflow estimate far off), not of advection error.
+MAX_MASS_SCALE = 1.1
+# Multigrid preconditioner: levels stop at this many cells (solved exactly there), Jacobi damping
+# (2/3, the usual smoother weight for the 7-point Laplacian) and sweeps before / after the
+# coarse correction.
+MULTIGRID_COARSEST_CELLS = 512
+MULTIGRID_DAMPING = 2.0 / 3.0
+MULTIGRID_SMOOTHING = 2
 # A step is never split into more substeps than this; beyond it :func:`step` warns and the CFL
 # number of each substep stays above ``max_cfl``.
 MAX_SUBSTEPS = 64
@@ -73,6 +89,7 @@ MAX_SUBSTEPS = 64
 FACE_OFFSETS = ((0.0, 0.5, 0.5), (0.5, 0.0, 0.5), (0.5, 0.5, 0.0))  # position of index (0,0,0) of u, v, w
 CENTRE_OFFSET = (0.5, 0.5, 0.5)
 BOUNDARIES = ("open", "closed")
+PRECONDITIONERS = ("multigrid", "jacobi")
 LIMITERS = ("revert", "clamp")
 ADVECTIONS = ("maccormack", "semi_lagrangian")
 
@@ -87,7 +104,10 @@ class SolverConfig:
     limiter: "revert" (semi-Lagrangian fallback) or "clamp", for MacCormack.
     cg_rel_tol, cg_abs_tol: the projection's stopping rule on the residual's L2 norm (cells / s).
     cg_max_iterations: CG gives up (and warns) after this many iterations.
+    preconditioner: "multigrid" (a V-cycle, :class:`Multigrid`) or "jacobi" (the diagonal).
     max_cfl: a step whose CFL number ``max|u| dt`` (cells) exceeds this is split into substeps.
+    conserve_mass: after each advection, scale the density so that its total is the total before
+        minus what the face velocities carried out through open sides (:func:`conserve_mass`).
     """
 
     boundary: str = "open"
@@ -97,12 +117,15 @@ class SolverConfig:
     cg_rel_tol: float = 1e-5
     cg_abs_tol: float = 1e-7
     cg_max_iterations: int = 1000
+    preconditioner: str = "multigrid"
     max_cfl: float = 1.0
+    conserve_mass: bool = True
 
     def __post_init__(self):
         for name, value, allowed in (("boundary", self.boundary, BOUNDARIES), ("limiter", self.limiter, LIMITERS),
                                      ("advection", self.advection, ADVECTIONS),
-                                     ("velocity_advection", self.velocity_advection, ADVECTIONS)):
+                                     ("velocity_advection", self.velocity_advection, ADVECTIONS),
+                                     ("preconditioner", self.preconditioner, PRECONDITIONERS)):
             if value not in allowed:
                 raise ValueError(f"SolverConfig.{name} is {value!r}; expected one of {list(allowed)}")
         checks = {"cg_rel_tol": self.cg_rel_tol > 0, "cg_abs_tol": self.cg_abs_tol >= 0,
@@ -157,6 +180,7 @@ class Setup:
     config: SolverConfig
     effects: Effects
     solid: torch.Tensor | None  # (X, Y, Z) uint8, 1 inside the obstacle; None without one
+    projection: "Projection"  # the pressure operator and preconditioner of this grid and solid
 
 
 @dataclass(frozen=True)
@@ -250,30 +274,34 @@ def _velocity(u: ti.template(), v: ti.template(), w: ti.template(), x: ti.math.v
 # Advection
 # ---------------------------------------------------------------------------------------------
 @ti.kernel
-def _trace_kernel(src: ti.types.ndarray(dtype=ti.f32, ndim=3), u: ti.types.ndarray(dtype=ti.f32, ndim=3),
-                  v: ti.types.ndarray(dtype=ti.f32, ndim=3), w: ti.types.ndarray(dtype=ti.f32, ndim=3),
-                  out: ti.types.ndarray(dtype=ti.f32, ndim=3), ox: ti.f32, oy: ti.f32, oz: ti.f32,
-                  signed_dt: ti.f32, ghost_src: ti.i32, ghost_vel: ti.i32):
-    """out[I] = src at ``x + signed_dt * vel(x)``, x the position of out's index I (offset o)."""
+def _velocity_kernel(u: ti.types.ndarray(dtype=ti.f32, ndim=3), v: ti.types.ndarray(dtype=ti.f32, ndim=3),
+                     w: ti.types.ndarray(dtype=ti.f32, ndim=3), vel: ti.types.ndarray(dtype=ti.f32, ndim=4),
+                     ox: ti.f32, oy: ti.f32, oz: ti.f32, ghost_vel: ti.i32):
+    """vel[I] = the velocity at the position of index I of a field with offset o (sampled once, used thrice)."""
     offset = ti.math.vec3(ox, oy, oz)
+    for i, j, k in ti.ndrange(vel.shape[0], vel.shape[1], vel.shape[2]):
+        value = _velocity(u, v, w, ti.math.vec3(i, j, k) + offset, ghost_vel)
+        for c in ti.static(range(3)):
+            vel[i, j, k, c] = value[c]
+
+
+@ti.kernel
+def _trace_kernel(src: ti.types.ndarray(dtype=ti.f32, ndim=3), vel: ti.types.ndarray(dtype=ti.f32, ndim=4),
+                  out: ti.types.ndarray(dtype=ti.f32, ndim=3), signed_dt: ti.f32, ghost_src: ti.i32):
+    """out[I] = src at ``I + signed_dt * vel[I]`` (in the field's own index space)."""
     for i, j, k in out:
-        x = ti.math.vec3(i, j, k) + offset
-        vel = _velocity(u, v, w, x, ghost_vel)
-        out[i, j, k] = _sample(src, x + signed_dt * vel - offset, ghost_src)
+        p = ti.math.vec3(i, j, k) + signed_dt * ti.math.vec3(vel[i, j, k, 0], vel[i, j, k, 1], vel[i, j, k, 2])
+        out[i, j, k] = _sample(src, p, ghost_src)
 
 
 @ti.kernel
 def _maccormack_kernel(q: ti.types.ndarray(dtype=ti.f32, ndim=3), forward: ti.types.ndarray(dtype=ti.f32, ndim=3),
-                       back: ti.types.ndarray(dtype=ti.f32, ndim=3), u: ti.types.ndarray(dtype=ti.f32, ndim=3),
-                       v: ti.types.ndarray(dtype=ti.f32, ndim=3), w: ti.types.ndarray(dtype=ti.f32, ndim=3),
-                       out: ti.types.ndarray(dtype=ti.f32, ndim=3), ox: ti.f32, oy: ti.f32, oz: ti.f32,
-                       dt: ti.f32, ghost_q: ti.i32, ghost_vel: ti.i32, clamp: ti.i32):
+                       back: ti.types.ndarray(dtype=ti.f32, ndim=3), vel: ti.types.ndarray(dtype=ti.f32, ndim=4),
+                       out: ti.types.ndarray(dtype=ti.f32, ndim=3), dt: ti.f32, ghost_q: ti.i32, clamp: ti.i32):
     """out = forward + (q - back) / 2, limited by the range of q at the back-traced point."""
-    offset = ti.math.vec3(ox, oy, oz)
     for i, j, k in out:
-        x = ti.math.vec3(i, j, k) + offset
-        vel = _velocity(u, v, w, x, ghost_vel)
-        lo, hi = _range(q, x - dt * vel - offset, ghost_q)
+        p = ti.math.vec3(i, j, k) - dt * ti.math.vec3(vel[i, j, k, 0], vel[i, j, k, 1], vel[i, j, k, 2])
+        lo, hi = _range(q, p, ghost_q)
         corrected = forward[i, j, k] + 0.5 * (q[i, j, k] - back[i, j, k])
         if clamp:
             corrected = ti.math.clamp(corrected, lo, hi)
@@ -284,15 +312,16 @@ def _maccormack_kernel(q: ti.types.ndarray(dtype=ti.f32, ndim=3), forward: ti.ty
 
 def _advect_field(q: torch.Tensor, u, v, w, dt: float, offset, ghost_q: int, ghost_vel: int, advection: str,
                   config: SolverConfig) -> torch.Tensor:
+    vel = torch.empty((*q.shape, 3), dtype=q.dtype, device=q.device)
+    _velocity_kernel(u, v, w, vel, *offset, ghost_vel)
     forward = torch.empty_like(q)
-    _trace_kernel(q, u, v, w, forward, *offset, -dt, ghost_q, ghost_vel)
+    _trace_kernel(q, vel, forward, -dt, ghost_q)
     if advection == "semi_lagrangian":
         return forward
     back = torch.empty_like(q)
-    _trace_kernel(forward, u, v, w, back, *offset, dt, ghost_q, ghost_vel)
+    _trace_kernel(forward, vel, back, dt, ghost_q)
     out = torch.empty_like(q)
-    _maccormack_kernel(q, forward, back, u, v, w, out, *offset, dt, ghost_q, ghost_vel,
-                       int(config.limiter == "clamp"))
+    _maccormack_kernel(q, forward, back, vel, out, dt, ghost_q, int(config.limiter == "clamp"))
     return out
 
 
@@ -417,45 +446,127 @@ def apply_obstacle(state: SmokeState, solid: torch.Tensor) -> SmokeState:
 # Pressure projection (torch: stencils and reductions, where it beats taichi's ndarray loops)
 # ---------------------------------------------------------------------------------------------
 def _pad(q: torch.Tensor, value: float) -> torch.Tensor:
-    """(X+2, Y+2, Z+2) with ``value`` around q."""
-    return torch.nn.functional.pad(q[None, None], (1, 1, 1, 1, 1, 1), value=value)[0, 0]
+    """q (..., X, Y, Z) with ``value`` around its last three axes: (..., X+2, Y+2, Z+2)."""
+    return torch.nn.functional.pad(q, (1, 1, 1, 1, 1, 1), value=value)
 
 
 def _neighbour_sum(padded: torch.Tensor) -> torch.Tensor:
-    """Sum of the six axis neighbours of each interior cell of a padded (X+2, Y+2, Z+2) array."""
+    """Sum of the six axis neighbours of each interior cell of a padded (..., X+2, Y+2, Z+2) array."""
     c = slice(1, -1)
-    return (padded[2:, c, c] + padded[:-2, c, c] + padded[c, 2:, c] + padded[c, :-2, c]
-            + padded[c, c, 2:] + padded[c, c, :-2])
+    return (padded[..., 2:, c, c] + padded[..., :-2, c, c] + padded[..., c, 2:, c] + padded[..., c, :-2, c]
+            + padded[..., c, c, 2:] + padded[..., c, c, :-2])
 
 
 @dataclass(frozen=True)
 class PressureOperator:
-    """A = -L on the fluid cells: ``(A p)_c = diag_c p_c - sum_n p_n`` over fluid neighbours n.
+    """A = -L / h^2 on the fluid cells: ``(A p)_c = (diag_c p_c - sum_n p_n) / h^2`` over fluid neighbours n.
 
     ``diag`` counts a cell's fluid neighbours plus its open-side ghosts (Dirichlet p = 0 one cell
-    outside); walls and solid cells add nothing (Neumann). ``fluid`` (X,Y,Z) is 1 in fluid cells.
+    outside); walls and solid cells add nothing (Neumann). ``fluid`` (X,Y,Z) is 1 in fluid cells;
+    ``spacing`` h is 1 on the simulation grid and doubles on each multigrid level.
     """
 
     fluid: torch.Tensor
     diag: torch.Tensor
-    inverse_diag: torch.Tensor  # Jacobi preconditioner, 0 where diag is 0
+    inverse_diag: torch.Tensor  # Jacobi: h^2 / diag, 0 where diag is 0
     open_sides: bool
     fluid_cells: float
+    spacing: float = 1.0
 
     @staticmethod
-    def build(shape: tuple[int, int, int], solid: torch.Tensor | None, open_sides: bool, device) -> "PressureOperator":
-        fluid = torch.ones(shape, dtype=torch.float32, device=device) if solid is None else (1.0 - solid.float())
+    def build(fluid: torch.Tensor, open_sides: bool, spacing: float = 1.0) -> "PressureOperator":
         diag = fluid * _neighbour_sum(_pad(fluid, 1.0 if open_sides else 0.0))
-        inverse_diag = torch.where(diag > 0, 1.0 / diag.clamp(min=1.0), torch.zeros_like(diag))  # diag is 0 or >= 1
-        return PressureOperator(fluid, diag, inverse_diag, open_sides, max(float(fluid.sum()), 1.0))
+        inverse_diag = torch.where(diag > 0, spacing**2 / diag.clamp(min=1.0), torch.zeros_like(diag))  # diag: 0 or >= 1
+        return PressureOperator(fluid, diag, inverse_diag, open_sides, max(float(fluid.sum()), 1.0), spacing)
 
     def apply(self, p: torch.Tensor) -> torch.Tensor:
-        """A p for p that is zero outside the fluid cells."""
-        return self.fluid * (self.diag * p - _neighbour_sum(_pad(p, 0.0)))
+        """A p for p (..., X, Y, Z) that is zero outside the fluid cells."""
+        return self.fluid * (self.diag * p - _neighbour_sum(_pad(p, 0.0))) / self.spacing**2
 
     def remove_mean(self, r: torch.Tensor) -> torch.Tensor:
         """r minus its mean over the fluid cells (closed box: A's null space is the constants)."""
         return r if self.open_sides else r - self.fluid * (float((r * self.fluid).sum()) / self.fluid_cells)
+
+
+def _even(q: torch.Tensor) -> torch.Tensor:
+    """q (X,Y,Z) zero-padded at the far end of each odd axis."""
+    return torch.nn.functional.pad(q, (0, q.shape[2] % 2, 0, q.shape[1] % 2, 0, q.shape[0] % 2))
+
+
+def restrict(r: torch.Tensor) -> torch.Tensor:
+    """The mean of each 2x2x2 block (odd axes padded with zeros): (ceil(X/2), ceil(Y/2), ceil(Z/2))."""
+    return torch.nn.functional.avg_pool3d(_even(r)[None, None], 2)[0, 0]
+
+
+def prolong(e: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
+    """Each coarse value copied to its 2x2x2 children, cropped to ``shape``."""
+    fine = e.repeat_interleave(2, 0).repeat_interleave(2, 1).repeat_interleave(2, 2)
+    return fine[: shape[0], : shape[1], : shape[2]]
+
+
+@dataclass(frozen=True)
+class Multigrid:
+    """A symmetric V-cycle, the preconditioner of CG (after McAdams et al. 2010, on CPU tensors).
+
+    Levels halve the grid (a coarse cell is fluid when any of its children is), each with the
+    operator re-discretised at its spacing; restriction averages 2x2x2 blocks and prolongation
+    copies (so restriction = prolongation^T / 8, which keeps the cycle symmetric); damped Jacobi
+    smooths ``smoothing`` times before and after the coarse correction; the coarsest level (at
+    most ``MULTIGRID_COARSEST_CELLS`` cells) is solved exactly with a pseudo-inverse (its null
+    space, the constants of a closed box, removed).
+    """
+
+    levels: tuple[PressureOperator, ...]
+    coarsest_inverse: torch.Tensor  # (N, N) pseudo-inverse of the coarsest operator
+
+    @staticmethod
+    def build(top: PressureOperator) -> "Multigrid":
+        levels = [top]
+        while levels[-1].fluid.numel() > MULTIGRID_COARSEST_CELLS and min(levels[-1].fluid.shape) > 1:
+            fine = levels[-1]
+            coarse_fluid = torch.nn.functional.max_pool3d(_even(fine.fluid)[None, None], 2)[0, 0]
+            levels.append(PressureOperator.build(coarse_fluid, fine.open_sides, fine.spacing * 2.0))
+        bottom = levels[-1]
+        cells = bottom.fluid.numel()
+        fluid = bottom.fluid.double()
+        basis = fluid * torch.eye(cells, dtype=torch.float64, device=fluid.device).reshape(cells, *fluid.shape)
+        matrix = (fluid * (bottom.diag.double() * basis - _neighbour_sum(_pad(basis, 0.0)))
+                  / bottom.spacing**2).reshape(cells, cells)  # F (D - N) F: solid cells decoupled
+        inverse = torch.linalg.pinv(matrix, hermitian=True).float()
+        return Multigrid(tuple(levels), inverse)
+
+    def apply(self, r: torch.Tensor, level: int = 0) -> torch.Tensor:
+        """z = M^-1 r, an approximate solve of A z = r."""
+        op = self.levels[level]
+        if level == len(self.levels) - 1:
+            return op.fluid * (self.coarsest_inverse @ r.reshape(-1)).reshape(r.shape)
+        z = MULTIGRID_DAMPING * op.inverse_diag * r
+        for _ in range(MULTIGRID_SMOOTHING - 1):
+            z = z + MULTIGRID_DAMPING * op.inverse_diag * (r - op.apply(z))
+        coarse = self.apply(restrict(r - op.apply(z)), level + 1)
+        z = z + op.fluid * prolong(coarse, tuple(r.shape))
+        for _ in range(MULTIGRID_SMOOTHING):
+            z = z + MULTIGRID_DAMPING * op.inverse_diag * (r - op.apply(z))
+        return z
+
+
+@dataclass(frozen=True)
+class Projection:
+    """What a projection needs besides the state: the operator and the preconditioner's data."""
+
+    operator: PressureOperator
+    multigrid: Multigrid | None  # None: Jacobi
+
+    @staticmethod
+    def build(shape: tuple[int, int, int], solid: torch.Tensor | None, config: "SolverConfig", device) -> "Projection":
+        fluid = torch.ones(shape, dtype=torch.float32, device=device) if solid is None else (1.0 - solid.float())
+        operator = PressureOperator.build(fluid, config.boundary == "open")
+        return Projection(operator, Multigrid.build(operator) if config.preconditioner == "multigrid" else None)
+
+    def precondition(self, r: torch.Tensor) -> torch.Tensor:
+        if self.multigrid is None:
+            return self.operator.inverse_diag * r
+        return self.operator.remove_mean(self.multigrid.apply(r))
 
 
 def divergence(u: torch.Tensor, v: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -463,11 +574,18 @@ def divergence(u: torch.Tensor, v: torch.Tensor, w: torch.Tensor) -> torch.Tenso
     return (u[1:] - u[:-1]) + (v[:, 1:] - v[:, :-1]) + (w[:, :, 1:] - w[:, :, :-1])
 
 
-def project(state: SmokeState, config: SolverConfig, solid: torch.Tensor | None = None) -> SmokeState:
-    """Make the face velocities divergence-free; CG warm-started from ``state.pressure``."""
-    operator = PressureOperator.build(state.shape, solid, config.boundary == "open", state.density.device)
+def project(state: SmokeState, config: SolverConfig, solid: torch.Tensor | None = None,
+            projection: Projection | None = None) -> SmokeState:
+    """Make the face velocities divergence-free; CG warm-started from ``state.pressure``.
+
+    ``projection``: the operator and preconditioner for this grid and solid (built here if None).
+    """
+    if projection is None:
+        projection = Projection.build(state.shape, solid, config, state.density.device)
+    operator = projection.operator
     rhs = operator.remove_mean(-operator.fluid * divergence(state.u, state.v, state.w))
-    pressure, iterations, residual, converged = _conjugate_gradient(operator, rhs, state.pressure * operator.fluid, config)
+    pressure, iterations, residual, converged = _conjugate_gradient(projection, rhs, state.pressure * operator.fluid,
+                                                                    config)
     node = _pad(operator.fluid, 1.0 if operator.open_sides else 0.0)  # pressure nodes: fluid cells and open ghosts
     p = _pad(pressure, 0.0)
     c = slice(1, -1)
@@ -479,9 +597,9 @@ def project(state: SmokeState, config: SolverConfig, solid: torch.Tensor | None 
     return replace(state, u=u, v=v, w=w, pressure=pressure, stats=stats)
 
 
-def _conjugate_gradient(operator: PressureOperator, rhs: torch.Tensor, x: torch.Tensor,
+def _conjugate_gradient(projection: Projection, rhs: torch.Tensor, x: torch.Tensor,
                         config: SolverConfig) -> tuple[torch.Tensor, int, float, bool]:
-    """Jacobi-preconditioned CG on A x = rhs from x; returns x, iterations, |r|_2, converged.
+    """Preconditioned CG on A x = rhs from x; returns x, iterations, |r|_2, converged.
 
     Closed box: float32 rounding leaves the residual a small constant part that CG cannot remove
     and that would make x drift and the iteration diverge, so it is taken out after every update.
@@ -490,8 +608,9 @@ def _conjugate_gradient(operator: PressureOperator, rhs: torch.Tensor, x: torch.
     if rhs_norm <= RHS_FLOOR:
         return torch.zeros_like(x), 0, 0.0, True
     tolerance = max(config.cg_rel_tol * rhs_norm, config.cg_abs_tol, CG_PRECISION_FLOOR * rhs_norm)
+    operator = projection.operator
     r = operator.remove_mean(rhs - operator.apply(x))
-    z = operator.inverse_diag * r
+    z = projection.precondition(r)
     d = z.clone()
     rz = float((r * z).sum())
     residual = float(torch.linalg.vector_norm(r))
@@ -506,9 +625,9 @@ def _conjugate_gradient(operator: PressureOperator, rhs: torch.Tensor, x: torch.
         r = operator.remove_mean(r - alpha * ad)
         residual = float(torch.linalg.vector_norm(r))
         iterations += 1
-        z = operator.inverse_diag * r
+        z = projection.precondition(r)
         rz_new = float((r * z).sum())
-        d = z + (rz_new / rz) * d  # rz > 0: the loop runs only while r != 0, and diag(A) > 0 on fluid cells
+        d = z + (rz_new / rz) * d  # rz > 0: the loop runs only while r != 0 (M is positive definite there)
         rz = rz_new
     converged = residual <= tolerance
     if not converged:
@@ -530,15 +649,46 @@ def cfl_number(state: SmokeState, dt: float) -> float:
     return dt * max(float(q.abs().max()) if q.numel() else 0.0 for q in (state.u, state.v, state.w))
 
 
+def boundary_outflow(state: SmokeState, dt: float) -> float:
+    """Density that leaves through the six sides in ``dt``: outward face speed x the boundary cell's density x dt."""
+    d = state.density
+    out = 0.0
+    for q, axis in ((state.u, 0), (state.v, 1), (state.w, 2)):
+        low, high = q.select(axis, 0), q.select(axis, q.shape[axis] - 1)
+        out += float((torch.clamp(-low, min=0.0) * d.select(axis, 0)).sum())
+        out += float((torch.clamp(high, min=0.0) * d.select(axis, d.shape[axis] - 1)).sum())
+    return out * dt
+
+
+def conserve_mass(before: SmokeState, after: SmokeState, dt: float, open_sides: bool) -> SmokeState:
+    """``after`` with its density scaled to the mass of ``before`` less the boundary outflow (open sides).
+
+    MacCormack and semi-Lagrangian advection are not conservative: on a sparse, noisy asset
+    density MacCormack's correction gained 19% of the mass in 20 steps of the toy scene, and
+    semi-Lagrangian lost 9%. The scale is kept within ``[1 / MAX_MASS_SCALE, MAX_MASS_SCALE]`` a
+    step, and skipped when there is (almost) no smoke left.
+    """
+    target = float(before.density.double().sum()) - (boundary_outflow(before, dt) if open_sides else 0.0)
+    current = float(after.density.double().sum())
+    if current <= MASS_FLOOR or target <= 0.0:
+        return after
+    scale = min(max(target / current, 1.0 / MAX_MASS_SCALE), MAX_MASS_SCALE)
+    return replace(after, density=after.density * scale)
+
+
 def _substep(state: SmokeState, dt: float, setup: Setup) -> tuple[SmokeState, list[str]]:
     operators = ["advect"]
-    state = advect(state, dt, setup.config)
+    advected = advect(state, dt, setup.config)
+    if setup.config.conserve_mass:
+        advected = conserve_mass(state, advected, dt, setup.config.boundary == "open")
+        operators.append("conserve_mass")
+    state = advected
     state, forces = apply_forces(state, dt, setup.effects)
     operators += forces
     if setup.solid is not None:
         state = apply_obstacle(state, setup.solid)
         operators.append("obstacle")
-    state = project(state, setup.config, setup.solid)
+    state = project(state, setup.config, setup.solid, setup.projection)
     operators.append("project")
     return state, operators
 
@@ -567,7 +717,8 @@ def step(state: SmokeState, dt: float, setup: Setup) -> SmokeState:
 def make_setup(shape: tuple[int, int, int], effects: Effects, config: SolverConfig) -> Setup:
     """The solid mask of the effects' obstacle (if any) and the rest, ready for :func:`step`."""
     solid = sphere_mask(shape, effects.obstacle) if effects.obstacle is not None else None
-    return Setup(config=config, effects=effects, solid=solid)
+    return Setup(config=config, effects=effects, solid=solid,
+                 projection=Projection.build(shape, solid, config, _device()))
 
 
 def faces_from_centres(velocity: np.ndarray, boundary: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -602,7 +753,7 @@ def initial_state(density: np.ndarray, velocity: np.ndarray, setup: Setup) -> Sm
                        u=u, v=v, w=w, pressure=torch.zeros(density.shape, dtype=torch.float32, device=device))
     if setup.solid is not None:
         state = apply_obstacle(state, setup.solid)
-    return project(state, setup.config, setup.solid)
+    return project(state, setup.config, setup.solid, setup.projection)
 
 
 def simulate(state: SmokeState, setup: Setup, steps: int, dt: float, progress=None):

@@ -54,3 +54,15 @@ def curve(values: list[float]) -> np.ndarray:
         for text, row in ((f"{values[0]:.3g}", CURVE_MARGIN), (f"{values[-1]:.3g}", height - 6)):
             cv2.putText(image, text, (2, row), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     return image.astype(np.float32) / 255.0
+
+
+def letterbox(images: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(T,h,w) grey images scaled to fit (height, width), aspect kept, centred on black."""
+    images = np.asarray(images, np.float32)
+    scale = min(height / images.shape[1], width / images.shape[2])
+    h, w = max(1, round(images.shape[1] * scale)), max(1, round(images.shape[2] * scale))
+    out = np.zeros((len(images), height, width), np.float32)
+    top, left = (height - h) // 2, (width - w) // 2
+    for i, image in enumerate(images):
+        out[i, top:top + h, left:left + w] = cv2.resize(image, (w, h), interpolation=cv2.INTER_LINEAR)
+    return out

@@ -88,6 +88,41 @@ def write_vdb_sequence(folder: str | os.PathLike, density: np.ndarray, velocity:
     return paths
 
 
+VERIFY_TOLERANCE = 1e-6  # float32 values go through the file unchanged; this allows rounding of the transform only
+
+
+def verify_vdb_file(path: str | os.PathLike, density: np.ndarray, velocity: np.ndarray, origin: np.ndarray,
+                    voxel_size: float) -> dict:
+    """Read ``path`` back with :func:`read_vdb` (not libopenvdb) and compare it with what was written.
+
+    Checks the grid names ``density`` and ``vel``, the voxel size, the translation (voxel (0,0,0)'s
+    centre at ``origin + 0.5 voxel``) and every value on the (X,Y,Z) grid. Returns the largest
+    differences; raises ValueError naming the file and the check that failed.
+    """
+    grids = read_vdb(path)
+    if set(grids) != {"density", "vel"}:
+        raise ValueError(f"{path}: grids {sorted(grids)}, expected ['density', 'vel']")
+    report = {}
+    for name, expected in (("density", np.asarray(density, np.float32)), ("vel", np.asarray(velocity, np.float32))):
+        grid = grids[name]
+        translation = np.asarray(origin, np.float64) + 0.5 * voxel_size
+        geometry = max(float(np.abs(grid.voxel_size - voxel_size).max()), float(np.abs(grid.translation - translation).max()))
+        dense = np.zeros_like(expected)
+        if grid.values.size:
+            lo = grid.index_min
+            hi = lo + np.array(grid.values.shape[:3])
+            if (lo < 0).any() or (hi > np.array(expected.shape[:3])).any():
+                raise ValueError(f"{path}: grid {name} has active voxels {lo.tolist()}..{hi.tolist()} outside {expected.shape[:3]}")
+            dense[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = np.where(
+                grid.active.reshape(grid.active.shape + (1,) * (expected.ndim - 3)), grid.values, 0.0)
+        value_error = float(np.abs(dense - expected).max()) if expected.size else 0.0
+        if geometry > VERIFY_TOLERANCE * max(1.0, abs(voxel_size)) or value_error > VERIFY_TOLERANCE:
+            raise ValueError(f"{path}: grid {name} read back differs: transform by {geometry:.3g}, values by {value_error:.3g}")
+        report[name] = {"transform_error": geometry, "value_error": value_error,
+                        "active_voxels": int(grid.active.sum()) if grid.values.size else 0}
+    return report
+
+
 @dataclass(frozen=True)
 class VdbGrid:
     """One grid of a .vdb file, dense over the bounding box of its active voxels.

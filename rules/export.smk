@@ -1,0 +1,18 @@
+rule export:
+    """Files for DCC tools: OpenVDB sequences of the reconstruction and of every scenario, PLY splats per frame."""
+    input:
+        unpack(simulation_outputs),
+        asset="results/{scene}/asset.h5",
+    output:
+        done="results/{scene}/export.done",
+        vdb=directory("results/{scene}/vdb"),
+        ply=directory("results/{scene}/ply"),
+    params:
+        code=script_digest("export"),
+    log:
+        "logs/{scene}/export.log",
+    benchmark:
+        "benchmarks/{scene}/export.tsv"
+    threads: 1
+    script:
+        "../scripts/export.py"

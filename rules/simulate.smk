@@ -1,0 +1,20 @@
+rule simulate:
+    """Edit the asset by simulation: the scenario's effects on its density and velocity grids (wildsmoke/simulation.py)."""
+    input:
+        asset="results/{scene}/asset.h5",
+    output:
+        simulation="results/{scene}/sim/{scenario}.h5",
+        camera_video="results/{scene}/sim/{scenario}.camera.mp4",
+        top_video="results/{scene}/sim/{scenario}.top.mp4",
+        preview="results/{scene}/sim/{scenario}.png",
+    params:
+        scenario=scenario_settings,
+        code=script_digest("simulate"),
+    log:
+        "logs/{scene}/simulate_{scenario}.log",
+    benchmark:
+        "benchmarks/{scene}/simulate_{scenario}.tsv"
+    threads: 2
+    cache: CACHING
+    script:
+        "../scripts/simulate.py"

@@ -82,7 +82,7 @@ with progress(len(shown), "render previews") as bar:
         bar.update(1)
 camera = np.stack(camera)
 camera = camera / max(float(camera.max()), 1e-6)
-top = top_view(result["density"][shown])
+top = top_view(result["density"][shown], scenario.obstacle)
 write_mp4(snakemake.output.camera_video, camera, fps)
 write_mp4(snakemake.output.top_video, top, fps)
 write_png(snakemake.output.preview, strip([camera, letterbox(top, *camera.shape[1:])]), provenance)

@@ -77,6 +77,10 @@ def test_previews_helpers():
     density[:, 1, 6, :] = 1.0
     top = S.top_view(density)
     assert top.shape == (4, 8, 6) and top[0, 1, 1] == 1.0  # y up: row 1 from the top is y = 6
+    assert top.max() <= 1.0 and top.min() >= 0.0
+    outlined = S.top_view(np.zeros_like(density), S.Obstacle((3.0, 4.0, 2.0), 2.0))
+    assert outlined[0, 4 - 2, 2] == 1.0 and outlined[0, 3, 3] == 0.0  # (x 2.5, y 6.5) on the rim; the centre empty
+    assert np.isfinite(S.top_view(np.zeros_like(density))).all()
     assert S.preview_steps(100, 5).tolist() == [0, 25, 50, 75, 100]
     assert S.preview_steps(2, 48).tolist() == [0, 1, 2]
 

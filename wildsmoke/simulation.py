@@ -17,6 +17,7 @@ from wildsmoke import eulerian as E
 
 RESERVED_NAMES = ("reconstruction",)  # the asset's own VDB sequence is called this
 DISPLAY_FLOOR = 1e-6  # previews are divided by their maximum, floored here
+OUTLINE_HALF_WIDTH = 0.5  # cells: pixels this close to an obstacle's rim are drawn as its outline
 
 
 @dataclass(frozen=True)
@@ -126,10 +127,21 @@ def run(scenario: Scenario, density: np.ndarray, velocity: np.ndarray, origin: n
     }
 
 
-def top_view(density: np.ndarray) -> np.ndarray:
-    """(S, Y, X) column sums along z, y up (the paper's XY plane seen from the z axis), in [0, 1]."""
+def top_view(density: np.ndarray, obstacle: Obstacle | None = None) -> np.ndarray:
+    """(S, Y, X) column sums along z, y up (the paper's XY plane seen from the z axis), for display.
+
+    Shown as the square root of the sums over their maximum (thin smoke stays visible), in [0, 1];
+    an obstacle's outline (its equator, one cell wide) is drawn at 1.
+    """
     image = density.sum(axis=3).transpose(0, 2, 1)[:, ::-1]
-    return image / max(float(image.max()), DISPLAY_FLOOR)
+    image = np.sqrt(np.clip(image / max(float(image.max()), DISPLAY_FLOOR), 0.0, 1.0))
+    if obstacle is not None:
+        rows, cols = image.shape[1:]
+        y = rows - 0.5 - np.arange(rows)[:, None]  # row 0 is the top of the grid
+        x = np.arange(cols)[None, :] + 0.5
+        ring = np.abs(np.hypot(x - obstacle.centre[0], y - obstacle.centre[1]) - obstacle.radius) < OUTLINE_HALF_WIDTH
+        image = np.where(ring[None], 1.0, image)
+    return image
 
 
 def preview_steps(steps: int, wanted: int) -> np.ndarray:

@@ -342,5 +342,5 @@ $defs:
       simulate:
         type: object
         description: "simulation scenarios, by name: results/{scene}/sim/{name}.h5 (wildsmoke/simulation.py for the units)"
-        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_-]*$", not: {const: reconstruction}}
+        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_-]*$", not: {enum: [reconstruction, asset]}, description: "reconstruction is the asset's VDB sequence, asset the export rule's own input"}
         additionalProperties: {$ref: "#/$defs/scenario"}

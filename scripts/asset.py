@@ -24,6 +24,9 @@ camera_attrs = read_attrs(snakemake.input.cameras)
 train, total = snakemake.params.train, snakemake.params.total
 frames = [{k: visual[k][t] for k in fields} for t in range(total)]
 
+fps = float(physical_attrs["fps"])
+# PBF steps one video frame in pbf_dt of its own seconds: its acceleration in real seconds scales by (pbf_dt fps)^2.
+buoyancy = float(physical_attrs["buoyancy"]) / float(physical_attrs["world_scale"]) * (float(physical_attrs["pbf_dt"]) * fps) ** 2
 origin, voxel, shape = grid_bounds(frames, snakemake.params.settings["grid_resolution"])
 log.info("grid %s cells of %.4g world units from %s", shape, voxel, origin.tolist())
 density = np.zeros((total, *shape), np.float32)
@@ -38,14 +41,16 @@ provenance = make_provenance("asset", dict(snakemake.params.items()), dict(snake
 write_asset(
     snakemake.output.asset,
     cameras={"c2w": c2w[:total], "K": K[:total], "width": int(camera_attrs["width"]), "height": int(camera_attrs["height"]),
-             "fps": float(physical_attrs["fps"])},
+             "fps": fps},
     visual=frames,
     physical=[{"positions": physical_positions[t], "velocities": physical_velocities[t]} for t in range(total)],
     grid={"density": density, "velocity": velocity, "origin": origin, "voxel_size": voxel},
     attrs={"train_frames": train, "future_frames": total - train,
-           "buoyancy": float(physical_attrs["buoyancy"]) / float(physical_attrs["world_scale"]),
+           "buoyancy": buoyancy,
            "buoyancy_units": "world units / s^2, the learned upward acceleration of the smoke (PBF's, over its world "
-                             f"scale {float(physical_attrs['world_scale']):.6g} PBF units per world unit)",
+                             f"scale {float(physical_attrs['world_scale']):.6g} PBF units per world unit, times "
+                             f"(PBF dt x fps)^2 = ({float(physical_attrs['pbf_dt']):.4g} x {fps:.4g})^2: PBF steps "
+                             "one video frame per PBF dt)",
            "up_axis": "y"},
     provenance=provenance,
 )

@@ -37,7 +37,7 @@ write_h5(
      "frame_of_step": result.frame_of_step, "buoyancy_per_frame": result.buoyancy_per_frame},
     provenance,
     attrs={"buoyancy": result.buoyancy, "world_scale": result.world_scale, "render_scale": result.render_scale,
-           "kernel_radius": result.kernel_radius, "train_frames": train, "fps": fps},
+           "kernel_radius": result.kernel_radius, "train_frames": train, "fps": fps, "pbf_dt": pbf_config.dt},
     dataset_attrs={
         "positions": {"units": "world units", "shape": "(T, M, 3)"},
         "velocities": {"units": "world units per second (displacement per frame x fps)", "shape": "(T, M, 3)"},

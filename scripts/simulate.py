@@ -18,6 +18,7 @@ PREVIEW_FRAMES = 48  # states shown in each MP4
 PREVIEW_LONG_SIDE = 256  # px of the camera render's long side
 PREVIEW_PEAK_OPTICAL_DEPTH = 3.0  # the start state's densest column is this opaque in the preview
 DEPTH_FLOOR = 1e-8  # an empty start state renders with this column depth instead of 0
+BRIGHTNESS_FLOOR = 1e-6  # camera renders are divided by their maximum, floored here (an empty render stays black)
 
 log = start(snakemake.log[0], "simulate")
 set_threads(snakemake.threads)
@@ -44,7 +45,7 @@ with progress(scenario.steps, f"simulate {name}") as bar:
     result = run(scenario, density, velocity, origin, voxel, fps, buoyancy, progress=bar)
 log.info("grid %s, operators %s; %s; CG iterations per step median %d, max %d", result["density"].shape[1:],
          result["operators"], cfl_summary(result["cfl"], result["substeps"]),
-         int(np.median(result["cg_iterations"])) if scenario.steps else 0, int(result["cg_iterations"].max(initial=0)))
+         int(np.median(result["cg_iterations"])), int(result["cg_iterations"].max()))
 mass = result["density"].reshape(len(result["density"]), -1).sum(axis=1)
 log.info("density sum: start %.6g, end %.6g", mass[0], mass[-1])
 
@@ -81,8 +82,9 @@ with progress(len(shown), "render previews") as bar:
         camera.append(render_density(result["density"][s], result["origin"], voxel, sigma, c2w, k_preview, size[1], size[0])[0])
         bar.update(1)
 camera = np.stack(camera)
-camera = camera / max(float(camera.max()), 1e-6)
+camera = camera / max(float(camera.max()), BRIGHTNESS_FLOOR)
 top = top_view(result["density"][shown], scenario.obstacle)
-write_mp4(snakemake.output.camera_video, camera, fps)
-write_mp4(snakemake.output.top_video, top, fps)
+preview_fps = fps * (len(shown) - 1) / (scenario.steps * scenario.dt)  # plays in the simulation's own time
+write_mp4(snakemake.output.camera_video, camera, preview_fps)
+write_mp4(snakemake.output.top_video, top, preview_fps)
 write_png(snakemake.output.preview, strip([camera, letterbox(top, *camera.shape[1:])]), provenance)

@@ -50,6 +50,21 @@ def test_advection_matches_reference(boundary, advection, limiter):
         np.testing.assert_allclose(a, b, atol=ATOL, err_msg=name)
 
 
+def test_closed_walls_hold_after_forces():
+    density, u, v, w = _random_state(9)
+    state = _state(density, u, v, w)
+    ours = _arrays(E.close_walls(state))[1:]
+    for a, b in zip(ours, R.close_walls(u, v, w)):
+        np.testing.assert_allclose(a, b, atol=0)
+    effects = E.Effects(buoyancy=3.0, reference_density=1.0, wind=(2.0, 1.0, -1.0))
+    setup = E.make_setup(SHAPE, effects, E.SolverConfig(boundary="closed", cg_rel_tol=1e-7, cg_abs_tol=0.0))
+    state = E.step(E.initial_state(density, np.zeros(SHAPE + (3,), np.float32), setup), 0.3, setup)
+    assert "close_walls" in state.stats.operators
+    assert float(state.u[[0, -1]].abs().max()) == 0.0 and float(state.v[:, [0, -1]].abs().max()) == 0.0
+    assert float(state.w[:, :, [0, -1]].abs().max()) == 0.0
+    assert float(E.divergence(state.u, state.v, state.w).abs().max()) < 1e-4  # no leak left for the mean to hide
+
+
 def test_maccormack_limiter_keeps_values_in_range():
     arrays = _random_state(2, speed=5.0)
     for limiter in E.LIMITERS:
@@ -87,7 +102,7 @@ def test_obstacle_matches_reference(centre):
 @pytest.mark.parametrize("with_obstacle", [False, True])
 def test_projection_matches_exact_solve(boundary, with_obstacle):
     density, u, v, w = _random_state(5)
-    if boundary == "closed":  # the walls' own faces carry no flux (advect enforces it)
+    if boundary == "closed":  # the walls' own faces carry no flux (step closes them before projecting)
         u[[0, -1]], v[:, [0, -1]], w[:, :, [0, -1]] = 0.0, 0.0, 0.0
     arrays = density, u, v, w
     solid = E.sphere_mask(SHAPE, E.Sphere((0.5, 3.0, 2.5), 1.8)) if with_obstacle else None
@@ -281,3 +296,13 @@ def test_multigrid_and_jacobi_preconditioners_agree(boundary):
     for a, b in zip(_arrays(results["multigrid"])[1:], _arrays(results["jacobi"])[1:]):
         np.testing.assert_allclose(a, b, atol=1e-4)
     assert results["multigrid"].stats.cg_iterations * 3 < results["jacobi"].stats.cg_iterations
+
+
+def test_a_grid_too_thin_to_coarsen_falls_back_to_jacobi():
+    density, u, v, w = _random_state(10, shape=(1, 40, 40))
+    config = E.SolverConfig(boundary="open", cg_rel_tol=1e-6, cg_abs_tol=0.0)
+    projection = E.Projection.build(density.shape, None, config, torch.device("cpu"))
+    assert projection.multigrid is None
+    projected = E.project(_state(density, u, v, w), config, projection=projection)
+    assert projected.stats.cg_converged
+    assert float(E.divergence(projected.u, projected.v, projected.w).abs().max()) < 1e-4

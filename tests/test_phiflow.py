@@ -32,23 +32,24 @@ def _case(n: int):
     return E.initial_state(density, velocity, setup), setup
 
 
-def test_one_step_matches_phiflow_to_rounding():
-    state, setup = _case(12)
+def _both(n: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Density (steps+1, n, n, n) from our solver and from PhiFlow, from the same start."""
+    state, setup = _case(n)
     faces = [q.numpy().copy() for q in (state.u, state.v, state.w)]
-    ours = E.simulate(state, setup, 2, 1.0)[0]
+    ours = E.simulate(state, setup, steps, 1.0)[0]
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reference = phiflow_scheme.run(state.density.numpy(), *faces, 2, 1.0, 0.05, 1.0, 1e-5, 1e-6)
+        warnings.simplefilter("ignore")  # PhiFlow's rank-deficiency notice for the closed box
+        reference = phiflow_scheme.run(state.density.numpy(), *faces, steps, 1.0, 0.05, 1.0, 1e-5, 1e-6)
+    return ours, reference
+
+
+def test_one_step_matches_phiflow_to_rounding():
+    ours, reference = _both(12, 2)
     assert np.abs(ours[1] - reference[1]).max() < 1e-5
     assert np.abs(ours[2] - reference[2]).max() < 1e-3  # the second step sees each code's CG answer
 
 
 def test_twenty_steps_agree_within_five_percent():
-    state, setup = _case(16)
-    faces = [q.numpy().copy() for q in (state.u, state.v, state.w)]
-    ours = E.simulate(state, setup, 20, 1.0)[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reference = phiflow_scheme.run(state.density.numpy(), *faces, 20, 1.0, 0.05, 1.0, 1e-5, 1e-6)
+    ours, reference = _both(16, 20)
     difference = np.linalg.norm(ours[-1] - reference[-1]) / np.linalg.norm(reference[-1])
     assert difference < 0.05

@@ -85,6 +85,16 @@ def test_previews_helpers():
     assert S.preview_steps(2, 48).tolist() == [0, 1, 2]
 
 
+def test_schema_scenario_defaults_match_the_dataclasses():
+    with open(SCHEMA) as handle:
+        scenario = yaml.safe_load(handle)["$defs"]["scenario"]["properties"]
+    assert {k: scenario[k]["default"] for k in ("steps", "dt", "padding")} == {
+        "steps": S.Scenario.steps, "dt": S.Scenario.dt, "padding": S.Scenario.padding}
+    effects = scenario["effects"]["properties"]
+    assert effects["local_wind"]["properties"]["radius"]["default"] == S.LocalWind.radius
+    assert effects["obstacle"]["properties"]["radius"]["default"] == S.Obstacle.radius
+
+
 def test_schema_solver_settings_match_the_solver():
     import dataclasses
 
@@ -101,9 +111,10 @@ def test_reserved_and_bad_scenarios_are_refused():
 
     base = yaml.safe_load((REPO / "config.yaml").read_text())
     bad = yaml.safe_load((REPO / "config.yaml").read_text())
-    bad["scenes"]["toy"]["simulate"] = {"reconstruction": {"steps": 3}}
-    with pytest.raises(ConfigError, match="reconstruction"):
-        schema_errors(bad, SCHEMA)
+    for reserved in ("reconstruction", "asset"):
+        bad["scenes"]["toy"]["simulate"] = {reserved: {"steps": 3}}
+        with pytest.raises(ConfigError, match=reserved):
+            schema_errors(bad, SCHEMA)
     bad["scenes"]["toy"]["simulate"] = {"late": {"frame": 99}}
     schema_errors(bad, SCHEMA)
     with pytest.raises(ConfigError, match="frame = 99"):

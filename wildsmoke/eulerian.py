@@ -30,7 +30,8 @@ One :func:`step` of ``dt`` (split into substeps when the CFL number exceeds ``ma
    ``|r|_2 <= max(cg_rel_tol |b|_2, cg_abs_tol)``; then ``u -= grad p`` on every face between two
    fluid cells. The pressure absorbs ``dt`` and the density of air (unit).
 
-Boundaries (all six sides alike): ``closed`` walls have zero normal velocity on the boundary faces,
+Boundaries (all six sides alike): ``closed`` walls have zero normal velocity on the boundary faces
+(set after advection and forces),
 velocity ghost values 0 (PhiFlow's ``ZERO`` extrapolation), density zero-gradient and a Neumann
 pressure condition; the divergence is balanced to zero mean (the closed Poisson problem has the
 constants as its null space). ``open`` sides let smoke and air through: velocity zero-gradient,
@@ -66,6 +67,9 @@ DENSITY_FLOOR = 1e-6
 # A right-hand side (the divergence, L2 norm over the grid, cells / s) this small is zero: the
 # pressure is zero, and CG is not started (its ratios would be 0 / 0).
 RHS_FLOOR = 1e-20
+# CG stops when the last r . M^-1 r is at or below this (cells^2 / s^2): the next direction would
+# divide by it.
+CG_CURVATURE_FLOOR = 1e-30
 # The float32 fields resolve a residual down to about this fraction of |b| (float32 epsilon 6e-8,
 # accumulated in float64): a requested tolerance below it is raised to it instead of iterating on
 # rounding noise, where CG's step sizes lose all meaning.
@@ -189,7 +193,7 @@ class StepStats:
 
     operators: tuple[str, ...] = ()
     cg_iterations: int = 0
-    cg_residual: float = 0.0
+    cg_residual: float = 0.0  # |r|_2 of the last projection (the last substep's)
     cg_converged: bool = True
     substeps: int = 1
     cfl: float = 0.0
@@ -340,9 +344,14 @@ def advect(state: SmokeState, dt: float, config: SolverConfig) -> SmokeState:
     faces = [_advect_field(q, u, v, w, dt, FACE_OFFSETS[a], ghost_velocity, ghost_velocity, config.velocity_advection,
                            config)
              for a, q in enumerate((u, v, w))]
-    if config.boundary == "closed":
-        _closed_walls_kernel(*faces)
     return replace(state, density=density, u=faces[0], v=faces[1], w=faces[2])
+
+
+def close_walls(state: SmokeState) -> SmokeState:
+    """Zero normal velocity on the six boundary faces (closed walls), after advection and forces."""
+    u, v, w = state.u.clone(), state.v.clone(), state.w.clone()
+    _closed_walls_kernel(u, v, w)
+    return replace(state, u=u, v=v, w=w)
 
 
 @ti.kernel
@@ -506,7 +515,7 @@ def prolong(e: torch.Tensor, shape: tuple[int, int, int]) -> torch.Tensor:
 
 @dataclass(frozen=True)
 class Multigrid:
-    """A symmetric V-cycle, the preconditioner of CG (after McAdams et al. 2010, on CPU tensors).
+    """A symmetric V-cycle, the preconditioner of CG (after McAdams et al. 2010), in torch.
 
     Levels halve the grid (a coarse cell is fluid when any of its children is), each with the
     operator re-discretised at its spacing; restriction averages 2x2x2 blocks and prolongation
@@ -520,7 +529,8 @@ class Multigrid:
     coarsest_inverse: torch.Tensor  # (N, N) pseudo-inverse of the coarsest operator
 
     @staticmethod
-    def build(top: PressureOperator) -> "Multigrid":
+    def build(top: PressureOperator) -> "Multigrid | None":
+        """The hierarchy below ``top``; None when it cannot reach a small enough coarsest level."""
         levels = [top]
         while levels[-1].fluid.numel() > MULTIGRID_COARSEST_CELLS and min(levels[-1].fluid.shape) > 1:
             fine = levels[-1]
@@ -528,6 +538,8 @@ class Multigrid:
             levels.append(PressureOperator.build(coarse_fluid, fine.open_sides, fine.spacing * 2.0))
         bottom = levels[-1]
         cells = bottom.fluid.numel()
+        if cells > MULTIGRID_COARSEST_CELLS:  # a thin grid (an axis of 1) cannot coarsen that far
+            return None
         fluid = bottom.fluid.double()
         basis = fluid * torch.eye(cells, dtype=torch.float64, device=fluid.device).reshape(cells, *fluid.shape)
         matrix = (fluid * (bottom.diag.double() * basis - _neighbour_sum(_pad(basis, 0.0)))
@@ -555,7 +567,7 @@ class Projection:
     """What a projection needs besides the state: the operator and the preconditioner's data."""
 
     operator: PressureOperator
-    multigrid: Multigrid | None  # None: Jacobi
+    multigrid: Multigrid | None  # None: Jacobi (asked for, or a grid too thin to coarsen)
 
     @staticmethod
     def build(shape: tuple[int, int, int], solid: torch.Tensor | None, config: "SolverConfig", device) -> "Projection":
@@ -578,7 +590,8 @@ def project(state: SmokeState, config: SolverConfig, solid: torch.Tensor | None 
             projection: Projection | None = None) -> SmokeState:
     """Make the face velocities divergence-free; CG warm-started from ``state.pressure``.
 
-    ``projection``: the operator and preconditioner for this grid and solid (built here if None).
+    ``projection``: the operator and preconditioner for this grid and solid; built here from
+    ``solid`` when None (``solid`` is not read otherwise).
     """
     if projection is None:
         projection = Projection.build(state.shape, solid, config, state.density.device)
@@ -627,7 +640,9 @@ def _conjugate_gradient(projection: Projection, rhs: torch.Tensor, x: torch.Tens
         iterations += 1
         z = projection.precondition(r)
         rz_new = float((r * z).sum())
-        d = z + (rz_new / rz) * d  # rz > 0: the loop runs only while r != 0 (M is positive definite there)
+        if not rz > CG_CURVATURE_FLOOR:  # r = 0 in M's norm: converged to rounding
+            break
+        d = z + (rz_new / rz) * d
         rz = rz_new
     converged = residual <= tolerance
     if not converged:
@@ -685,6 +700,9 @@ def _substep(state: SmokeState, dt: float, setup: Setup) -> tuple[SmokeState, li
     state = advected
     state, forces = apply_forces(state, dt, setup.effects)
     operators += forces
+    if setup.config.boundary == "closed":
+        state = close_walls(state)
+        operators.append("close_walls")
     if setup.solid is not None:
         state = apply_obstacle(state, setup.solid)
         operators.append("obstacle")

@@ -66,15 +66,16 @@ def advect(density, u, v, w, dt: float, boundary: str, advection: str = "maccorm
     ghost_density, ghost_velocity = (True, False) if boundary == "open" else (False, True)
     out = [advect_field(density, u, v, w, dt, CENTRE_OFFSET, ghost_density, ghost_velocity, advection, limiter)]
     for axis, q in enumerate((u, v, w)):
-        moved = advect_field(q, u, v, w, dt, FACE_OFFSETS[axis], ghost_velocity, ghost_velocity,
-                             velocity_advection or advection, limiter)
-        if boundary == "closed":
-            index = [slice(None)] * 3
-            for end in (0, -1):
-                index[axis] = end
-                moved[tuple(index)] = 0.0
-        out.append(moved)
+        out.append(advect_field(q, u, v, w, dt, FACE_OFFSETS[axis], ghost_velocity, ghost_velocity,
+                                velocity_advection or advection, limiter))
     return tuple(out)
+
+
+def close_walls(u, v, w):
+    """Faces with zero normal velocity on the six walls."""
+    u, v, w = u.copy(), v.copy(), w.copy()
+    u[[0, -1]], v[:, [0, -1]], w[:, :, [0, -1]] = 0.0, 0.0, 0.0
+    return u, v, w
 
 
 def buoyancy(v, density, dt: float, buoyancy_value: float, reference_density: float) -> np.ndarray:

@@ -15,7 +15,6 @@ import numpy as np
 
 from wildsmoke import eulerian as E
 
-RESERVED_NAMES = ("reconstruction",)  # the asset's own VDB sequence is called this
 DISPLAY_FLOOR = 1e-6  # previews are divided by their maximum, floored here
 OUTLINE_HALF_WIDTH = 0.5  # cells: pixels this close to an obstacle's rim are drawn as its outline
 
@@ -65,12 +64,12 @@ class Scenario:
         local = effects.get("local_wind")
         obstacle = effects.get("obstacle")
         return Scenario(
-            steps=int(settings.get("steps", 100)), dt=float(settings.get("dt", 1.0)), frame=settings.get("frame"),
-            padding=int(settings.get("padding", 8)), buoyancy=effects.get("buoyancy"),
-            wind=tuple(effects["wind"]) if "wind" in effects else None,
-            local_wind=LocalWind(tuple(local["force"]), local.get("radius", 30.0),
+            steps=int(settings.get("steps", Scenario.steps)), dt=float(settings.get("dt", Scenario.dt)),
+            frame=settings.get("frame"), padding=int(settings.get("padding", Scenario.padding)),
+            buoyancy=effects.get("buoyancy"), wind=tuple(effects["wind"]) if "wind" in effects else None,
+            local_wind=LocalWind(tuple(local["force"]), local.get("radius", LocalWind.radius),
                                  tuple(local["centre"]) if "centre" in local else None) if local else None,
-            obstacle=Obstacle(tuple(obstacle["centre"]), obstacle.get("radius", 10.0)) if obstacle else None,
+            obstacle=Obstacle(tuple(obstacle["centre"]), obstacle.get("radius", Obstacle.radius)) if obstacle else None,
             solver=E.SolverConfig(**settings.get("solver", {})),
         )
 

@@ -71,6 +71,7 @@ def agreement(n: int, steps: int) -> dict:
             "mass_drift_ours": float(ours[-1].sum() / ours[0].sum() - 1.0),
             "mass_drift_phiflow": float(reference[-1].sum() / reference[0].sum() - 1.0),
             "max_cfl_ours": float(max(s.cfl for s in stats)),
+            "cg_iterations_median_ours": float(np.median([s.cg_iterations for s in stats])),
             "seconds_per_step_ours": ours_s / steps, "seconds_per_step_phiflow_float64": phi_s / steps}
 
 
@@ -106,12 +107,14 @@ def stream_bandwidth(megabytes: int = 256, repeats: int = 5) -> float:
 def bytes_per_step(n: int, cg_iterations: float) -> float:
     """float32 array passes of one step (each array a pass reads or writes counted once) x 4 n^3 bytes.
 
-    MacCormack per field: two traces (read q, u, v, w; write 1) and the correction (read q, forward,
-    back, u, v, w; write 1): 17 passes, 4 fields. Buoyancy 3, projection set-up 12, gradient 12; a
-    CG iteration: A d (read d, diag, fluid; write, pad copy: 5), two dots (4), x and r updates (6),
-    norm (1), z (3), d (3): 22.
+    The scheme PhiFlow shares: density by MacCormack (velocity at the points: read u, v, w, write
+    3; two traces: read 4, write 1 each; correction: read 6, write 1: 19 passes), each velocity
+    component semi-Lagrangian (6 + 5 = 11 passes, 3 of them); buoyancy 3, projection set-up 12,
+    gradient 12. A CG iteration: A d (5), two dots (4), x and r updates (6), norm (1) and the
+    V-cycle: 2 + 2 damped Jacobi sweeps (each A z and an update: 8 passes) and a residual (5) on
+    the top level, times 8/7 for the coarser levels: about 41 + 16 = 57.
     """
-    passes = 17 * 4 + 3 + 12 + 12 + 22 * cg_iterations
+    passes = 19 + 3 * 11 + 3 + 12 + 12 + 57 * cg_iterations
     return passes * 4.0 * n**3
 
 
@@ -135,11 +138,19 @@ def speed(n: int, steps: int, phi_steps: int) -> dict:
         start = time.perf_counter()
         phiflow_scheme.run(state.density.cpu().numpy(), *faces, phi_steps, DT, BUOYANCY, 1.0, TOLERANCE, ABS_TOLERANCE)
         phi_step = (time.perf_counter() - start) / phi_steps
+    default_setup = E.make_setup(density.shape, E.Effects(buoyancy=BUOYANCY, reference_density=1.0), E.SolverConfig(boundary="closed"))
+    default_state = E.step(E.initial_state(density, velocity, default_setup), DT, default_setup)
+    default_times = []
+    for _ in range(steps):
+        start = time.perf_counter()
+        default_state = E.step(default_state, DT, default_setup)
+        default_times.append(time.perf_counter() - start)
     bandwidth = stream_bandwidth()
     ours = float(np.median(times))
     bound = bytes_per_step(n, float(np.median(iterations))) / bandwidth
     return {"grid": n, "ours_seconds_per_step": ours, "ours_cg_iterations_median": float(np.median(iterations)),
             "phiflow_seconds_per_step_float64": phi_step, "speedup": phi_step / ours,
+            "ours_default_scheme_seconds_per_step": float(np.median(default_times)),
             "stream_copy_GBps": bandwidth / 1e9, "bandwidth_bound_seconds": bound, "step_over_bound": ours / bound}
 
 

@@ -44,7 +44,7 @@ def main() -> None:
     scale = float(np.cbrt(np.linalg.det(sim[:3, :3])))
     c2w = sim @ np.asarray(held_out["transform_matrix"], np.float64)
     c2w[:3, :3] /= scale  # keep the rotation orthonormal; the centre is scaled by the similarity
-    source_w, source_h = held_out["camera_hw"][1], held_out["camera_hw"][0]
+    source_w = held_out["camera_hw"][1]
     focal = 0.5 * source_w / np.tan(0.5 * held_out["camera_angle_x"]) * width / source_w
     K = intrinsics(focal, focal, width / 2, height / 2)
     frames = read_frames_of(args.results / "asset.h5", "visual")

@@ -5,6 +5,7 @@ import json
 import h5py
 import numpy as np
 
+from wildsmoke import taichi_runtime
 from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
@@ -22,9 +23,7 @@ BRIGHTNESS_FLOOR = 1e-6  # camera renders are divided by their maximum, floored 
 
 log = start(snakemake.log[0], "simulate")
 set_threads(snakemake.threads)
-from wildsmoke import taichi_runtime  # noqa: E402  (after set_threads: taichi takes the rule's threads)
-
-taichi_runtime.init(snakemake.threads)
+taichi_runtime.init(snakemake.threads)  # taichi ignores OMP_NUM_THREADS: the rule's threads are passed here
 name = snakemake.wildcards.scenario
 settings = dict(snakemake.params.scenario)
 scenario = Scenario.from_settings(settings)

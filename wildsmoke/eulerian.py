@@ -394,6 +394,8 @@ def _force_kernel(q: ti.types.ndarray(dtype=ti.f32, ndim=3), ox: ti.f32, oy: ti.
 
 def apply_forces(state: SmokeState, dt: float, effects: Effects) -> tuple[SmokeState, tuple[str, ...]]:
     """Buoyancy, wind and local wind, each only if ``effects`` has it; returns the passes that ran."""
+    if effects.buoyancy is None and effects.wind is None and effects.local_wind is None:
+        return state, ()
     u, v, w = state.u.clone(), state.v.clone(), state.w.clone()
     ran = []
     if effects.buoyancy is not None:

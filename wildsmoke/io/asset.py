@@ -52,7 +52,7 @@ def write_asset(path: str | os.PathLike, cameras: dict, visual: list[dict], phys
             for name, frames, fields, count in (("visual", visual, VISUAL_FIELDS, "N"), ("physical", physical, PHYSICAL_FIELDS, "M")):
                 group = f.create_group(name)
                 offsets, arrays = _concat(frames, fields)
-                _dataset(group, "offsets", offsets, f"frame t holds rows offsets[t]:offsets[t+1]", "(T+1,)")
+                _dataset(group, "offsets", offsets, "frame t holds rows offsets[t]:offsets[t+1]", "(T+1,)")
                 for field, (trailing, units) in fields.items():
                     shape = f"({count}{''.join(', ' + str(s) for s in trailing)})"
                     _dataset(group, field, arrays[field], units, shape)

@@ -159,6 +159,8 @@ properties:
       seed: {type: integer}
       inference_batch: {type: integer}
       flip_average: {type: boolean}
+      reveal_window: {type: integer}
+      reveal_weight: {type: number}
   physical:
     type: object
     additionalProperties: false

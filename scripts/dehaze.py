@@ -10,13 +10,15 @@ from wildsmoke.dehaze import (
     fine_tune,
     load_official_weights,
     recover_background,
+    smoke_free,
 )
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.preview import curve, strip
+from wildsmoke.preview import curve, overlay, strip
+from wildsmoke.reveal import combine_backgrounds, reveal_background
 
 log = start(snakemake.log[0], "dehaze")
 set_threads(snakemake.threads)
@@ -43,6 +45,15 @@ if "weights" in snakemake.input.keys():
 with progress(config.iterations, "fine-tuning DehazeFormer-T") as bar:
     losses = fine_tune(model, frames, masks, light, config, device, progress=bar.update)
 background = recover_background(model, frames, masks, config, device)
+rows = [frames, background]
+if config.reveal_window > 0:
+    with progress(len(frames), "revealing the background in other frames") as bar:
+        clean = smoke_free(masks, config)
+        revealed, found = reveal_background(frames, clean, config.reveal_window, bar.update)
+    hidden = int((~clean).sum())
+    log.info("revealed %d of %d hidden pixels (%.1f%%)", found.sum(), hidden, 100.0 * found.sum() / max(hidden, 1))
+    background = combine_backgrounds(frames, masks, background, revealed, found, config.reveal_weight)
+    rows += [overlay(revealed, found), background]
 
 provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()))
 with atomic_path(snakemake.output.model) as tmp:
@@ -54,5 +65,5 @@ write_h5(
     attrs={"atmospheric_light": light},
     dataset_attrs={"background": {"units": "clean background RGB in [0, 1]", "shape": "(T, H, W, 3)"}},
 )
-write_png(snakemake.output.preview, strip([frames, background]), provenance)
+write_png(snakemake.output.preview, strip(rows), provenance)  # frames, network, [revealed (tinted where found), blend]
 write_png(snakemake.output.curve, curve(losses), provenance)

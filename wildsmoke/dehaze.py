@@ -74,6 +74,9 @@ class DehazeConfig:
     # recovery
     inference_batch: int = 4  # frames per forward pass, 1..256
     flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
+    # the background revealed by motion in other frames (wildsmoke/reveal.py)
+    reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
+    reveal_weight: float = 0.5  # 0..1: its share in the blend with the network's background
 
     def __post_init__(self):
         for name, (low, high) in CONFIG_RANGES.items():
@@ -95,7 +98,7 @@ CONFIG_RANGES = {
     "smoke_shading": (0.0, 0.5), "clean_margin_px": (0, 32), "smokes_per_crop": (1, 8),
     "min_clean_fraction": (0.0, 1.0), "iterations": (0, 100_000), "batch": (1, 256), "crop": (8, 1024),
     "lr": (1e-6, 0.1), "weight_decay": (0.0, 1.0), "grad_clip": (1e-3, 1e3), "warmup": (0, 10_000),
-    "seed": (0, 2**31 - 1), "inference_batch": (1, 256),
+    "seed": (0, 2**31 - 1), "inference_batch": (1, 256), "reveal_window": (0, 10_000), "reveal_weight": (0.0, 1.0),
 }
 
 

@@ -26,3 +26,25 @@ def resize_stack(images: np.ndarray, size: tuple[int, int], nearest: bool = Fals
 def to_gray(images: np.ndarray) -> np.ndarray:
     """(..., 3) RGB -> (...) luma, same dtype range."""
     return images @ LUMA_WEIGHTS
+
+
+class DisFlow:
+    """DIS optical flow between frames of one clip, cached per pair.
+
+    ``frames (T,H,W,3)`` RGB in [0,1]; ``flow(a, b)`` is the ``(H,W,2)`` float32 displacement in
+    pixels that takes a pixel of frame ``a`` to where it is in frame ``b``. The cache holds up
+    to ``cache_pairs`` pairs; when full, the pair computed first is dropped.
+    """
+
+    def __init__(self, frames: np.ndarray, cache_pairs: int):
+        self._gray = [np.ascontiguousarray((f.mean(axis=2) * 255.0).round().astype(np.uint8)) for f in frames]
+        self._dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+        self._cache: dict[tuple[int, int], np.ndarray] = {}
+        self._cache_pairs = cache_pairs
+
+    def __call__(self, a: int, b: int) -> np.ndarray:
+        if (a, b) not in self._cache:
+            if len(self._cache) >= self._cache_pairs:
+                del self._cache[next(iter(self._cache))]
+            self._cache[(a, b)] = self._dis.calc(self._gray[a], self._gray[b], None)
+        return self._cache[(a, b)]

@@ -34,6 +34,8 @@ import numpy as np
 import torch
 from scipy import ndimage
 
+from wildsmoke.imaging import DisFlow
+
 # ---- numerical guards -------------------------------------------------------------------
 # Floor for a local variance before its square root: flat, black or saturated frames have
 # exactly zero variance (and round-off can make it slightly negative).
@@ -214,23 +216,7 @@ def _appearance_features(img: np.ndarray) -> np.ndarray:
     return np.stack(feats, axis=-1).astype(np.float32)
 
 
-class _Flow:
-    """DIS optical flow between frames of one clip, (H,W,2) float32 pixels, cached per pair."""
-
-    def __init__(self, frames: np.ndarray):
-        self._gray = [np.ascontiguousarray((f.mean(axis=2) * 255.0).round().astype(np.uint8)) for f in frames]
-        self._dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-        self._cache: dict[tuple[int, int], np.ndarray] = {}
-
-    def __call__(self, a: int, b: int) -> np.ndarray:
-        if (a, b) not in self._cache:
-            if len(self._cache) >= FLOW_CACHE_PAIRS:
-                self._cache.clear()
-            self._cache[(a, b)] = self._dis.calc(self._gray[a], self._gray[b], None)
-        return self._cache[(a, b)]
-
-
-def _motion_features(flow: _Flow, t: int, n_frames: int, prior: np.ndarray, cfg: MaskConfig) -> np.ndarray:
+def _motion_features(flow: DisFlow, t: int, n_frames: int, prior: np.ndarray, cfg: MaskConfig) -> np.ndarray:
     """(H,W,6) float32: flow to the next and previous frame (per frame step) minus the
     background flow interpolated from outside the dilated ``prior`` mask, and log magnitudes."""
     h, w = prior.shape
@@ -306,7 +292,7 @@ class _Clip:
         self.frames = frames
         self.n = len(frames)
         self.cfg = cfg
-        self.flow = _Flow(frames)
+        self.flow = DisFlow(frames, FLOW_CACHE_PAIRS)
         f0 = self._raw(ref_index, ref_mask)
         flat = f0.reshape(-1, f0.shape[-1])
         self.mean = flat.mean(axis=0)

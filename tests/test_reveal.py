@@ -1,0 +1,98 @@
+"""Tests of wildsmoke.reveal: push-pull filling, the background revealed by motion, the blend."""
+
+import cv2
+import numpy as np
+import pytest
+
+from wildsmoke.metrics import psnr
+from wildsmoke.reveal import combine_backgrounds, push_pull, reveal_background
+
+
+def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
+    """A smooth random texture panning ``speed`` px a frame behind an opaque band fixed in the image.
+
+    Returns frames ``(t,h,w,3)``, clean ``(t,h,w)`` bool (outside the band grown by ``margin``
+    px, as ``dehaze.smoke_free`` grows the masks) and the true background.
+    """
+    rng = np.random.default_rng(seed)
+    wide = rng.uniform(0, 1, (h // 4 + 1, (w + speed * t) // 4 + 2, 3)).astype(np.float32)
+    wide = cv2.resize(wide, (wide.shape[1] * 4, wide.shape[0] * 4), interpolation=cv2.INTER_CUBIC)[:h]
+    background = np.stack([wide[:, speed * k: speed * k + w] for k in range(t)]).clip(0, 1)
+    clean = np.ones((t, h, w), bool)
+    clean[:, :, band[0] - margin:band[1] + margin] = False
+    frames = background.copy()
+    frames[:, :, band[0]:band[1]] = 0.9  # opaque smoke: the band shows nothing of the background
+    return frames.astype(np.float32), clean, background.astype(np.float32)
+
+
+def test_push_pull_keeps_known_pixels_and_fills_a_ramp_smoothly():
+    h, w = 33, 40
+    ramp = np.broadcast_to(np.linspace(0, 1, w, dtype=np.float32), (h, w))[..., None].copy()
+    known = np.ones((h, w), bool)
+    known[:, 12:28] = False
+    filled = push_pull(np.where(known[..., None], ramp, 0.0), known)
+    assert np.array_equal(filled[known], ramp[known])
+    hole = filled[~known]
+    assert np.isfinite(filled).all()
+    assert ramp[known].min() <= hole.min() and hole.max() <= ramp[known].max()  # averages of known values
+    assert np.abs(hole - ramp[~known]).max() < 0.25
+    assert np.abs(np.diff(filled[..., 0], axis=1)).max() < 3 / (w - 1)  # no step: at most 3x the ramp's slope
+
+
+def test_push_pull_with_nothing_known_is_zero():
+    filled = push_pull(np.full((7, 9, 2), 3.0, np.float32), np.zeros((7, 9), bool))
+    assert np.array_equal(filled, np.zeros((7, 9, 2), np.float32))
+
+
+def test_reveal_recovers_a_background_panning_behind_an_opaque_band():
+    frames, clean, truth = panning_scene()
+    revealed, found = reveal_background(frames, clean, window=12)
+    hidden = ~clean
+    assert not found[clean].any()
+    assert found[hidden].mean() > 0.9  # a 20 px strip, panning 2 px a frame, over 12 frames
+    assert psnr(revealed[found], truth[found]) > 28.0
+    assert psnr(frames[hidden], truth[hidden]) < 15.0  # the frame itself, for scale
+    assert np.array_equal(revealed[clean], frames[clean])
+
+
+def test_reveal_looks_no_further_than_its_window():
+    frames, clean, _ = panning_scene()
+    _, found = reveal_background(frames, clean, window=1)
+    _, found_far = reveal_background(frames, clean, window=12)
+    assert found.sum() < found_far.sum()  # 2 px a frame cannot uncover a 20 px strip in one frame
+
+
+@pytest.mark.parametrize("case", ["all clean", "nothing clean", "one frame"])
+def test_reveal_hard_cases_are_finite_and_find_nothing_to_reveal(case):
+    frames, clean, _ = panning_scene(t=4)
+    if case == "all clean":
+        clean[:] = True
+    elif case == "nothing clean":
+        clean[:] = False
+    else:
+        frames, clean = frames[:1], clean[:1]
+    revealed, found = reveal_background(frames, clean, window=4)
+    assert np.isfinite(revealed).all() and not found.any()
+    assert np.array_equal(revealed, frames)
+
+
+def test_reveal_rejects_a_clean_mask_of_the_wrong_shape():
+    frames, clean, _ = panning_scene(t=3)
+    with pytest.raises(ValueError, match="does not match"):
+        reveal_background(frames, clean[:, :-1], window=2)
+
+
+def test_combine_takes_the_weighted_mean_inside_the_masks_only():
+    rng = np.random.default_rng(1)
+    frames, network, revealed = (rng.uniform(0, 1, (2, 4, 5, 3)).astype(np.float32) for _ in range(3))
+    masks = np.zeros((2, 4, 5), np.float32)
+    masks[:, 1:3, 1:4] = 1.0
+    network = masks[..., None] * network + (1 - masks[..., None]) * frames
+    found = masks > 0
+    found[0, 1, 1] = False
+    out = combine_backgrounds(frames, masks, network, revealed, found, weight=0.25)
+    inside = found & (masks == 1)
+    assert np.allclose(out[inside], 0.75 * network[inside] + 0.25 * revealed[inside])
+    assert np.array_equal(out[~found], network[~found])
+    assert np.array_equal(out[masks == 0], frames[masks == 0])
+    assert np.array_equal(combine_backgrounds(frames, masks, network, revealed, found, 0.0), network)

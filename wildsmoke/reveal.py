@@ -1,0 +1,125 @@
+"""The background behind the smoke, taken from the frames where the motion reveals it. No file I/O.
+
+The camera and the smoke move against each other, so a background point hidden at frame
+``t`` is usually seen, smoke-free, a few frames earlier or later. Per frame pair ``(a, a±1)``
+the background's optical flow is measured on the smoke-free pixels and filled into the smoke
+by push-pull interpolation (the background's motion is smooth; the smoke's is not). Chaining
+these one-frame flows outwards from ``t`` maps each hidden pixel to frames ``t±1, t±2, ...``;
+the nearest frame in which it lands on a smoke-free pixel gives its value.
+
+Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
+no smoke at all (the soft masks' support grown by a margin).
+"""
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from wildsmoke.imaging import DisFlow
+
+# Floor of the weight sum of a push-pull cell: a cell with no known pixel takes the coarser
+# level's value instead of 0/0.
+PUSH_PULL_WEIGHT_FLOOR = 1e-8
+# Flow measured closer than this to the smoke is not trusted (px): DIS matches 8 px patches
+# (its medium preset) and smooths the field variationally, so the smoke's own motion (or an
+# occluder's standstill) bleeds into the background flow next to it.
+FLOW_MARGIN_PX = 8
+# A warped pixel counts as smoke-free when the bilinear blend of its source's clean indicator
+# is above this, i.e. all four source pixels are clean (up to round-off).
+SOURCE_CLEAN_LEVEL = 0.99
+
+
+def push_pull(values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Fill the unknown pixels of ``values (H,W,C)`` smoothly from the ``known (H,W)`` ones.
+
+    Known pixels keep their value. Unknown ones take the weighted average of a 2x coarser
+    level (recursively, down to one pixel), upsampled bilinearly. With no known pixel at all
+    the result is 0.
+    """
+    weight = known.astype(np.float32)
+    height, width = weight.shape
+    if height == 1 and width == 1:
+        return values * weight[..., None]
+    half_h, half_w = (height + 1) // 2, (width + 1) // 2
+    pad = [(0, 2 * half_h - height), (0, 2 * half_w - width)]
+    weighted = np.pad(values * weight[..., None], pad + [(0, 0)])
+    weight_padded = np.pad(weight, pad)
+    cell_weight = weight_padded.reshape(half_h, 2, half_w, 2).sum(axis=(1, 3))
+    cell_values = weighted.reshape(half_h, 2, half_w, 2, -1).sum(axis=(1, 3))
+    cell_values /= np.maximum(cell_weight, PUSH_PULL_WEIGHT_FLOOR)[..., None]
+    coarse = push_pull(cell_values, np.minimum(cell_weight, 1.0))
+    upsampled = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_LINEAR).reshape(values.shape)
+    return weight[..., None] * values + (1.0 - weight[..., None]) * upsampled
+
+
+def _trusted(clean: np.ndarray) -> np.ndarray:
+    """``clean (H,W)`` bool shrunk by FLOW_MARGIN_PX: where a frame's flow measures the background."""
+    size = 2 * FLOW_MARGIN_PX + 1
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    return cv2.erode(clean.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
+
+
+def _background_flow(flow: DisFlow, clean: np.ndarray, a: int, b: int) -> np.ndarray:
+    """The background's flow from frame ``a`` to ``b`` (H,W,2): measured away from the smoke, filled in between."""
+    return push_pull(flow(a, b), _trusted(clean[a]))
+
+
+def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
+                      progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The background of each frame where another frame shows it smoke-free.
+
+    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. Looks up to ``window`` frames each way,
+    nearest first (later before earlier at equal distance). Returns ``revealed (T,H,W,3)``
+    (the frame itself where nothing was revealed or the pixel is clean) and ``found (T,H,W)``
+    bool (hidden pixels given a revealed value). ``progress(1)`` is called per frame.
+    """
+    n_frames, height, width, _ = frames.shape
+    if clean.shape != frames.shape[:3]:
+        raise ValueError(f"reveal_background: clean {clean.shape} does not match frames {frames.shape[:3]}")
+    flow = DisFlow(frames, cache_pairs=4 * window + 4)
+    grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
+    clean_f = clean.astype(np.float32)
+    revealed = frames.copy()
+    found = np.zeros(clean.shape, bool)
+    for t in range(n_frames):
+        todo = ~clean[t]
+        maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
+        for distance in range(1, window + 1):
+            if not todo.any():
+                break
+            for sign in (+1, -1):
+                source = t + sign * distance
+                if not 0 <= source < n_frames:
+                    continue
+                map_x, map_y = maps[sign]
+                step = _background_flow(flow, clean, source - sign, source)
+                shift = cv2.remap(step, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                map_x, map_y = map_x + shift[..., 0], map_y + shift[..., 1]
+                maps[sign] = (map_x, map_y)
+                inside = (map_x >= 0) & (map_x <= width - 1) & (map_y >= 0) & (map_y <= height - 1)
+                source_clean = cv2.remap(clean_f[source], map_x, map_y, cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+                hit = todo & inside & (source_clean > SOURCE_CLEAN_LEVEL)
+                if hit.any():
+                    warped = cv2.remap(frames[source], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                    revealed[t][hit] = warped[hit]
+                    found[t] |= hit
+                    todo &= ~hit
+        if progress is not None:
+            progress(1)
+    return revealed, found
+
+
+def combine_backgrounds(frames: np.ndarray, masks: np.ndarray, network: np.ndarray, revealed: np.ndarray,
+                        found: np.ndarray, weight: float) -> np.ndarray:
+    """Blend the revealed background into the network's, inside the soft masks.
+
+    All ``(T,H,W[,3])``; ``network = m net + (1 - m) I`` as ``recover_background`` returns it.
+    Where ``found``: ``m ((1 - w) net + w revealed) + (1 - m) I``; elsewhere ``network``. The two
+    estimates err differently (the network leaves smoke residue, the revealed one misaligns
+    texture), so their mean beats either.
+    """
+    m = masks[..., None]
+    blended = (1.0 - weight) * network + weight * (m * revealed + (1.0 - m) * frames)
+    return np.where(found[..., None], blended, network).astype(np.float32)

@@ -6,6 +6,7 @@ rule extract:
         smoke="results/{scene}/smoke.h5",
         preview="results/{scene}/smoke.png",
     params:
+        settings=config["extract"],
         code=script_digest("extract"),
     log:
         "logs/{scene}/extract.log",

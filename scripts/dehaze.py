@@ -49,7 +49,7 @@ rows = [frames, background]
 if config.reveal_window > 0:
     with progress(len(frames), "revealing the background in other frames") as bar:
         clean = smoke_free(masks, config)
-        revealed, found = reveal_background(frames, clean, config.reveal_window, bar.update)
+        revealed, found = reveal_background(frames, clean, config.reveal_window, progress=bar.update)
     hidden = int((~clean).sum())
     log.info("revealed %d of %d hidden pixels (%.1f%%)", found.sum(), hidden, 100.0 * found.sum() / max(hidden, 1))
     background = combine_backgrounds(frames, masks, background, revealed, found, config.reveal_weight)

@@ -17,7 +17,9 @@ attrs = {"smoke_type": smoke_type}
 if smoke_type == "light":
     (background,) = read_h5(snakemake.input.background, "background")
     atmospheric_light = read_attrs(snakemake.input.background)["atmospheric_light"]
-    smoke, alpha = light_smoke(frames, background, atmospheric_light, soft_masks)
+    settings = snakemake.params.settings
+    smoke, alpha = light_smoke(frames, background, atmospheric_light, soft_masks,
+                               settings["colour_prior"], settings["window_sigma_px"])
     attrs["atmospheric_light"] = atmospheric_light
 else:
     smoke, alpha = dense_smoke(frames, soft_masks)

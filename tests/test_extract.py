@@ -1,32 +1,55 @@
+import itertools
+
 import numpy as np
+import pytest
 
 from wildsmoke.extract import dense_smoke, light_smoke
 
 RNG = np.random.default_rng(0)
 
 
-def _scene(shape=(2, 16, 16)):
+def _scene(shape=(2, 16, 16), shading=0.0):
+    """Frames of grey smoke over a random background: ``I = B (1 - S) + c S``, ``c = 0.9 (1 + shading u)``."""
     background = RNG.uniform(0.0, 0.6, shape + (3,)).astype(np.float32)
     alpha = RNG.uniform(0.0, 0.9, shape).astype(np.float32)
-    light = np.array([0.9, 0.88, 0.85], np.float32)
-    frames = background * (1 - alpha[..., None]) + light * alpha[..., None]
-    return frames, background, alpha, light
+    light = np.array([0.92, 0.9, 0.88], np.float32)  # its grey, the mean, is 0.9
+    grey = 0.9 * (1.0 + shading * RNG.uniform(-1.0, 1.0, shape)).astype(np.float32)
+    frames = background * (1 - alpha[..., None]) + (grey * alpha)[..., None]
+    return frames, background, alpha, light, grey
 
 
 def test_light_smoke_inverts_the_haze_model():
-    frames, background, alpha, light = _scene()
-    radiance, opacity = light_smoke(frames, background, light, np.ones_like(alpha))
-    # only where the background contrasts with A is S measurable; CONTRAST_FLOOR biases by < 5% there
-    contrast = ((background - light) ** 2).sum(-1)
+    frames, background, alpha, light, grey = _scene()
+    radiance, opacity = light_smoke(frames, background, light, np.ones_like(alpha), colour_prior=1.0, window_sigma_px=0.0)
+    # only where the background contrasts with the smoke's grey is S measurable; the ridge biases by < 5% there
+    contrast = ((background - 0.9) ** 2).sum(-1)
     measurable = contrast > 0.05
     np.testing.assert_allclose(opacity[measurable], alpha[measurable], atol=0.05)
-    np.testing.assert_allclose(radiance, opacity * light.mean(), atol=0.01)
+    np.testing.assert_allclose(radiance[measurable], (grey * alpha)[measurable], atol=0.05)
+
+
+def test_light_smoke_colour_prior_lets_the_smoke_grey_stray_from_a():
+    frames, background, alpha, light, grey = _scene(shading=0.3)
+    errors = {}
+    for prior in (0.3, 1000.0):
+        _, opacity = light_smoke(frames, background, light, np.ones_like(alpha), colour_prior=prior, window_sigma_px=0.0)
+        errors[prior] = np.abs(opacity - alpha).mean()
+    assert errors[0.3] < 0.8 * errors[1000.0]  # shaded smoke: a fixed colour misreads S (measured 0.71x)
+    radiance, opacity = light_smoke(frames, background, light, np.ones_like(alpha), colour_prior=1000.0, window_sigma_px=0.0)
+    unclipped = opacity < 0.9
+    np.testing.assert_allclose(radiance[unclipped], 0.9 * opacity[unclipped], atol=0.01)  # the paper's radiance A S
+
+
+def test_light_smoke_rejects_a_negative_colour_prior():
+    frames, background, alpha, light, _ = _scene()
+    with pytest.raises(ValueError, match="colour_prior"):
+        light_smoke(frames, background, light, np.ones_like(alpha), colour_prior=-1.0, window_sigma_px=0.0)
 
 
 def test_light_smoke_is_zero_outside_the_masks():
-    frames, background, alpha, light = _scene()
-    _, opacity = light_smoke(frames, background, light, np.zeros_like(alpha))
-    assert np.all(opacity == 0)
+    frames, background, alpha, light, _ = _scene()
+    radiance, opacity = light_smoke(frames, background, light, np.zeros_like(alpha), colour_prior=1.0, window_sigma_px=0.0)
+    assert np.all(opacity == 0) and np.all(radiance == 0)
 
 
 def test_light_smoke_hard_cases_finite_and_in_range():
@@ -37,13 +60,13 @@ def test_light_smoke_hard_cases_finite_and_in_range():
         "saturated": (np.ones(shape + (3,), np.float32), np.ones(shape + (3,), np.float32) * 0.2),
         "black": (np.zeros(shape + (3,), np.float32), np.zeros(shape + (3,), np.float32)),
     }
-    for name, (frames, background) in cases.items():
-        radiance, opacity = light_smoke(frames, background, light, np.ones(shape, np.float32))
+    for (name, (frames, background)), sigma in itertools.product(cases.items(), (0.0, 1.0)):
+        radiance, opacity = light_smoke(frames, background, light, np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=sigma)
         for array in (radiance, opacity):
             assert np.isfinite(array).all(), name
             assert array.min() >= 0 and array.max() <= 1, name
     frames, background = cases["background equals A"]
-    _, opacity = light_smoke(frames, background, light, np.ones(shape, np.float32))
+    _, opacity = light_smoke(frames, background, light, np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=0.0)
     assert opacity.max() == 0  # no contrast: no measurable smoke
 
 
@@ -54,3 +77,21 @@ def test_dense_smoke_masks_the_grey_frame():
     radiance, opacity = dense_smoke(frames, masks)
     np.testing.assert_allclose(radiance, 0.5 * masks, atol=1e-6)
     np.testing.assert_array_equal(opacity, masks)
+
+
+def test_light_smoke_window_averages_out_the_video_noise():
+    rng = np.random.default_rng(3)
+    shape = (2, 32, 32)
+    yy, xx = np.mgrid[0:32, 0:32]
+    alpha = np.broadcast_to(0.5 * np.exp(-((yy - 16) ** 2 + (xx - 16) ** 2) / 80.0), shape).astype(np.float32)
+    background = rng.uniform(0.0, 0.5, shape + (3,)).astype(np.float32)
+    frames = background * (1 - alpha[..., None]) + 0.9 * alpha[..., None] + rng.normal(0, 0.02, shape + (3,))
+    light = np.full(3, 0.9, np.float32)
+    errors = {}
+    for sigma in (0.0, 1.0):
+        radiance, opacity = light_smoke(frames.astype(np.float32), background, light, np.ones(shape, np.float32), 1.0, sigma)
+        assert np.isfinite(opacity).all() and np.isfinite(radiance).all()
+        errors[sigma] = np.sqrt(((opacity - alpha) ** 2).mean())
+    assert errors[1.0] < 0.75 * errors[0.0]
+    with pytest.raises(ValueError, match="window_sigma_px"):
+        light_smoke(frames.astype(np.float32), background, light, np.ones(shape, np.float32), 1.0, -1.0)

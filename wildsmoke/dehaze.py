@@ -76,7 +76,11 @@ class DehazeConfig:
     flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
     # the background revealed by motion in other frames (wildsmoke/reveal.py)
     reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
-    reveal_weight: float = 0.5  # 0..1: its share in the blend with the network's background
+    # 0..1: its share in the blend with the network's background. On toy / dev_light, 0.5 gives
+    # the best background (23.4 / 22.8 dB in the smoke) and 0.7 the best opacity after extraction
+    # (26.6 / 24.3 dB against 26.2 / 23.5): the network's smoke residue biases S, the revealed
+    # background's misalignment is noise that the extraction's window averages out.
+    reveal_weight: float = 0.7
 
     def __post_init__(self):
         for name, (low, high) in CONFIG_RANGES.items():

@@ -5,7 +5,8 @@ The camera and the smoke move against each other, so a background point hidden a
 the background's optical flow is measured on the smoke-free pixels and filled into the smoke
 by push-pull interpolation (the background's motion is smooth; the smoke's is not). Chaining
 these one-frame flows outwards from ``t`` maps each hidden pixel to frames ``t±1, t±2, ...``;
-the nearest frame in which it lands on a smoke-free pixel gives its value.
+the nearest frame in which it lands on a smoke-free pixel gives its value (the median of
+several such frames, or the mean of the nearest on each side, measured no better).
 
 Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
 no smoke at all (the soft masks' support grown by a margin).
@@ -65,25 +66,28 @@ def _background_flow(flow: DisFlow, clean: np.ndarray, a: int, b: int) -> np.nda
     return push_pull(flow(a, b), _trusted(clean[a]))
 
 
-def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
+def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, targets: np.ndarray | None = None,
                       progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The background of each frame where another frame shows it smoke-free.
 
-    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. Looks up to ``window`` frames each way,
+    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. The pixels looked up are ``targets (T,H,W)``
+    bool, by default the hidden ones (``~clean``). Looks up to ``window`` frames each way,
     nearest first (later before earlier at equal distance). Returns ``revealed (T,H,W,3)``
-    (the frame itself where nothing was revealed or the pixel is clean) and ``found (T,H,W)``
-    bool (hidden pixels given a revealed value). ``progress(1)`` is called per frame.
+    (the frame itself where nothing was revealed or the pixel is no target) and ``found
+    (T,H,W)`` bool (targets given a revealed value). ``progress(1)`` is called per frame.
     """
     n_frames, height, width, _ = frames.shape
-    if clean.shape != frames.shape[:3]:
-        raise ValueError(f"reveal_background: clean {clean.shape} does not match frames {frames.shape[:3]}")
+    targets = ~clean if targets is None else targets
+    for name, array in (("clean", clean), ("targets", targets)):
+        if array.shape != frames.shape[:3]:
+            raise ValueError(f"reveal_background: {name} {array.shape} does not match frames {frames.shape[:3]}")
     flow = DisFlow(frames, cache_pairs=4 * window + 4)
     grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
     for t in range(n_frames):
-        todo = ~clean[t]
+        todo = targets[t].copy()
         maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
         for distance in range(1, window + 1):
             if not todo.any():
@@ -118,7 +122,7 @@ def combine_backgrounds(frames: np.ndarray, masks: np.ndarray, network: np.ndarr
     All ``(T,H,W[,3])``; ``network = m net + (1 - m) I`` as ``recover_background`` returns it.
     Where ``found``: ``m ((1 - w) net + w revealed) + (1 - m) I``; elsewhere ``network``. The two
     estimates err differently (the network leaves smoke residue, the revealed one misaligns
-    texture), so their mean beats either.
+    texture), so a blend beats either (DehazeConfig.reveal_weight says how it was chosen).
     """
     m = masks[..., None]
     blended = (1.0 - weight) * network + weight * (m * revealed + (1.0 - m) * frames)

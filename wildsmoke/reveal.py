@@ -61,9 +61,26 @@ def _trusted(clean: np.ndarray) -> np.ndarray:
     return cv2.erode(clean.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
 
 
-def _background_flow(flow: DisFlow, clean: np.ndarray, a: int, b: int) -> np.ndarray:
-    """The background's flow from frame ``a`` to ``b`` (H,W,2): measured away from the smoke, filled in between."""
-    return push_pull(flow(a, b), _trusted(clean[a]))
+class _BackgroundFlows:
+    """The background's one-frame flows ``(H,W,2)``: measured away from the smoke, filled in between.
+
+    Each is computed once and kept while the frames being revealed can still use it.
+    """
+
+    def __init__(self, frames: np.ndarray, clean: np.ndarray):
+        self._flow = DisFlow(frames, cache_pairs=1)
+        self._clean = clean
+        self._filled: dict[tuple[int, int], np.ndarray] = {}
+
+    def __call__(self, a: int, b: int) -> np.ndarray:
+        if (a, b) not in self._filled:
+            self._filled[(a, b)] = push_pull(self._flow(a, b), _trusted(self._clean[a]))
+        return self._filled[(a, b)]
+
+    def forget_before(self, frame: int) -> None:
+        """Drop the flows between frames earlier than ``frame``."""
+        for key in [key for key in self._filled if max(key) < frame]:
+            del self._filled[key]
 
 
 def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, targets: np.ndarray | None = None,
@@ -81,7 +98,7 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, target
     for name, array in (("clean", clean), ("targets", targets)):
         if array.shape != frames.shape[:3]:
             raise ValueError(f"reveal_background: {name} {array.shape} does not match frames {frames.shape[:3]}")
-    flow = DisFlow(frames, cache_pairs=4 * window + 4)
+    flows = _BackgroundFlows(frames, clean)
     grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
@@ -97,7 +114,7 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, target
                 if not 0 <= source < n_frames:
                     continue
                 map_x, map_y = maps[sign]
-                step = _background_flow(flow, clean, source - sign, source)
+                step = flows(source - sign, source)
                 shift = cv2.remap(step, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
                 map_x, map_y = map_x + shift[..., 0], map_y + shift[..., 1]
                 maps[sign] = (map_x, map_y)
@@ -110,6 +127,7 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, target
                     revealed[t][hit] = warped[hit]
                     found[t] |= hit
                     todo &= ~hit
+        flows.forget_before(t + 1 - window)
         if progress is not None:
             progress(1)
     return revealed, found

@@ -1,8 +1,8 @@
 """Clean-smoke extraction (paper Sec. 3.1c). Pure numpy, no file I/O.
 
 Light smoke follows the haze model ``I = I_clean (1 - S) + A S`` (with a grey smoke whose
-shade may stray from ``A``'s); dense smoke hides the
-background, so the masked frame is the smoke itself.
+shade may stray from ``A``'s); dense smoke hides the background, so the masked frame is the
+smoke itself.
 """
 
 import cv2
@@ -45,8 +45,9 @@ def light_smoke(
     grey = float(np.mean(atmospheric_light))
     radiance = np.zeros(frames.shape[:3], np.float32)
     opacity = np.zeros(frames.shape[:3], np.float32)
-    for t, (frame, clean) in enumerate(zip(frames.astype(np.float32), background.astype(np.float32))):
-        difference = frame - clean
+    for t in range(len(frames)):
+        clean = background[t].astype(np.float32)
+        difference = frames[t].astype(np.float32) - clean
         a11 = window((clean**2).sum(axis=-1)) + colour_prior * grey**2 + NORMAL_RIDGE
         a12 = -window(clean.sum(axis=-1)) - colour_prior * grey
         a22 = 3.0 + colour_prior + NORMAL_RIDGE

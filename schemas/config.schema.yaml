@@ -167,6 +167,7 @@ properties:
     default: {}
     properties:
       colour_prior: {type: number, minimum: 0, maximum: 1000, default: 1.0, description: "light smoke: weight of (m - a S)^2, how far the smoke's grey may stray from the atmospheric light's (large - the paper's S = 1 - (I - A)/(I_clean - A))"}
+      smoke_grey: {enum: [fit, atmospheric], default: fit, description: "light smoke: the grey a the prior pulls towards - fitted to the video where the background's colours allow (else the atmospheric light's), or the atmospheric light's"}
       window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: "light smoke: Gaussian sigma (px) of the neighbourhood whose pixels S and m are fitted to (0 - the pixel alone)"}
   physical:
     type: object

@@ -1,6 +1,8 @@
 """extract: clean smoke -> results/{scene}/smoke.h5 (smoke, alpha: (T,H,W) in [0,1])."""
 
-from wildsmoke.extract import dense_smoke, light_smoke
+import numpy as np
+
+from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
@@ -18,9 +20,17 @@ if smoke_type == "light":
     (background,) = read_h5(snakemake.input.background, "background")
     atmospheric_light = read_attrs(snakemake.input.background)["atmospheric_light"]
     settings = snakemake.params.settings
-    smoke, alpha = light_smoke(frames, background, atmospheric_light, soft_masks,
-                               settings["colour_prior"], settings["window_sigma_px"])
+    grey = float(np.mean(atmospheric_light))
+    if settings["smoke_grey"] == "fit":
+        fitted = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"])
+        if fitted is None:
+            log.warning("the background is too uniform in colour to fit the smoke's grey: using the atmospheric light's")
+        else:
+            grey = fitted
+    log.info("smoke grey %.3f (the atmospheric light's %.3f)", grey, float(np.mean(atmospheric_light)))
+    smoke, alpha = light_smoke(frames, background, grey, soft_masks, settings["colour_prior"], settings["window_sigma_px"])
     attrs["atmospheric_light"] = atmospheric_light
+    attrs["smoke_grey"] = grey
 else:
     smoke, alpha = dense_smoke(frames, soft_masks)
 log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[soft_masks > 0.5].mean() if (soft_masks > 0.5).any() else 0.0)

@@ -15,49 +15,96 @@ from wildsmoke.imaging import to_gray
 # towards 0 (at a typical contrast of 0.1 the bias is about 1e-3 / 0.1 = 1%) and keeps the
 # determinant at least NORMAL_RIDGE^2 (the normal matrix is positive semi-definite before it).
 NORMAL_RIDGE = 1e-3
+# Determinant of the colour-free normal equations (9x the variance of the background's values
+# over the three channels and the window) at which a pixel counts half towards the smoke's
+# grey: a background of one grey cannot separate S from m, a varied one can. At 0.1 (a spread
+# of about 0.1) the ridge, which moves the determinant by about 4e-3, biases the fit by 4%.
+GREY_FIT_CONDITION = 0.1
+# Least total weight (opacity x conditioning, in pixels) for a fitted grey to be trusted.
+GREY_FIT_MIN_WEIGHT = 1.0
+# A soft mask above this is smoke (the masks stage's convention).
+SMOKE_LEVEL = 0.5
+
+
+def _check_window(window_sigma_px: float) -> None:
+    if not window_sigma_px >= 0.0:
+        raise ValueError(f"light_smoke: window_sigma_px must be >= 0, got {window_sigma_px}")
+
+
+def _haze_terms(frame: np.ndarray, clean: np.ndarray, window_sigma_px: float):
+    """Data terms of the normal equations of ``I - I_clean = -S I_clean + m`` over a Gaussian window.
+
+    frame, clean: (H,W,3). Returns ``(a11, a12, b1, b2)``, each (H,W): the system is
+    ``[[a11, a12], [a12, 3]] (S, m) = (b1, b2)`` before any prior.
+    """
+    def window(x: np.ndarray) -> np.ndarray:
+        return cv2.GaussianBlur(x, (0, 0), window_sigma_px) if window_sigma_px > 0 else x
+
+    clean = clean.astype(np.float32)
+    difference = frame.astype(np.float32) - clean
+    return (window((clean**2).sum(axis=-1)), -window(clean.sum(axis=-1)),
+            -window((difference * clean).sum(axis=-1)), window(difference.sum(axis=-1)))
+
+
+def _solve(a11, a12, a22, b1, b2):
+    """The 2x2 symmetric systems ``[[a11, a12], [a12, a22]] (S, m) = (b1, b2)``, ridged: (S, m, determinant)."""
+    a11, a22 = a11 + NORMAL_RIDGE, a22 + NORMAL_RIDGE
+    determinant = np.maximum(a11 * a22 - a12**2, NORMAL_RIDGE**2)
+    return (a22 * b1 - a12 * b2) / determinant, (a11 * b2 - a12 * b1) / determinant, determinant
+
+
+def fit_smoke_grey(frames: np.ndarray, background: np.ndarray, soft_masks: np.ndarray,
+                   window_sigma_px: float) -> float | None:
+    """The smoke's grey (radiance per unit opacity, in [0, 1]) as the video shows it.
+
+    Shapes as in ``light_smoke``. Inside the masks, ``(S, m)`` is fitted with no colour prior;
+    where the background's colours spread, that fit separates the smoke's opacity from its
+    radiance. The grey is ``sum w m / sum w S`` with ``w = S det / (det + GREY_FIT_CONDITION)``.
+    The dark channel's A is the brightest smoke by construction; self-shadowed smoke is darker.
+    Returns None when fewer than GREY_FIT_MIN_WEIGHT such pixels exist (a grey background).
+    """
+    _check_window(window_sigma_px)
+    radiance_sum = opacity_sum = 0.0
+    for t in range(len(frames)):
+        a11, a12, b1, b2 = _haze_terms(frames[t], background[t], window_sigma_px)
+        s, m, determinant = _solve(a11, a12, 3.0, b1, b2)
+        weight = np.clip(s, 0.0, 1.0) * (soft_masks[t] > SMOKE_LEVEL) * determinant / (determinant + GREY_FIT_CONDITION)
+        radiance_sum += float((weight * m).sum())
+        opacity_sum += float((weight * s).sum())
+    if opacity_sum < GREY_FIT_MIN_WEIGHT:
+        return None
+    return float(np.clip(radiance_sum / opacity_sum, 0.0, 1.0))
 
 
 def light_smoke(
-    frames: np.ndarray, background: np.ndarray, atmospheric_light: np.ndarray, soft_masks: np.ndarray,
+    frames: np.ndarray, background: np.ndarray, smoke_grey: float, soft_masks: np.ndarray,
     colour_prior: float, window_sigma_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Invert the haze model for light smoke, per pixel.
 
-    frames, background: (T,H,W,3) RGB in [0,1]; atmospheric_light: (3,) RGB; soft_masks: (T,H,W)
-    f_g(M) in [0,1]. The model is ``I = I_clean (1 - S) + m`` with ``m`` the smoke's premultiplied
-    grey radiance: the paper's ``S = 1 - (I - A)/(I_clean - A)``, radiance ``A S``, with the
-    smoke's colour free to stray from ``a`` (the grey of ``A``, the mean of its channels) at a
-    cost ``colour_prior * (m - a S)^2`` (self-shadowed smoke is darker than its lit top). Per
-    pixel, ``(S, m)`` is the least-squares solution over the three channels of the pixels
-    around it (Gaussian weights of sigma ``window_sigma_px``; 0 = the pixel alone: the video's
-    noise over the contrast ``I_clean - a`` then reaches S unfiltered) plus that prior;
+    frames, background: (T,H,W,3) RGB in [0,1]; smoke_grey ``a`` in [0, 1] (the grey of the
+    atmospheric light A, or ``fit_smoke_grey``); soft_masks: (T,H,W) f_g(M) in [0,1]. The model
+    is ``I = I_clean (1 - S) + m`` with ``m`` the smoke's premultiplied grey radiance: the paper's
+    ``S = 1 - (I - A)/(I_clean - A)``, radiance ``A S``, with the smoke's shade free to stray
+    from ``a`` at a cost ``colour_prior * (m - a S)^2`` (self-shadowed smoke is darker than its lit
+    top). Per pixel, ``(S, m)`` is the least-squares solution over the three channels of the
+    pixels around it (Gaussian weights of sigma ``window_sigma_px``; 0 = the pixel alone: the
+    video's noise over the contrast ``I_clean - a`` then reaches S unfiltered) plus that prior;
     ``colour_prior -> inf`` is the paper's model with a grey ``A``. Returns (radiance ``m``
     (T,H,W) in [0, S], opacity ``S`` (T,H,W) in [0, 1]), zero outside the masks.
     """
     if not colour_prior >= 0.0:
         raise ValueError(f"light_smoke: colour_prior must be >= 0, got {colour_prior}")
-    if not window_sigma_px >= 0.0:
-        raise ValueError(f"light_smoke: window_sigma_px must be >= 0, got {window_sigma_px}")
-
-    def window(x: np.ndarray) -> np.ndarray:
-        return cv2.GaussianBlur(x, (0, 0), window_sigma_px) if window_sigma_px > 0 else x
-
-    grey = float(np.mean(atmospheric_light))
+    _check_window(window_sigma_px)
+    grey = float(smoke_grey)
     radiance = np.zeros(frames.shape[:3], np.float32)
     opacity = np.zeros(frames.shape[:3], np.float32)
     for t in range(len(frames)):
-        clean = background[t].astype(np.float32)
-        difference = frames[t].astype(np.float32) - clean
-        a11 = window((clean**2).sum(axis=-1)) + colour_prior * grey**2 + NORMAL_RIDGE
-        a12 = -window(clean.sum(axis=-1)) - colour_prior * grey
-        a22 = 3.0 + colour_prior + NORMAL_RIDGE
-        b1 = -window((difference * clean).sum(axis=-1))
-        b2 = window(difference.sum(axis=-1))
-        determinant = np.maximum(a11 * a22 - a12**2, NORMAL_RIDGE**2)
-        s = np.clip((a22 * b1 - a12 * b2) / determinant, 0.0, 1.0)
-        m = np.clip((a11 * b2 - a12 * b1) / determinant, 0.0, s)
+        a11, a12, b1, b2 = _haze_terms(frames[t], background[t], window_sigma_px)
+        s, m, _ = _solve(a11 + colour_prior * grey**2, a12 - colour_prior * grey, 3.0 + colour_prior, b1, b2)
+        s = np.clip(s, 0.0, 1.0)
         opacity[t] = s * soft_masks[t]
-        radiance[t] = m * soft_masks[t]
+        radiance[t] = np.clip(m, 0.0, s) * soft_masks[t]
     return radiance, opacity
 
 

@@ -20,14 +20,15 @@ if smoke_type == "light":
     (background,) = read_h5(snakemake.input.background, "background")
     atmospheric_light = read_attrs(snakemake.input.background)["atmospheric_light"]
     settings = snakemake.params.settings
-    grey = float(np.mean(atmospheric_light))
+    atmospheric_grey = float(np.mean(atmospheric_light))
+    grey = atmospheric_grey
     if settings["smoke_grey"] == "fit":
         fitted = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"])
         if fitted is None:
             log.warning("the background is too uniform in colour to fit the smoke's grey: using the atmospheric light's")
         else:
             grey = fitted
-    log.info("smoke grey %.3f (the atmospheric light's %.3f)", grey, float(np.mean(atmospheric_light)))
+    log.info("smoke grey %.3f (the atmospheric light's %.3f)", grey, atmospheric_grey)
     smoke, alpha = light_smoke(frames, background, grey, soft_masks, settings["colour_prior"], settings["window_sigma_px"])
     attrs["atmospheric_light"] = atmospheric_light
     attrs["smoke_grey"] = grey

@@ -83,28 +83,25 @@ class _BackgroundFlows:
             del self._filled[key]
 
 
-def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int, targets: np.ndarray | None = None,
+def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
                       progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The background of each frame where another frame shows it smoke-free.
 
-    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. The pixels looked up are ``targets (T,H,W)``
-    bool, by default the hidden ones (``~clean``). Looks up to ``window`` frames each way,
+    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. Looks up to ``window`` frames each way,
     nearest first (later before earlier at equal distance). Returns ``revealed (T,H,W,3)``
-    (the frame itself where nothing was revealed or the pixel is no target) and ``found
-    (T,H,W)`` bool (targets given a revealed value). ``progress(1)`` is called per frame.
+    (the frame itself where nothing was revealed or the pixel is clean) and ``found (T,H,W)``
+    bool (hidden pixels given a revealed value). ``progress(1)`` is called per frame.
     """
     n_frames, height, width, _ = frames.shape
-    targets = ~clean if targets is None else targets
-    for name, array in (("clean", clean), ("targets", targets)):
-        if array.shape != frames.shape[:3]:
-            raise ValueError(f"reveal_background: {name} {array.shape} does not match frames {frames.shape[:3]}")
+    if clean.shape != frames.shape[:3]:
+        raise ValueError(f"reveal_background: clean {clean.shape} does not match frames {frames.shape[:3]}")
     flows = _BackgroundFlows(frames, clean)
     grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
     for t in range(n_frames):
-        todo = targets[t].copy()
+        todo = ~clean[t]
         maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
         for distance in range(1, window + 1):
             if not todo.any():

@@ -3,6 +3,7 @@
 import numpy as np
 
 from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
@@ -34,7 +35,7 @@ if smoke_type == "light":
     attrs["smoke_grey"] = grey
 else:
     smoke, alpha = dense_smoke(frames, soft_masks)
-log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[soft_masks > 0.5].mean() if (soft_masks > 0.5).any() else 0.0)
+log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[soft_masks > SMOKE_MASK_LEVEL].mean() if (soft_masks > SMOKE_MASK_LEVEL).any() else 0.0)
 
 provenance = make_provenance("extract", dict(snakemake.params.items()), dict(snakemake.input.items()))
 write_h5(

@@ -21,9 +21,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from wildsmoke.imaging import SMOKE_MASK_LEVEL
+
 # --- named constants (thresholds and guards) -------------------------------------------
-# A soft mask above this is smoke (the masks stage's convention).
-SMOKE_THRESHOLD = 0.5
+# Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
+CROP_SMOKE_FRACTION = 0.5
 # Revised LayerNorm variance floor inside its sqrt (the official RLN's eps).
 RLN_EPS = 1e-5
 # Total down-sampling (two stride-2 patch merges) times the attention window: padding every
@@ -441,7 +443,7 @@ def atmospheric_light(frames: np.ndarray, masks: np.ndarray, config: DehazeConfi
     """
     frames, masks = _check_video(frames, masks)
     dark = np.stack([dark_channel(f, config.dark_patch) for f in frames])
-    inside = masks > SMOKE_THRESHOLD
+    inside = masks > SMOKE_MASK_LEVEL
     if not inside.any():
         inside = np.ones_like(inside)
     values = dark[inside]
@@ -575,7 +577,7 @@ class _BlendSampler:
             s = s[:, ::-1]
         zoom = float(np.exp(rng.uniform(np.log(cfg.scale_min), np.log(cfg.scale_max))))
         s = cv2.resize(np.ascontiguousarray(s), None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
-        ys, xs = np.nonzero(s > SMOKE_THRESHOLD * s.max())
+        ys, xs = np.nonzero(s > CROP_SMOKE_FRACTION * s.max())
         k = rng.integers(len(ys))
         y0 = ys[k] - rng.integers(0, ch)  # the chosen smoke pixel lands at a random crop position
         x0 = xs[k] - rng.integers(0, cw)
@@ -619,7 +621,7 @@ def fine_tune(model: nn.Module, frames: np.ndarray, masks: np.ndarray, A: np.nda
     if not clean.any():
         raise ValueError("fine_tune: no smoke-free pixels (the masks cover every frame): "
                          "there is no clean background to build training blends from")
-    if not (masks > SMOKE_THRESHOLD).any() or config.iterations == 0:
+    if not (masks > SMOKE_MASK_LEVEL).any() or config.iterations == 0:
         return []
     device = torch.device(device)
     sampler = _BlendSampler(frames, clean, coarse_opacity(frames, masks, A, config), A, config)

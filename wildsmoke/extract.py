@@ -8,7 +8,7 @@ smoke itself.
 import cv2
 import numpy as np
 
-from wildsmoke.imaging import to_gray
+from wildsmoke.imaging import SMOKE_MASK_LEVEL, to_gray
 
 # Ridge added to the per-pixel 2x2 normal equations of (S, m). Where the background matches
 # the smoke's grey (I_clean = a) the data cannot tell S from m; the ridge then pulls both
@@ -22,8 +22,6 @@ NORMAL_RIDGE = 1e-3
 GREY_FIT_CONDITION = 0.1
 # Least total weight (opacity x conditioning, in pixels) for a fitted grey to be trusted.
 GREY_FIT_MIN_WEIGHT = 1.0
-# A soft mask above this is smoke (the masks stage's convention).
-SMOKE_LEVEL = 0.5
 
 
 def _check_window(window_sigma_px: float) -> None:
@@ -68,7 +66,7 @@ def fit_smoke_grey(frames: np.ndarray, background: np.ndarray, soft_masks: np.nd
     for t in range(len(frames)):
         a11, a12, b1, b2 = _haze_terms(frames[t], background[t], window_sigma_px)
         s, m, determinant = _solve(a11, a12, 3.0, b1, b2)
-        weight = np.clip(s, 0.0, 1.0) * (soft_masks[t] > SMOKE_LEVEL) * determinant / (determinant + GREY_FIT_CONDITION)
+        weight = np.clip(s, 0.0, 1.0) * (soft_masks[t] > SMOKE_MASK_LEVEL) * determinant / (determinant + GREY_FIT_CONDITION)
         radiance_sum += float((weight * m).sum())
         opacity_sum += float((weight * s).sum())
     if opacity_sum < GREY_FIT_MIN_WEIGHT:

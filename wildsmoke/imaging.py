@@ -5,6 +5,8 @@ import numpy as np
 
 # ITU-R BT.601 luma weights for RGB -> grey.
 LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], np.float32)
+# A soft smoke mask (f_g(M), as masks.h5 holds it) above this is smoke.
+SMOKE_MASK_LEVEL = 0.5
 
 
 def working_size(height: int, width: int, max_size: int) -> tuple[int, int]:

@@ -6,6 +6,8 @@ All images are float arrays in [0, 1]; shapes are broadcast-compatible.
 import cv2
 import numpy as np
 
+from wildsmoke.imaging import SMOKE_MASK_LEVEL
+
 # PSNR of identical images is infinite; report it capped at this mean squared error floor
 # (1e-10 -> 100 dB), so that JSON and tables stay finite.
 MSE_FLOOR = 1e-10
@@ -89,7 +91,7 @@ def extraction_metrics(
     truth = gt_alpha > gt_threshold
     zeros = np.zeros_like(alpha)
     result = {
-        "mask_iou": mean_iou(masks > 0.5, truth),
+        "mask_iou": mean_iou(masks > SMOKE_MASK_LEVEL, truth),
         "mask_iou_copy_reference": mean_iou(np.broadcast_to(truth[:1], truth.shape), truth),
         "opacity_psnr": psnr(alpha, gt_alpha),
         "opacity_psnr_all_zero": psnr(zeros, gt_alpha),

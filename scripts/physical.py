@@ -1,7 +1,5 @@
 """physical: PBF particles fitted to the smoke, then simulated into the future -> physical.h5, physical.png."""
 
-import numpy as np
-
 from wildsmoke.config import physical_configs, stage_config
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
@@ -46,4 +44,4 @@ write_h5(
         "buoyancy_per_frame": {"units": "PBF buoyancy after each training frame", "shape": "(T_train,)"},
     },
 )
-write_png(snakemake.output.preview, curve(np.log10(np.maximum(result.losses, 1e-8)).tolist()), provenance)
+write_png(snakemake.output.preview, curve(result.losses.tolist()), provenance)

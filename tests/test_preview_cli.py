@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from wildsmoke.cli import main
@@ -18,6 +19,14 @@ def test_previews_are_finite_images_in_range():
     for values in ([1.0, 0.5, 0.0], [3.0], [0.0, 0.0]):
         picture = curve(values)
         assert picture.shape == (240, 480, 3) and np.isfinite(picture).all()
+
+
+def test_curve_spans_the_values_and_refuses_negative_ones():
+    falling = curve(np.geomspace(0.3, 0.01, 200).tolist())
+    rows = np.flatnonzero((falling[..., 2] > falling[..., 0] + 0.2).any(axis=1))  # the blue line
+    assert rows.max() - rows.min() > 150  # from near the top to near the bottom of 240 rows
+    with pytest.raises(ValueError, match="values must be >= 0"):
+        curve(np.log10([0.3, 0.1]).tolist())  # logs already: the mistake that drew a flat line
 
 
 def test_inspect_prints_provenance_of_every_kind_of_output(tmp_path, capsys):

@@ -41,10 +41,17 @@ def overlay(frames: np.ndarray, masks: np.ndarray) -> np.ndarray:
 
 
 def curve(values: list[float]) -> np.ndarray:
-    """A line plot of ``values`` (log10 scale) on white, (H,W,3)."""
+    """A line plot of ``values`` (>= 0, e.g. losses; drawn on a log10 scale) on white, (H,W,3).
+
+    Negative values are an error: they would all sit on the floor of the log scale (a caller
+    that takes the log itself draws a flat line).
+    """
     height, width = CURVE_SIZE
     image = np.full((height, width, 3), 255, np.uint8)
-    logs = np.log10(np.maximum(np.asarray(values, np.float64), CURVE_LOG_FLOOR))
+    raw = np.asarray(values, np.float64)
+    if (raw < 0).any():
+        raise ValueError(f"curve: values must be >= 0 (it takes the log10 itself), got a minimum of {raw.min():.3g}")
+    logs = np.log10(np.maximum(raw, CURVE_LOG_FLOOR))
     if len(logs) >= 2:
         span = max(logs.max() - logs.min(), CURVE_LOG_FLOOR)
         x = CURVE_MARGIN + np.arange(len(logs)) / (len(logs) - 1) * (width - 2 * CURVE_MARGIN)

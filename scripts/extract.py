@@ -35,7 +35,8 @@ if smoke_type == "light":
     attrs["smoke_grey"] = grey
 else:
     smoke, alpha = dense_smoke(frames, soft_masks)
-log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[soft_masks > SMOKE_MASK_LEVEL].mean() if (soft_masks > SMOKE_MASK_LEVEL).any() else 0.0)
+inside = soft_masks > SMOKE_MASK_LEVEL
+log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[inside].mean() if inside.any() else 0.0)
 
 provenance = make_provenance("extract", dict(snakemake.params.items()), dict(snakemake.input.items()))
 write_h5(

@@ -160,6 +160,7 @@ properties:
       inference_batch: {type: integer}
       flip_average: {type: boolean}
       reveal_window: {type: integer}
+      reveal_align_px: {type: number}
       reveal_weight: {type: number}
   extract:
     type: object

@@ -18,7 +18,7 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import curve, overlay, strip
-from wildsmoke.reveal import combine_backgrounds, reveal_background
+from wildsmoke.reveal import align_to_frames, combine_backgrounds, reveal_background
 
 log = start(snakemake.log[0], "dehaze")
 set_threads(snakemake.threads)
@@ -52,6 +52,8 @@ if config.reveal_window > 0:
         revealed, found = reveal_background(frames, clean, config.reveal_window, progress=bar.update)
     hidden = int((~clean).sum())
     log.info("revealed %d of %d hidden pixels (%.1f%%)", found.sum(), hidden, 100.0 * found.sum() / max(hidden, 1))
+    if config.reveal_align_px > 0:
+        revealed = align_to_frames(frames, revealed, found, config.reveal_align_px)
     background = combine_backgrounds(frames, masks, background, revealed, found, config.reveal_weight)
     rows += [overlay(revealed, found), background]
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from wildsmoke.metrics import psnr
-from wildsmoke.reveal import combine_backgrounds, push_pull, reveal_background
+from wildsmoke.reveal import align_to_frames, combine_backgrounds, push_pull, reveal_background
 
 
 def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
@@ -80,6 +80,51 @@ def test_reveal_rejects_a_clean_mask_of_the_wrong_shape():
     frames, clean, _ = panning_scene(t=3)
     with pytest.raises(ValueError, match="does not match"):
         reveal_background(frames, clean[:, :-1], window=2)
+
+
+def hazy_shifted_scene(shift=(1.6, -1.2), opacity=0.5, h=48, w=56, seed=2):
+    """A textured background seen through uniform light smoke, and a revealed background that
+    is the true one shifted by ``shift`` (x, y) px: a registration error for alignment to undo."""
+    rng = np.random.default_rng(seed)
+    coarse = rng.uniform(0, 1, (h // 3, w // 3, 3)).astype(np.float32)
+    truth = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC).clip(0, 1)
+    move = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    revealed = cv2.warpAffine(truth, move, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    frame = (1 - opacity) * truth + opacity * 0.85
+    found = np.zeros((h, w), bool)
+    found[8:-8, 8:-8] = True
+    return frame[None], revealed[None], found[None], truth[None]
+
+
+def test_alignment_undoes_a_registration_error_through_light_smoke():
+    frames, revealed, found, truth = hazy_shifted_scene()
+    aligned = align_to_frames(frames, revealed, found, max_shift_px=3.0)
+    before, after = psnr(revealed[found], truth[found]), psnr(aligned[found], truth[found])
+    assert after > before + 6.0, (before, after)
+    assert np.array_equal(aligned[~found], revealed[~found])  # only revealed pixels move
+
+
+def test_alignment_shifts_no_further_than_its_cap():
+    frames, revealed, found, truth = hazy_shifted_scene(shift=(2.0, 0.0))
+    capped = align_to_frames(frames, revealed, found, max_shift_px=0.5)
+    # a half-pixel move at most: still far from the truth, closer than the 2 px error
+    assert psnr(revealed[found], truth[found]) < psnr(capped[found], truth[found]) < psnr(
+        align_to_frames(frames, revealed, found, 3.0)[found], truth[found])
+    assert np.array_equal(align_to_frames(frames, revealed, found, 0.0), revealed)
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0])
+def test_alignment_of_flat_black_or_saturated_frames_is_finite(value):
+    frames = np.full((2, 24, 24, 3), value, np.float32)
+    found = np.ones((2, 24, 24), bool)
+    aligned = align_to_frames(frames, frames.copy(), found, 3.0)
+    assert np.isfinite(aligned).all() and np.allclose(aligned, value)
+
+
+def test_alignment_rejects_a_negative_cap():
+    frames, revealed, found, _ = hazy_shifted_scene()
+    with pytest.raises(ValueError, match="max_shift_px"):
+        align_to_frames(frames, revealed, found, -1.0)
 
 
 def test_combine_takes_the_weighted_mean_inside_the_masks_only():

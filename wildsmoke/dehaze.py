@@ -78,11 +78,16 @@ class DehazeConfig:
     flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
     # the background revealed by motion in other frames (wildsmoke/reveal.py)
     reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
-    # 0..1: its share in the blend with the network's background. On toy / dev_light, 0.5 gives
-    # the best background (23.4 / 22.8 dB in the smoke) and 0.7 the best opacity after extraction
-    # (26.6 / 24.3 dB against 26.2 / 23.5): the network's smoke residue biases S, the revealed
-    # background's misalignment is noise that the extraction's window averages out.
-    reveal_weight: float = 0.7
+    # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off). On
+    # toy / dev_light (at reveal_weight 0.8) it lifts the background in the smoke from 23.0 / 22.6
+    # to 23.7 / 23.4 dB, opacity after extraction from 26.8 / 24.9 to 27.2 / 25.7 dB.
+    reveal_align_px: float = 3.0
+    # 0..1: its share in the blend with the network's background. The network's smoke residue
+    # biases S, the revealed background's misalignment is noise that the extraction's window
+    # averages out; aligned, 0.8 gives the best background on toy and dev_light and, within
+    # 0.1 dB of 0.85, the best opacity (0.5 / 0.7 / 0.8 / 1.0: opacity 21.8 / 24.8 / 25.7 / 24.0
+    # dB on dev_light).
+    reveal_weight: float = 0.8
 
     def __post_init__(self):
         for name, (low, high) in CONFIG_RANGES.items():
@@ -104,7 +109,8 @@ CONFIG_RANGES = {
     "smoke_shading": (0.0, 0.5), "clean_margin_px": (0, 32), "smokes_per_crop": (1, 8),
     "min_clean_fraction": (0.0, 1.0), "iterations": (0, 100_000), "batch": (1, 256), "crop": (8, 1024),
     "lr": (1e-6, 0.1), "weight_decay": (0.0, 1.0), "grad_clip": (1e-3, 1e3), "warmup": (0, 10_000),
-    "seed": (0, 2**31 - 1), "inference_batch": (1, 256), "reveal_window": (0, 10_000), "reveal_weight": (0.0, 1.0),
+    "seed": (0, 2**31 - 1), "inference_batch": (1, 256), "reveal_window": (0, 10_000),
+    "reveal_align_px": (0.0, 16.0), "reveal_weight": (0.0, 1.0),
 }
 
 

@@ -7,6 +7,11 @@ by push-pull interpolation (the background's motion is smooth; the smoke's is no
 these one-frame flows outwards from ``t`` maps each hidden pixel to frames ``t±1, t±2, ...``;
 the nearest frame in which it lands on a smoke-free pixel gives its value (the median of
 several such frames, or the mean of the nearest on each side, measured no better).
+:func:`align_to_frames` then corrects what the chained, filled-in flow gets slightly wrong (most
+where the background's motion jumps, as at a horizon, which the filling smooths over): light
+smoke lets the background's texture show through, so the revealed background is re-registered
+to each frame by optical flow between the two, both normalised to local zero mean and unit
+contrast (the smoke's haze changes an image's local mean and contrast, not its texture).
 
 Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
 no smoke at all (the soft masks' support grown by a margin).
@@ -29,6 +34,18 @@ FLOW_MARGIN_PX = 8
 # A warped pixel counts as smoke-free when the bilinear blend of its source's clean indicator
 # is above this, i.e. all four source pixels are clean (up to round-off).
 SOURCE_CLEAN_LEVEL = 0.99
+# Local contrast normalisation before aligning a revealed background to its frame: Gaussian
+# window (px), floor added to the local standard deviation (grey in [0, 1]; about 2.5 grey levels,
+# below a compressed video's noise: flat, black or saturated areas map to 0, never divide by 0)
+# and the grey levels per standard deviation when the result is stored as 8 bits for DIS.
+ALIGN_WINDOW_PX = 3.0
+ALIGN_CONTRAST_FLOOR = 1e-2
+ALIGN_GREY_LEVELS_PER_STD = 40.0
+# Gaussian sigma (px) smoothing the alignment flow: the correction is a slowly varying
+# registration error, not per-pixel motion.
+ALIGN_FLOW_SIGMA_PX = 2.0
+# Shorter alignment shifts than this (px) are not rescaled to the cap (the cap divides by the length).
+ALIGN_SHIFT_FLOOR = 1e-6
 
 
 def push_pull(values: np.ndarray, known: np.ndarray) -> np.ndarray:
@@ -128,6 +145,42 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
         if progress is not None:
             progress(1)
     return revealed, found
+
+
+def _normalised_grey(image: np.ndarray) -> np.ndarray:
+    """(H,W,3) RGB in [0,1] -> (H,W) uint8: grey at local zero mean and unit contrast, 128 +- 40 per std."""
+    grey = image.mean(axis=2)
+    mean = cv2.GaussianBlur(grey, (0, 0), ALIGN_WINDOW_PX)
+    variance = cv2.GaussianBlur(grey * grey, (0, 0), ALIGN_WINDOW_PX) - mean * mean
+    std = np.sqrt(np.maximum(variance, 0.0))  # round-off can make the variance slightly negative
+    z = (grey - mean) / (std + ALIGN_CONTRAST_FLOOR)
+    return np.clip(z * ALIGN_GREY_LEVELS_PER_STD + 128.0, 0.0, 255.0).astype(np.uint8)
+
+
+def align_to_frames(frames: np.ndarray, revealed: np.ndarray, found: np.ndarray, max_shift_px: float) -> np.ndarray:
+    """Re-register the revealed background of each frame to the texture the frame itself shows.
+
+    ``frames``, ``revealed (T,H,W,3)`` RGB in [0,1], ``found (T,H,W)`` bool (as
+    ``reveal_background`` returns them). Per frame, DIS flow from the contrast-normalised frame
+    to the contrast-normalised revealed background, smoothed (``ALIGN_FLOW_SIGMA_PX``) and
+    shortened to at most ``max_shift_px`` px, resamples the revealed background; only ``found``
+    pixels change. Returns ``(T,H,W,3)`` float32.
+    """
+    if max_shift_px < 0:
+        raise ValueError(f"align_to_frames: max_shift_px = {max_shift_px}: expected >= 0")
+    height, width = found.shape[1:]
+    grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    aligned = np.array(revealed, np.float32, copy=True)
+    for t in np.flatnonzero(found.reshape(len(found), -1).any(axis=1)):
+        flow = dis.calc(_normalised_grey(frames[t]), _normalised_grey(revealed[t]), None)
+        flow = np.stack([cv2.GaussianBlur(flow[..., c], (0, 0), ALIGN_FLOW_SIGMA_PX) for c in range(2)], axis=-1)
+        length = np.linalg.norm(flow, axis=-1)
+        flow *= np.minimum(1.0, max_shift_px / np.maximum(length, ALIGN_SHIFT_FLOOR))[..., None]
+        warped = cv2.remap(revealed[t], grid_x + flow[..., 0], grid_y + flow[..., 1], cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)
+        aligned[t][found[t]] = warped[found[t]]
+    return aligned
 
 
 def combine_backgrounds(frames: np.ndarray, masks: np.ndarray, network: np.ndarray, revealed: np.ndarray,

@@ -79,6 +79,7 @@ properties:
       level_world: {type: boolean}
       seed: {type: integer}
       conf_threshold: {type: number}
+      frame_points: {type: integer}
       conf_steps: {type: integer}
       consistency_vote: {type: number}
       consistency_dilate: {type: number}

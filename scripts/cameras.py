@@ -71,10 +71,15 @@ write_h5(
         "source_to_world": {"units": "similarity from the backend's own world", "shape": "(4, 4)"},
     },
 )
-write_h5(
-    snakemake.output.points,
-    {"points": cameras.points.astype(np.float32)},
-    provenance,
-    dataset_attrs={"points": {"units": "world units, smoke centroid at the origin", "shape": "(N, 3)"}},
-)
+point_arrays = {"points": cameras.points.astype(np.float32)}
+point_attrs = {"points": {"units": "world units, smoke centroid at the origin", "shape": "(N, 3)"}}
+if cameras.frame_points is not None:
+    counts = [len(p) for p in cameras.frame_points]
+    point_arrays["frame_points"] = np.concatenate(cameras.frame_points).astype(np.float32).reshape(-1, 3)
+    point_arrays["frame_offsets"] = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    point_attrs["frame_points"] = {"units": "world units; frame t's smoke surface points are rows "
+                                            "frame_offsets[t]:frame_offsets[t+1]", "shape": "(P, 3)"}
+    point_attrs["frame_offsets"] = {"units": "row index into frame_points", "shape": "(T+1,)"}
+    log.info("per-frame surface points: %d to %d a frame", min(counts), max(counts))
+write_h5(snakemake.output.points, point_arrays, provenance, dataset_attrs=point_attrs)
 write_png(snakemake.output.preview, plot_cameras(cameras.c2w, cameras.points), provenance)

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from wildsmoke.config import stage_config
-from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.h5 import dataset_names, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
@@ -26,6 +26,10 @@ config = stage_config(ViewsConfig, settings, "views")
 smoke, alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 (points,) = read_h5(snakemake.input.points, "points")
+frame_points = None  # each frame's own surface points, where the cameras backend measured them
+if "frame_points" in dataset_names(snakemake.input.points):
+    surface, offsets = read_h5(snakemake.input.points, "frame_points", "frame_offsets")
+    frame_points = [surface[offsets[t]:offsets[t + 1]] for t in range(len(offsets) - 1)]
 total, height, width = smoke.shape
 
 if "imported" in snakemake.input.keys():
@@ -47,7 +51,7 @@ if "imported" in snakemake.input.keys():
     cameras = np.stack([[orbit_pose(c2w[t], centre, a, config.elevation_deg) for a in config.offsets] for t in range(total)])
     backend = "import"
 else:
-    views = builtin(smoke, alpha, c2w, K, points, config)
+    views = builtin(smoke, alpha, c2w, K, points, config, frame_points)
     images, opacity, cameras = views.images, views.alpha, views.c2w
     backend = "builtin"
 weights = np.repeat(frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1)

@@ -149,6 +149,30 @@ def test_dust3r_recovers_cameras_and_points(scene):
     assert ok.all() and scene["masks"][0][row, col].mean() > 0.95
 
 
+def test_dust3r_frame_points_lie_on_each_frames_smoke_surface(scene):
+    cam = run_dust3r(scene)
+    assert len(cam.frame_points) == len(scene["gt"])
+    s, r, t = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    for f, pts in enumerate(cam.frame_points):
+        assert 50 <= len(pts) <= C.CameraConfig().frame_points and np.all(np.isfinite(pts))
+        uv, depth = C.project_gl(pts, cam.c2w[f], cam.K[f])
+        col, row = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
+        assert (depth > 0).all() and scene["masks"][f][row.clip(0, scene["h"] - 1), col.clip(0, scene["w"] - 1)].mean() > 0.95
+        radius = np.linalg.norm(pts @ (s * r).T + t - SMOKE_CENTRE, axis=1)  # on the sphere's surface
+        np.testing.assert_allclose(radius, SMOKE_RADIUS, rtol=0.02)
+
+
+def test_dust3r_frame_points_drop_the_background_seen_through_a_mask(scene):
+    # Masks one pixel too wide: their rim shows the background sphere, several times farther away.
+    grown = np.stack([cv2.dilate(m.astype(np.uint8), np.ones((3, 3), np.uint8)) for m in scene["masks"]]).astype(np.float32)
+    cam = run_dust3r(scene, masks=grown)
+    s, r, t = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    for pts in cam.frame_points:
+        radius = np.linalg.norm(pts @ (s * r).T + t - SMOKE_CENTRE, axis=1)
+        assert radius.max() < 1.1 * SMOKE_RADIUS
+    assert all(len(p) == 0 for p in run_dust3r(scene, config=C.CameraConfig(frame_points=0)).frame_points)
+
+
 def test_intrinsics_rescale_to_working_size(scene):
     cam = run_dust3r(scene, working=(128, 96))
     assert cam.width == 128 and cam.height == 96

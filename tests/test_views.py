@@ -295,6 +295,35 @@ def test_builtin_zero_offset_reproduces_input():
     assert psnr(out.images[0, 0], smoke[0]) > 50.0
 
 
+def test_builtin_takes_depths_from_each_frames_own_points():
+    # The smoke has moved since the initial points were taken: towards the camera and aside.
+    start = blob_density(([0.0, 0.0, 0.0], 0.08, 3.0))
+    now = blob_density(([0.12, 0.0, 0.25], 0.08, 3.0))
+    smoke, alpha = render_all(now, [CAMERA])
+    initial, current = sample_points(start), sample_points(now)
+    config = ViewsConfig(offsets=(20.0, 30.0))
+    stale = builtin(smoke, alpha, CAMERA[None], K, initial, config)
+    fresh = builtin(smoke, alpha, CAMERA[None], K, initial, config, frame_points=[current])
+    np.testing.assert_allclose(fresh.c2w, stale.c2w)  # the orbit centre is still the initial points'
+    true_smoke, true_alpha = render_all(now, stale.c2w[0])
+    for i in range(2):
+        assert psnr(fresh.images[0, i], true_smoke[i]) > psnr(stale.images[0, i], true_smoke[i]) + 3.0
+        assert psnr(fresh.alpha[0, i], true_alpha[i]) > psnr(stale.alpha[0, i], true_alpha[i]) + 3.0
+
+
+def test_builtin_frame_points_fall_back_to_the_initial_points():
+    density = blob_density(([0.05, 0.0, 0.0], 0.1, 2.0), ([-0.1, 0.1, 0.15], 0.06, 3.0))
+    smoke, alpha = render_all(density, [CAMERA, CAMERA])
+    points = sample_points(density)
+    plain = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points)
+    few = points[: views.MIN_FRAME_POINTS - 1] + 0.3  # too few to trust: ignored
+    same = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points, frame_points=[points, few])
+    np.testing.assert_array_equal(same.images, plain.images)
+    np.testing.assert_array_equal(same.alpha, plain.alpha)
+    with pytest.raises(ValueError, match="frame_points"):
+        builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points, frame_points=[points])
+
+
 def test_builtin_empty_and_opaque_frames():
     smoke = np.zeros((3, SIZE, SIZE), np.float32)
     alpha = np.zeros_like(smoke)

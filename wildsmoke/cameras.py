@@ -7,7 +7,8 @@ Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the Open
 ``(W,H)`` with pixel ``(col j, row i)`` covering ``[j, j+1) x [i, i+1)`` (so its centre is at
 ``j + 0.5``, and ``cx = W/2`` is the image centre; DUSt3R's pointmaps and the ground truth use
 the same convention), and initial smoke points ``points (N,3)``, ``min_points <= N <= max_points``
-(100-300 by default). Project a world point ``X`` with ``x_c = R^T (X - C)``,
+(100-300 by default). The DUSt3R backend also gives ``frame_points``: each frame's own smoke
+surface points, from its pointmap (the views stage takes its depths from them). Project a world point ``X`` with ``x_c = R^T (X - C)``,
 ``u = fx x_c/(-z_c) + cx``, ``v = cy - fy y_c/(-z_c)``.
 
 World unit (every backend): the world is translated so that the smoke points' centroid is the
@@ -79,6 +80,12 @@ MIN_COUNT = 1
 # of unseen parameters (a point behind every camera, the scale gauge) stay invertible.
 LM_DAMPING_FLOOR = 1e-9
 
+# A pointmap pixel inside a smoke mask joins its frame's surface points only if its distance
+# from the camera is within this fraction of the frame's median: masked pixels where the smoke
+# is thin show the background behind it (DESIGN.md: the pointmap is the smoke's surface only
+# where it is opaque enough), several times farther away.
+FRAME_POINT_DEPTH_BAND = 0.25
+
 # DUSt3R (OpenCV) -> OpenGL, world y up: C_gl = F C_cv F, x' = diag(1,-1,-1) x.
 F_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -108,6 +115,7 @@ class CameraConfig:
     # -- from_dust3r
     conf_threshold: float = 2.0  # keep pixels with raw DUSt3R confidence above this, [1, inf)
     conf_steps: int = 6  # fallback: halve (threshold - 1) this many times, [0, 20]
+    frame_points: int = 400  # most surface points kept per frame (random subset), [0, 10^5]; 0 = none
 
     # -- from_transforms / single-view fallback
     single_view_depth: float = 0.0  # depth of the smoke (source world units) when one view
@@ -156,7 +164,8 @@ class Cameras:
     width, height: the working size (px); backend: "dust3r" | "transforms" | "builtin";
     notes: warnings and fallbacks taken, in words; source_to_world (4,4): the similarity
     ``x_world = s R x_source + t`` applied to the backend's own world (after the F flip for
-    DUSt3R).
+    DUSt3R); frame_points: per frame (P_t,3) smoke surface points measured in that frame
+    (DUSt3R pointmaps), or None when the backend measures no per-frame depth.
     """
 
     c2w: np.ndarray
@@ -167,6 +176,7 @@ class Cameras:
     backend: str
     notes: list[str] = field(default_factory=list)
     source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    frame_points: list[np.ndarray] | None = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -603,6 +613,8 @@ def _check_config(config: CameraConfig) -> None:
             f"need 1 <= min_points <= target_points <= max_points, got "
             f"{config.min_points}, {config.target_points}, {config.max_points}"
         )
+    if not 0 <= config.frame_points <= 100_000:
+        raise ValueError(f"frame_points = {config.frame_points}: expected 0..100000")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -633,6 +645,7 @@ def from_dust3r(
     Fallbacks (each adds a note): fewer than min_points pixels -> the threshold is lowered,
     halving (threshold - 1) up to ``conf_steps`` times, then every masked pixel is kept; still
     too few -> jittered copies are added; no smoke pixel at all -> a ball at the scene centre.
+    Frame points: see :func:`dust3r_frame_points` (the threshold as finally used).
     """
     _check_config(config)
     thr = float(config.conf_threshold if conf_threshold is None else conf_threshold)
@@ -697,7 +710,8 @@ def from_dust3r(
         found = found[np.random.default_rng(config.seed).choice(len(found), 100_000, replace=False)]
     kp = k.copy()
     kp[:, :2] /= np.array([[sx], [sy]])  # intrinsics in px of the pointmap
-    found = _consistent(found, c2w, kp, _resize_masks(masks, hp, wp) > config.mask_threshold, config, notes)
+    all_smoke = _resize_masks(masks, hp, wp) > config.mask_threshold
+    found = _consistent(found, c2w, kp, all_smoke, config, notes)
     found, dropped = _remove_outliers(found, config.outlier_factor)
     if dropped:
         notes.append(f"dropped {dropped} far outlier points")
@@ -710,8 +724,37 @@ def from_dust3r(
         notes.append("no smoke pixel in any mask: points are a ball at the scene centre")
         found = _blob(point, 0.05 * max(depth, MIN_DEPTH), config)
     points = _fill_points(found, config, notes, "dust3r")
+    surface = dust3r_frame_points(pts3d, conf, all_smoke, c2w, thr, config)
     c2w, points, sim, n2 = normalise_world(c2w, points, config.level_world)
-    return Cameras(c2w, k, points, width, height, "dust3r", notes + n2, sim)
+    frame_points = [p @ sim[:3, :3].T + sim[:3, 3] for p in surface]
+    return Cameras(c2w, k, points, width, height, "dust3r", notes + n2, sim, frame_points)
+
+
+def dust3r_frame_points(pts3d: np.ndarray, conf: np.ndarray, smoke: np.ndarray, c2w: np.ndarray,
+                        conf_threshold: float, config: CameraConfig) -> list[np.ndarray]:
+    """Each frame's smoke surface points from its own pointmap, in the flipped DUSt3R world.
+
+    pts3d (T,h,w,3) DUSt3R (OpenCV) world; conf (T,h,w) raw; smoke (T,h,w) bool masks at the
+    pointmap size; c2w (T,4,4) OpenGL cameras in the flipped world. Per frame: finite pixels
+    inside the mask with conf above ``conf_threshold``, flipped by diag(1,-1,-1); those whose
+    camera distance is within FRAME_POINT_DEPTH_BAND of the frame's median are kept, at most
+    ``config.frame_points`` of them (a seeded random subset). Returns T arrays (P_t,3), P_t >= 0.
+    """
+    rng = np.random.default_rng(config.seed)
+    out = []
+    for t in range(len(pts3d)):
+        sel = smoke[t] & (conf[t] > conf_threshold) & np.all(np.isfinite(pts3d[t]), axis=-1)
+        pts = pts3d[t][sel].astype(np.float64) * np.array([1.0, -1.0, -1.0])
+        if config.frame_points == 0 or len(pts) == 0:
+            out.append(np.zeros((0, 3)))
+            continue
+        distance = np.linalg.norm(pts - c2w[t, :3, 3], axis=1)
+        median = float(np.median(distance))
+        pts = pts[np.abs(distance - median) <= FRAME_POINT_DEPTH_BAND * median]
+        if len(pts) > config.frame_points:
+            pts = pts[rng.choice(len(pts), config.frame_points, replace=False)]
+        out.append(pts)
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

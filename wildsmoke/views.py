@@ -64,6 +64,9 @@ DIRECTION_FLOOR = 1e-12
 MIN_COLOUR_CONTRAST = 0.02
 # Rays x samples per chunk of the ray marcher: bounds its memory to about 200 MB.
 MARCH_CHUNK = 1 << 21
+# Fewest per-frame points a frame needs for its depth proxy to come from them (fewer: the
+# initial points): a handful of surface points cannot describe a plume's depth.
+MIN_FRAME_POINTS = 10
 # SV4D azimuths (deg) closer than this to a wanted offset are taken as that offset.
 AZIMUTH_TOLERANCE_DEG = 0.5
 # Shading of render_density, fitted on dev_light's input frames (see fit_shading): emission per
@@ -392,11 +395,16 @@ def _view(rows: _Rows, source: np.ndarray, target: np.ndarray, k: np.ndarray, he
 
 
 def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray, points: np.ndarray,
-            config: ViewsConfig = ViewsConfig()) -> Views:
+            config: ViewsConfig = ViewsConfig(), frame_points: list[np.ndarray] | None = None) -> Views:
     """Novel views of every frame at ``config.offsets`` about the centre of ``points``.
 
     smoke, alpha: (T,H,W) in [0,1], premultiplied radiance and opacity; c2w (T,4,4) OpenGL;
-    k (T,3,3) or (3,3) px; points (N,3) initial smoke points (world units).
+    k (T,3,3) or (3,3) px; points (N,3) initial smoke points (world units); frame_points:
+    optional per frame (P_t,3) smoke points measured in that frame (DUSt3R's surface points):
+    a frame with at least MIN_FRAME_POINTS of them takes its depth proxy from them instead of
+    from ``points`` (the orbit centre stays the centre of ``points``). On dev_light that lifts
+    the views' smoke PSNR at -10/10/20/30 deg from 27.4/26.7/23.7/21.9 to 28.3/29.1/27.3/25.4 dB:
+    the initial points describe frame 0, and the plume bends away from them.
 
     Method: each image row's smoke run (alpha blurred by ``silhouette_blur`` above
     ``silhouette_alpha``; every other smoke pixel is a run of its own) is a radially symmetric
@@ -424,13 +432,17 @@ def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray
         raise ValueError(f"views: c2w {c2w.shape}: expected ({frames}, 4, 4) for smoke {smoke.shape}")
     if points.shape[0] == 0:
         raise ValueError("views: points (0, 3): expected at least one initial smoke point (the orbit centre)")
+    if frame_points is not None and len(frame_points) != frames:
+        raise ValueError(f"views: {len(frame_points)} frame_points arrays: expected one per frame ({frames})")
     centre = points.mean(axis=0)
     offsets = np.asarray(config.offsets, np.float64)
     images = np.zeros((frames, len(offsets), height, width), np.float32)
     alphas = np.zeros_like(images)
     poses = np.zeros((frames, len(offsets), 4, 4))
     for t in range(frames):
-        rows = _rows(smoke[t], alpha[t], c2w[t], k[t], points, centre, config)
+        own = None if frame_points is None else np.asarray(frame_points[t], np.float64).reshape(-1, 3)
+        depth_points = own if own is not None and len(own) >= MIN_FRAME_POINTS else points
+        rows = _rows(smoke[t], alpha[t], c2w[t], k[t], depth_points, centre, config)
         for i, azimuth in enumerate(offsets):
             poses[t, i] = orbit_pose(c2w[t], centre, azimuth, config.elevation_deg)
             images[t, i], alphas[t, i] = _view(rows, c2w[t], poses[t, i], k[t], height, width, config)

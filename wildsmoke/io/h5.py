@@ -45,6 +45,12 @@ def read_h5(path: str | os.PathLike, *names: str) -> tuple:
         return tuple(f[n][()] for n in names)
 
 
+def dataset_names(path: str | os.PathLike) -> set[str]:
+    """Names of the root datasets of ``path`` (to read the optional ones that are there)."""
+    with h5py.File(path, "r") as f:
+        return set(f.keys())
+
+
 def read_attrs(path: str | os.PathLike) -> dict:
     """Root attributes of ``path``, with ``provenance`` decoded from JSON."""
     with h5py.File(path, "r") as f:

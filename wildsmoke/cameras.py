@@ -7,9 +7,9 @@ Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the Open
 ``(W,H)`` with pixel ``(col j, row i)`` covering ``[j, j+1) x [i, i+1)`` (so its centre is at
 ``j + 0.5``, and ``cx = W/2`` is the image centre; DUSt3R's pointmaps and the ground truth use
 the same convention), and initial smoke points ``points (N,3)``, ``min_points <= N <= max_points``
-(100-300 by default). The DUSt3R backend also gives ``frame_points``: each frame's own smoke
-surface points, from its pointmap (the views stage takes its depths from them). Project a world point ``X`` with ``x_c = R^T (X - C)``,
-``u = fx x_c/(-z_c) + cx``, ``v = cy - fy y_c/(-z_c)``.
+(100-300 by default); the DUSt3R backend also gives ``frame_points``, each frame's own smoke
+surface points from its pointmap (the views stage takes its depths from them). Project a world
+point ``X`` with ``x_c = R^T (X - C)``, ``u = fx x_c/(-z_c) + cx``, ``v = cy - fy y_c/(-z_c)``.
 
 World unit (every backend): the world is translated so that the smoke points' centroid is the
 origin, rotated so that +y is up, and scaled so that the mean distance from the camera centres

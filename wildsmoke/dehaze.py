@@ -80,7 +80,8 @@ class DehazeConfig:
     reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
     # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off). On
     # toy / dev_light (at reveal_weight 0.8) it lifts the background in the smoke from 23.0 / 22.6
-    # to 23.7 / 23.4 dB, opacity after extraction from 26.8 / 24.9 to 27.2 / 25.7 dB.
+    # to 23.7 / 23.4 dB, opacity after extraction from 26.6 / 25.1 to 27.2 / 25.7 dB
+    # (bench/measure_extraction.py, with reveal_weight moved from 0.7 to 0.8 in the same change).
     reveal_align_px: float = 3.0
     # 0..1: its share in the blend with the network's background. The network's smoke residue
     # biases S, the revealed background's misalignment is noise that the extraction's window

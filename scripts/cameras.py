@@ -7,7 +7,7 @@ import numpy as np
 
 from wildsmoke.cameras import CameraConfig, builtin, from_dust3r, from_transforms, plot_cameras
 from wildsmoke.config import stage_config
-from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.h5 import read_attrs, read_h5, row_offsets, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
@@ -76,7 +76,7 @@ point_attrs = {"points": {"units": "world units, smoke centroid at the origin", 
 if cameras.frame_points is not None:
     counts = [len(p) for p in cameras.frame_points]
     point_arrays["frame_points"] = np.concatenate(cameras.frame_points).astype(np.float32).reshape(-1, 3)
-    point_arrays["frame_offsets"] = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    point_arrays["frame_offsets"] = row_offsets(counts)
     point_attrs["frame_points"] = {"units": "world units; frame t's smoke surface points are rows "
                                             "frame_offsets[t]:frame_offsets[t+1]", "shape": "(P, 3)"}
     point_attrs["frame_offsets"] = {"units": "row index into frame_points", "shape": "(T+1,)"}

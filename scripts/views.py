@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from wildsmoke.config import stage_config
-from wildsmoke.io.h5 import dataset_names, read_h5, write_h5
+from wildsmoke.io.h5 import dataset_names, read_h5, split_rows, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
@@ -29,7 +29,7 @@ c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 frame_points = None  # each frame's own surface points, where the cameras backend measured them
 if "frame_points" in dataset_names(snakemake.input.points):
     surface, offsets = read_h5(snakemake.input.points, "frame_points", "frame_offsets")
-    frame_points = [surface[offsets[t]:offsets[t + 1]] for t in range(len(offsets) - 1)]
+    frame_points = split_rows(surface, offsets)
 total, height, width = smoke.shape
 
 if "imported" in snakemake.input.keys():

@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.h5 import row_offsets, split_rows
 from wildsmoke.io.provenance import dumps
 
 VISUAL_FIELDS = {  # name: (per-particle trailing shape, units)
@@ -29,8 +30,7 @@ UNIT_NORM_TOLERANCE = 1e-3  # |q| of a stored rotation must be 1 within this
 
 
 def _concat(frames: list[dict[str, np.ndarray]], fields: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    counts = [len(f["positions"]) for f in frames]
-    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    offsets = row_offsets([len(f["positions"]) for f in frames])
     return offsets, {name: np.concatenate([f[name] for f in frames]).astype(np.float32) for name in fields}
 
 
@@ -80,7 +80,8 @@ def read_frames_of(path: str | os.PathLike, group: str) -> list[dict[str, np.nda
     with h5py.File(path, "r") as f:
         offsets = f[group]["offsets"][()]
         arrays = {name: f[group][name][()] for name in fields}
-    return [{name: a[offsets[t] : offsets[t + 1]] for name, a in arrays.items()} for t in range(len(offsets) - 1)]
+    split = {name: split_rows(a, offsets) for name, a in arrays.items()}
+    return [{name: rows[t] for name, rows in split.items()} for t in range(len(offsets) - 1)]
 
 
 def validate_asset(path: str | os.PathLike) -> list[str]:

@@ -45,6 +45,16 @@ def read_h5(path: str | os.PathLike, *names: str) -> tuple:
         return tuple(f[n][()] for n in names)
 
 
+def row_offsets(counts) -> np.ndarray:
+    """(T+1,) int64 offsets of per-frame rows stored concatenated: frame t holds rows offsets[t]:offsets[t+1]."""
+    return np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]).astype(np.int64)
+
+
+def split_rows(values: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
+    """Concatenated rows (P,...) and their ``row_offsets`` (T+1,) -> T arrays, frame by frame."""
+    return [values[offsets[t]:offsets[t + 1]] for t in range(len(offsets) - 1)]
+
+
 def dataset_names(path: str | os.PathLike) -> set[str]:
     """Names of the root datasets of ``path`` (to read the optional ones that are there)."""
     with h5py.File(path, "r") as f:

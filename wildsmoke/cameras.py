@@ -88,6 +88,7 @@ FRAME_POINT_DEPTH_BAND = 0.25
 
 # DUSt3R (OpenCV) -> OpenGL, world y up: C_gl = F C_cv F, x' = diag(1,-1,-1) x.
 F_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
+POINT_FLIP = np.diag(F_FLIP)[:3]  # the same flip for points: x' = x * POINT_FLIP
 
 
 @dataclass(frozen=True)
@@ -690,7 +691,7 @@ def from_dust3r(
 
     frames = np.arange(n if config.point_frames <= 0 else min(n, config.point_frames))
     smoke = _resize_masks(masks[frames], hp, wp) > config.mask_threshold
-    pts = pts3d[frames].astype(np.float64) * np.array([1.0, -1.0, -1.0])
+    pts = pts3d[frames].astype(np.float64) * POINT_FLIP
     cf = conf[frames].astype(np.float64)
     base = smoke & np.all(np.isfinite(pts), axis=-1)
     sel = base & (cf > thr)
@@ -718,7 +719,7 @@ def from_dust3r(
     if len(found) == 0:
         point, _ = closest_point_to_rays(c2w[:, :3, 3], -c2w[:, :3, 2])
         if point is None:
-            mid = pts3d[0, hp // 2, wp // 2].astype(np.float64) * np.array([1.0, -1.0, -1.0])
+            mid = pts3d[0, hp // 2, wp // 2].astype(np.float64) * POINT_FLIP
             point = mid if np.all(np.isfinite(mid)) else c2w[0, :3, 3] - c2w[0, :3, 2]
         depth = float(np.linalg.norm(point - c2w[0, :3, 3]))
         notes.append("no smoke pixel in any mask: points are a ball at the scene centre")
@@ -740,12 +741,14 @@ def dust3r_frame_points(pts3d: np.ndarray, conf: np.ndarray, smoke: np.ndarray, 
     camera distance is within FRAME_POINT_DEPTH_BAND of the frame's median are kept, at most
     ``config.frame_points`` of them (a seeded random subset). Returns T arrays (P_t,3), P_t >= 0.
     """
+    if config.frame_points == 0:
+        return [np.zeros((0, 3)) for _ in range(len(pts3d))]
     rng = np.random.default_rng(config.seed)
     out = []
     for t in range(len(pts3d)):
         sel = smoke[t] & (conf[t] > conf_threshold) & np.all(np.isfinite(pts3d[t]), axis=-1)
-        pts = pts3d[t][sel].astype(np.float64) * np.array([1.0, -1.0, -1.0])
-        if config.frame_points == 0 or len(pts) == 0:
+        pts = pts3d[t][sel].astype(np.float64) * POINT_FLIP
+        if len(pts) == 0:
             out.append(np.zeros((0, 3)))
             continue
         distance = np.linalg.norm(pts - c2w[t, :3, 3], axis=1)

@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -28,23 +29,33 @@ def main() -> None:
     parser.add_argument("--scenes", nargs="+", default=["toy", "dev_light", "dev_dense"])
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/wildsmoke-asset-bench"))
+    parser.add_argument("--keep-others", action="store_true",
+                        help="keep the other scenes' entries of the existing OUT/asset.json (each entry says when it was run)")
     args = parser.parse_args()
 
     copy_checkout(args.workdir)
     config = {"scenes": {name: scene_entry(name) for name in args.scenes if name != "toy"}}
     (args.workdir / "bench.yaml").write_text(yaml.safe_dump(config))
-    report = {"machine": f"{os.cpu_count()} cores", "load_average_start": os.getloadavg(), "scenes": {}}
+    report = {"machine": f"{os.cpu_count()} cores", "scenes": {}}
     for name in args.scenes:
         target = f"results/{name}/metrics.json"
         extra = [] if name == "toy" else ["--configfile", "config.yaml", "bench.yaml"]
+        load_start = os.getloadavg()
         seconds = snakemake(args.workdir, target, *extra)
         metrics = json.loads((args.workdir / target).read_text())["metrics"]
-        report["scenes"][name] = {"wall_s": seconds, "stage_s": stage_seconds(args.workdir, name, STAGES), "metrics": metrics}
+        report["scenes"][name] = {"run": time.strftime("%Y-%m-%d %H:%M"), "wall_s": seconds, "stage_s": stage_seconds(args.workdir, name, STAGES), "metrics": metrics,
+                                  "load_average_start": load_start, "load_average_end": os.getloadavg()}
         print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
-    report["load_average_end"] = os.getloadavg()
+    if args.keep_others and (args.out / "asset.json").exists():
+        earlier = json.loads((args.out / "asset.json").read_text())
+        report["scenes"] = {**earlier["scenes"], **report["scenes"]}
+    write_report(report, args.out)
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "asset.json").write_text(json.dumps(report, indent=2))
+
+def write_report(report: dict, out: Path) -> None:
+    """``out/asset.json`` and ``out/asset.md`` (metrics, stage seconds, when and under what load) of ``report``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "asset.json").write_text(json.dumps(report, indent=2))
     rows = ["| scene | " + " | ".join(f"{c} PSNR / SSIM (black)" for c in COLUMNS) + " | wall s |",
             "|---" * (len(COLUMNS) + 2) + "|"]
     for name, entry in report["scenes"].items():
@@ -54,8 +65,10 @@ def main() -> None:
     rows += ["", "| scene | " + " | ".join(STAGES) + " |", "|---" * (len(STAGES) + 1) + "|"]
     for name, entry in report["scenes"].items():
         rows.append(f"| {name} | " + " | ".join(f"{entry['stage_s'].get(s, float('nan')):.0f}" for s in STAGES) + " |")
-    rows += ["", f"load average (1, 5, 15 min) at start {report['load_average_start']}, at end {report['load_average_end']}"]
-    (args.out / "asset.md").write_text("\n".join(rows) + "\n")
+    rows += [""] + [f"{name}: run {entry.get('run', '?')}, load average (1, 5, 15 min) at start "
+                    f"{entry.get('load_average_start')}, at end {entry.get('load_average_end')}"
+                    for name, entry in report["scenes"].items()]
+    (out / "asset.md").write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
 
 

@@ -48,7 +48,7 @@ background = recover_background(model, frames, masks, config, device)
 rows = [frames, background]
 if config.reveal_window > 0:
     with progress(len(frames), "revealing the background in other frames") as bar:
-        clean = smoke_free(masks, config)
+        clean = smoke_free(masks, config.clean_margin_px)
         revealed, found = reveal_background(frames, clean, config.reveal_window, progress=bar.update)
     hidden = int((~clean).sum())
     log.info("revealed %d of %d hidden pixels (%.1f%%)", found.sum(), hidden, 100.0 * found.sum() / max(hidden, 1))

@@ -2,13 +2,15 @@
 
 import numpy as np
 
-from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.dehaze import smoke_free
+from wildsmoke.extract import dense_core_grey, dense_smoke, fit_smoke_grey, light_smoke
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import strip
+from wildsmoke.reveal import fill_unrevealed, reveal_background
 
 log = start(snakemake.log[0], "extract")
 set_threads(snakemake.threads)
@@ -17,10 +19,10 @@ set_threads(snakemake.threads)
 (soft_masks,) = read_h5(snakemake.input.masks, "masks")
 smoke_type = read_attrs(snakemake.input.masks)["smoke_type"]
 attrs = {"smoke_type": smoke_type}
+settings = snakemake.params.settings
 if smoke_type == "light":
     (background,) = read_h5(snakemake.input.background, "background")
     atmospheric_light = read_attrs(snakemake.input.background)["atmospheric_light"]
-    settings = snakemake.params.settings
     atmospheric_grey = float(np.mean(atmospheric_light))
     grey = atmospheric_grey
     if settings["smoke_grey"] == "fit":
@@ -34,7 +36,21 @@ if smoke_type == "light":
     attrs["atmospheric_light"] = atmospheric_light
     attrs["smoke_grey"] = grey
 else:
-    smoke, alpha = dense_smoke(frames, soft_masks)
+    clean = smoke_free(soft_masks, settings["dense_clean_margin_px"])
+    with progress(len(frames), "revealing the background behind the smoke") as bar:
+        revealed, found = reveal_background(frames, clean, settings["dense_reveal_window"], progress=bar.update)
+    hidden = int((~clean).sum())
+    log.info("revealed %d of %d hidden pixels (%.1f%%); push-pull fills the rest", found.sum(), hidden,
+             100.0 * found.sum() / max(hidden, 1))
+    background = fill_unrevealed(revealed, clean | found)
+    grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"]) if settings["smoke_grey"] == "fit" else None
+    if grey is None:
+        grey = dense_core_grey(frames, soft_masks)
+        log.info("smoke grey %.3f from the smoke's core", grey)
+    else:
+        log.info("smoke grey %.3f fitted", grey)
+    smoke, alpha = dense_smoke(frames, background, grey, soft_masks, settings["colour_prior"], settings["window_sigma_px"])
+    attrs["smoke_grey"] = grey
 inside = soft_masks > SMOKE_MASK_LEVEL
 log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[inside].mean() if inside.any() else 0.0)
 
@@ -49,4 +65,4 @@ write_h5(
         "alpha": {"units": "opacity, [0, 1]", "shape": "(T, H, W)"},
     },
 )
-write_png(snakemake.output.preview, strip([frames, smoke, alpha]), provenance)
+write_png(snakemake.output.preview, strip([frames, background, smoke, alpha]), provenance)  # frames, background, smoke, opacity

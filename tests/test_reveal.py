@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from wildsmoke.metrics import psnr
-from wildsmoke.reveal import align_to_frames, combine_backgrounds, push_pull, reveal_background
+from wildsmoke.reveal import align_to_frames, combine_backgrounds, fill_unrevealed, push_pull, reveal_background
 
 
 def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
@@ -42,6 +42,18 @@ def test_push_pull_keeps_known_pixels_and_fills_a_ramp_smoothly():
 def test_push_pull_with_nothing_known_is_zero():
     filled = push_pull(np.full((7, 9, 2), 3.0, np.float32), np.zeros((7, 9), bool))
     assert np.array_equal(filled, np.zeros((7, 9, 2), np.float32))
+
+
+def test_fill_unrevealed_fills_only_the_unknown_pixels_of_each_frame():
+    revealed = np.stack([np.full((8, 8, 3), 0.25, np.float32), np.full((8, 8, 3), 0.75, np.float32)])
+    revealed[:, 3:5, 3:5] = 9.0  # unknown: smoke nobody saw behind
+    known = np.ones((2, 8, 8), bool)
+    known[:, 3:5, 3:5] = False
+    known[1] = True  # nothing to fill in frame 1
+    filled = fill_unrevealed(revealed, known)
+    np.testing.assert_allclose(filled[0], 0.25, atol=1e-6)
+    np.testing.assert_array_equal(filled[1], revealed[1])
+    assert filled.dtype == np.float32
 
 
 def test_reveal_recovers_a_background_panning_behind_an_opaque_band():

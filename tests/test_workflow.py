@@ -259,3 +259,29 @@ def test_ablation_table_has_every_row_and_finite_scores(built):
         for key in ("novel_view", "future_input_view", "future_novel_view"):
             assert 0 < row["scores"][key]["psnr"] < 100, (row["row"], key)
         assert row["row"] in table
+
+
+def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, tmp_path):
+    import h5py
+
+    from wildsmoke.metrics import psnr
+
+    override = tmp_path / "dense.yaml"
+    override.write_text(_scene_yaml("toy_dense", smoke="dense", gt="data/toy/gt.npz"))
+    configs = ("config.yaml", "tests/fast.yaml", str(override))
+    target = "results/toy_dense/extraction_metrics.json"
+    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {"ingest", "annotate", "masks", "extract",
+                                                                             "evaluate_extraction"}
+    snakemake(built, target, configs=configs)
+    results = built / "results" / "toy_dense"
+    with h5py.File(results / "smoke.h5") as f:
+        smoke, alpha = f["smoke"][()], f["alpha"][()]
+        assert f.attrs["smoke_type"] == "dense" and 0 < f.attrs["smoke_grey"] <= 1
+    with h5py.File(results / "masks.h5") as f:
+        masks = f["masks"][()]
+    assert np.isfinite(alpha).all() and alpha.min() >= 0 and np.all(alpha <= masks + 1e-6)
+    truth = np.load(built / "data" / "toy" / "gt.npz")["alpha_input"][: len(alpha)].astype(np.float32)
+    measured = json.loads((results / "extraction_metrics.json").read_text())["metrics"]
+    assert measured["opacity_psnr"] == pytest.approx(psnr(alpha, truth), abs=1e-3)
+    assert measured["opacity_psnr"] > psnr(masks, truth) + 3.0  # thin smoke: the mask's opacity 1 is far off
+    assert (results / "smoke.png").exists() and not (results / "background.h5").exists()

@@ -476,11 +476,11 @@ def coarse_opacity(frames: np.ndarray, masks: np.ndarray, A: np.ndarray, config:
     return out
 
 
-def smoke_free(masks: np.ndarray, config: DehazeConfig) -> np.ndarray:
-    """Pixels that are truly smoke-free, ``(T, H, W)`` bool: outside the soft masks' support grown by a margin."""
+def smoke_free(masks: np.ndarray, margin_px: int) -> np.ndarray:
+    """Pixels that are truly smoke-free, ``(T, H, W)`` bool: outside the soft masks' support grown by ``margin_px``."""
     support = (masks > MASK_SUPPORT_LEVEL).astype(np.uint8)
-    if config.clean_margin_px > 0:
-        kernel = _disk(config.clean_margin_px)
+    if margin_px > 0:
+        kernel = _disk(margin_px)
         support = np.stack([cv2.dilate(m, kernel) for m in support])
     return support == 0
 
@@ -624,7 +624,7 @@ def fine_tune(model: nn.Module, frames: np.ndarray, masks: np.ndarray, A: np.nda
     """
     frames, masks = _check_video(frames, masks)
     A = np.clip(np.asarray(A, np.float32).reshape(3), 0.0, 1.0)
-    clean = smoke_free(masks, config)
+    clean = smoke_free(masks, config.clean_margin_px)
     if not clean.any():
         raise ValueError("fine_tune: no smoke-free pixels (the masks cover every frame): "
                          "there is no clean background to build training blends from")

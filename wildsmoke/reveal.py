@@ -71,6 +71,16 @@ def push_pull(values: np.ndarray, known: np.ndarray) -> np.ndarray:
     return weight[..., None] * values + (1.0 - weight[..., None]) * upsampled
 
 
+def fill_unrevealed(revealed: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``revealed (T,H,W,3)`` with every pixel not ``known (T,H,W)`` filled by :func:`push_pull`, float32.
+
+    Known: clean or revealed. A background no frame shows (a static camera behind dense smoke)
+    is then interpolated from the nearest ones that are seen.
+    """
+    filled = [frame if frame_known.all() else push_pull(frame, frame_known) for frame, frame_known in zip(revealed, known)]
+    return np.stack(filled).astype(np.float32)
+
+
 def _trusted(clean: np.ndarray) -> np.ndarray:
     """``clean (H,W)`` bool shrunk by FLOW_MARGIN_PX: where a frame's flow measures the background."""
     size = 2 * FLOW_MARGIN_PX + 1

@@ -169,7 +169,7 @@ properties:
     default: {}
     properties:
       colour_prior: {type: number, minimum: 0, maximum: 1000, default: 1.0, description: "light smoke, and dense smoke's opacity: weight of (m - a S)^2, how far the smoke's grey may stray from the atmospheric light's (large - the paper's S = 1 - (I - A)/(I_clean - A))"}
-      smoke_grey: {enum: [fit, atmospheric], default: fit, description: "the grey a the prior pulls towards - fitted to the video where the background's colours allow (else the atmospheric light's), or the atmospheric light's; dense smoke has no atmospheric light and takes its core's median grey instead"}
+      smoke_grey: {enum: [fit, atmospheric], default: fit, description: "the grey a the prior pulls towards - fitted to the video where the background's colours allow (else the atmospheric light's), or the atmospheric light's; dense smoke has no atmospheric light: its opacity is fitted only with `fit` (where the background allows), else it is the mask"}
       window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: "light smoke, and dense smoke's opacity: Gaussian sigma (px) of the neighbourhood whose pixels S and m are fitted to (0 - the pixel alone)"}
       dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: "dense smoke: frames each way searched for the background behind the smoke, whose contrast with the frame gives the opacity (0 - only the push-pull fill from around the smoke)"}
       dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: "dense smoke: px the masks grow by before their complement counts as smoke-free background"}

@@ -3,7 +3,7 @@
 import numpy as np
 
 from wildsmoke.dehaze import smoke_free
-from wildsmoke.extract import dense_core_grey, dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
@@ -45,12 +45,13 @@ else:
     background = fill_unrevealed(revealed, clean | found)
     grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"]) if settings["smoke_grey"] == "fit" else None
     if grey is None:
-        grey = dense_core_grey(frames, soft_masks)
-        log.info("smoke grey %.3f from the smoke's core", grey)
+        log.warning("the background behind the smoke cannot separate its opacity from its radiance "
+                    "(uniform in colour, or smoke_grey is not 'fit'): the opacity is the mask")
+        smoke, alpha = dense_smoke(frames, soft_masks)
     else:
         log.info("smoke grey %.3f fitted", grey)
-    smoke, alpha = dense_smoke(frames, background, grey, soft_masks, settings["colour_prior"], settings["window_sigma_px"])
-    attrs["smoke_grey"] = grey
+        smoke, alpha = dense_smoke(frames, soft_masks, background, grey, settings["colour_prior"], settings["window_sigma_px"])
+        attrs["smoke_grey"] = grey
 inside = soft_masks > SMOKE_MASK_LEVEL
 log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[inside].mean() if inside.any() else 0.0)
 

@@ -3,7 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
-from wildsmoke.extract import EMPTY_CORE_GREY, dense_core_grey, dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
 from wildsmoke.imaging import to_gray
 
 RNG = np.random.default_rng(0)
@@ -75,7 +75,7 @@ def test_dense_smoke_radiance_is_the_masked_grey_frame_and_its_opacity_the_haze_
     frames, background, alpha, light, grey = _scene()
     masks = np.zeros(alpha.shape, np.float32)
     masks[:, 2:14, 2:14] = 1.0
-    radiance, opacity = dense_smoke(frames, background, float(light.mean()), masks, colour_prior=1.0, window_sigma_px=0.0)
+    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0)
     np.testing.assert_allclose(radiance, masks * to_gray(frames), atol=1e-6)  # the paper's f_g(M) * grey(I)
     inside = masks > 0
     assert np.abs(opacity[inside] - alpha[inside]).max() < 0.05  # the mask would say 1 there
@@ -83,14 +83,13 @@ def test_dense_smoke_radiance_is_the_masked_grey_frame_and_its_opacity_the_haze_
     assert np.isfinite(opacity).all() and opacity.min() >= 0 and opacity.max() <= 1
 
 
-def test_dense_core_grey_reads_the_smoke_where_it_hides_the_background():
-    frames = np.full((2, 8, 8, 3), 0.2, np.float32)
-    frames[:, 2:6, 2:6] = 0.7
-    masks = np.zeros((2, 8, 8), np.float32)
-    masks[:, 2:6, 2:6] = 1.0
-    masks[:, 1, 2:6] = 0.5  # the soft edge shows the background too
-    assert dense_core_grey(frames, masks) == pytest.approx(0.7)
-    assert dense_core_grey(frames, np.zeros_like(masks)) == EMPTY_CORE_GREY
+def test_dense_smoke_without_a_background_fit_keeps_the_mask_as_opacity():
+    frames = np.full((1, 4, 4, 3), 0.5, np.float32)
+    masks = np.zeros((1, 4, 4), np.float32)
+    masks[0, 1:3, 1:3] = 1.0
+    radiance, opacity = dense_smoke(frames, masks)
+    np.testing.assert_allclose(radiance, 0.5 * masks, atol=1e-6)
+    np.testing.assert_array_equal(opacity, masks)
 
 
 def test_light_smoke_window_averages_out_the_video_noise():

@@ -24,10 +24,6 @@ NORMAL_RIDGE = 1e-3
 GREY_FIT_CONDITION = 0.1
 # Least total weight (opacity x conditioning, in pixels) for a fitted grey to be trusted.
 GREY_FIT_MIN_WEIGHT = 1.0
-# Dense smoke: soft-mask level of its core, where the frame shows the smoke's own grey, and
-# the grey taken when no pixel is that deep (the masks hold only faint tails then).
-DENSE_CORE_LEVEL = 0.99
-EMPTY_CORE_GREY = 1.0
 
 
 def _check_window(window_sigma_px: float) -> None:
@@ -112,27 +108,21 @@ def light_smoke(
     return radiance, opacity
 
 
-def dense_core_grey(frames: np.ndarray, soft_masks: np.ndarray) -> float:
-    """Median grey of the frames ``(T,H,W,3)`` where ``soft_masks (T,H,W)`` exceed DENSE_CORE_LEVEL.
-
-    Dense smoke hides the background in its core, so the frame there is the smoke's own grey.
-    EMPTY_CORE_GREY when no pixel is that deep in the masks.
-    """
-    core = soft_masks > DENSE_CORE_LEVEL
-    return float(np.median(to_gray(frames)[core])) if core.any() else EMPTY_CORE_GREY
-
-
 def dense_smoke(
-    frames: np.ndarray, background: np.ndarray, smoke_grey: float, soft_masks: np.ndarray,
-    colour_prior: float, window_sigma_px: float,
+    frames: np.ndarray, soft_masks: np.ndarray, background: np.ndarray | None = None, smoke_grey: float | None = None,
+    colour_prior: float = 1.0, window_sigma_px: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Dense smoke: radiance ``f_g(M) * grey(I)`` (the paper's) and the opacity of ``light_smoke``.
+    """Dense smoke: radiance ``f_g(M) * grey(I)`` (the paper's) and its opacity, each (T,H,W) in [0,1].
 
-    Shapes and settings as in ``light_smoke``; ``background`` is the background behind the smoke
-    as other frames reveal it (filled in where none does). Returns (radiance, opacity), each
-    (T,H,W) in [0,1]. On dev_dense the opacity's PSNR rises from 14.1 dB (``f_g(M)``: opacity 1
-    across the smoke's thin edges) to 21.8 dB.
+    With ``background`` (the background behind the smoke as other frames reveal it, filled in
+    where none does) and ``smoke_grey`` (``fit_smoke_grey`` against it), the opacity is that of
+    ``light_smoke`` (settings as there): on dev_dense its PSNR rises from 14.1 dB (``f_g(M)``,
+    opacity 1 across the smoke's thin edges) to 21.7 dB. Without them it is ``f_g(M)``: a
+    background of one colour (black, as in studio footage) cannot separate opacity from
+    radiance, and a grey guessed from the smoke itself scored worse on ScalarFlow's novel view.
     """
     radiance = np.clip(soft_masks * to_gray(frames), 0.0, 1.0).astype(np.float32)
+    if background is None or smoke_grey is None:
+        return radiance, np.clip(soft_masks, 0.0, 1.0).astype(np.float32)
     _, opacity = light_smoke(frames, background, smoke_grey, soft_masks, colour_prior, window_sigma_px)
     return radiance, opacity

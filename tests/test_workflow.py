@@ -136,10 +136,12 @@ def test_the_asset_is_valid_and_evaluated_against_ground_truth(built):
     assert metrics["future_input_view"]["frames"] == 4 and metrics["reconstruction"]["frames"] == 28
 
 
-def test_touching_inputs_runs_nothing(built):
+def test_touching_inputs_or_code_runs_nothing(built):
     for name in ["video.mp4", "reference_mask.png", "gt.npz"]:
         os.utime(built / "data" / "toy" / name)
-    assert planned(snakemake(built, TARGET)) == {}
+    for code in [*(built / "scripts").glob("*.py"), *(built / "wildsmoke").rglob("*.py")]:
+        os.utime(code)  # as a checkout or a copy leaves them: same content, new mtime
+    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS, EXPORT, "-n")) == {}
 
 
 def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_path):
@@ -164,14 +166,15 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"physical": 1, "visual": 1, "asset": 1, "evaluate": 1}
 
 
-def test_editing_library_code_reruns_the_stages_that_use_it(built):
-    extract = built / "wildsmoke" / "extract.py"
-    original = extract.read_text()
+@pytest.mark.parametrize("path", ["wildsmoke/extract.py", "scripts/extract.py"])
+def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, path):
+    code = built / path
+    original = code.read_text()
     try:
-        extract.write_text(original + "\n# an edit\n")
+        code.write_text(original + "\n# an edit\n")
         assert set(planned(snakemake(built, TARGET, "-n"))) == {"extract", "evaluate_extraction"}
     finally:
-        extract.write_text(original)
+        code.write_text(original)
     assert planned(snakemake(built, TARGET, "-n")) == {}
 
 

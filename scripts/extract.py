@@ -36,14 +36,16 @@ if smoke_type == "light":
     attrs["atmospheric_light"] = atmospheric_light
     attrs["smoke_grey"] = grey
 else:
-    clean = smoke_free(soft_masks, settings["dense_clean_margin_px"])
-    with progress(len(frames), "revealing the background behind the smoke") as bar:
-        revealed, found = reveal_background(frames, clean, settings["dense_reveal_window"], progress=bar.update)
-    hidden = int((~clean).sum())
-    log.info("revealed %d of %d hidden pixels (%.1f%%); push-pull fills the rest", found.sum(), hidden,
-             100.0 * found.sum() / max(hidden, 1))
-    background = fill_unrevealed(revealed, clean | found)
-    grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"]) if settings["smoke_grey"] == "fit" else None
+    grey = background = None
+    if settings["smoke_grey"] == "fit":
+        clean = smoke_free(soft_masks, settings["dense_clean_margin_px"])
+        with progress(len(frames), "revealing the background behind the smoke") as bar:
+            revealed, found = reveal_background(frames, clean, settings["dense_reveal_window"], progress=bar.update)
+        hidden = int((~clean).sum())
+        log.info("revealed %d of %d hidden pixels (%.1f%%); push-pull fills the rest", found.sum(), hidden,
+                 100.0 * found.sum() / max(hidden, 1))
+        background = fill_unrevealed(revealed, clean | found)
+        grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"])
     if grey is None:
         log.warning("the background behind the smoke cannot separate its opacity from its radiance "
                     "(uniform in colour, or smoke_grey is not 'fit'): the opacity is the mask")
@@ -66,4 +68,5 @@ write_h5(
         "alpha": {"units": "opacity, [0, 1]", "shape": "(T, H, W)"},
     },
 )
-write_png(snakemake.output.preview, strip([frames, background, smoke, alpha]), provenance)  # frames, background, smoke, opacity
+rows = [frames] + ([] if background is None else [background]) + [smoke, alpha]  # frames, background, smoke, opacity
+write_png(snakemake.output.preview, strip(rows), provenance)

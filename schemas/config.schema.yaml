@@ -129,6 +129,7 @@ properties:
       sample_spacing: {type: number}
       max_samples: {type: integer}
       depth_radius: {type: number}
+      initial_depth_radius: {type: number}
       depth_prior: {type: number}
   dehaze:
     type: object

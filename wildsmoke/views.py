@@ -89,11 +89,15 @@ class ViewsConfig:
     depth_spread: float = 0.5  # half-range of a cross-section centre's depth / its half-width, >= 0
     sample_spacing: float = 2.0  # px, target-image spacing of the depth hypotheses, (0, 4]
     max_samples: int = 8  # depth hypotheses per view at most, >= 1
-    # Gaussian radius of the point-depth interpolation, fraction of max(H, W), > 0. With per-frame
-    # surface points, 0.05 follows the plume's relief better than 0.1: smoke PSNR of the views at
-    # -10/10/20/30 deg +0.2/+0.1/+0.4/+0.7 dB on toy, +0.3/+0.1/+0.4/+0.5 on dev_light,
-    # -0.0/+0.3/+0.4/+0.3 on dev_dense (against the ground truth rendered at the same cameras).
+    # Gaussian radius of the point-depth interpolation, fraction of max(H, W), > 0, where a frame
+    # has its own surface points. 0.05 follows the plume's relief better than 0.1 there: smoke
+    # PSNR of the views at -10/10/20/30 deg +0.2/+0.1/+0.4/+0.7 dB on toy, +0.3/+0.1/+0.4/+0.5
+    # on dev_light, -0.0/+0.3/+0.4/+0.3 on dev_dense (against the ground truth rendered at the
+    # same cameras).
     depth_radius: float = 0.05
+    # The same radius where the depths come from the initial points (frame 0's smoke, 100-300
+    # points): 0.05 there cost ScalarFlow's novel view at train02 0.9 dB (21.64 -> 20.75).
+    initial_depth_radius: float = 0.1
     depth_prior: float = 1.0  # weight of the centre's depth against the points (sum of Gaussian weights), > 0
 
 
@@ -122,6 +126,7 @@ def check_config(config: ViewsConfig) -> None:
         ("sample_spacing", 0 < config.sample_spacing <= 4, "in (0, 4]"),
         ("max_samples", config.max_samples >= 1, ">= 1"),
         ("depth_radius", config.depth_radius > 0, "> 0"),
+        ("initial_depth_radius", config.initial_depth_radius > 0, "> 0"),
         ("depth_prior", config.depth_prior > 0, "> 0"),
     ]
     for name, ok, expected in checks:
@@ -253,11 +258,12 @@ def _plane_depth(c2w: np.ndarray, k: np.ndarray, height: int, width: int, centre
 
 
 def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int,
-                 centre: np.ndarray, config: ViewsConfig) -> np.ndarray:
+                 centre: np.ndarray, radius: float, config: ViewsConfig) -> np.ndarray:
     """Per-pixel smoke depth (H,W), world units along -z_c.
 
-    Gaussian-weighted mean of the depths of the points projected into the frame, pulled towards
-    the vertical plane through ``centre`` (:func:`_plane_depth`) with the weight ``config.depth_prior``.
+    Gaussian-weighted mean (radius ``radius`` x max(H, W)) of the depths of the points projected
+    into the frame, pulled towards the vertical plane through ``centre`` (:func:`_plane_depth`)
+    with the weight ``config.depth_prior``.
     """
     plane = _plane_depth(c2w, k, height, width, centre)
     u, v, depth = _project(_to_camera(points, c2w), k)
@@ -266,7 +272,7 @@ def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int
     index = row[keep].astype(np.int64) * width + col[keep].astype(np.int64)
     weight = np.bincount(index, minlength=height * width).reshape(height, width).astype(np.float32)
     summed = np.bincount(index, depth[keep], minlength=height * width).reshape(height, width).astype(np.float32)
-    sigma = config.depth_radius * max(height, width)
+    sigma = radius * max(height, width)
     weight = cv2.GaussianBlur(weight, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
     summed = cv2.GaussianBlur(summed, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
     # Scale the blurred counts so that one isolated point has weight 1 at its own pixel.
@@ -297,16 +303,16 @@ class _Rows:
 
 
 def _rows(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray, points: np.ndarray,
-          centre: np.ndarray, config: ViewsConfig) -> _Rows:
+          centre: np.ndarray, radius: float, config: ViewsConfig) -> _Rows:
     """Lift one frame (H,W): every row run of the silhouette is a cross-section centred on its
-    middle pixel, at the depth proxy there; smoke pixels outside the silhouette are single-pixel
-    cross-sections at their own depth proxy."""
+    middle pixel, at the depth proxy there (:func:`_depth_proxy` of ``points`` with ``radius``);
+    smoke pixels outside the silhouette are single-pixel cross-sections at their own depth proxy."""
     height, width = alpha.shape
     blurred = cv2.GaussianBlur(alpha, (0, 0), config.silhouette_blur) if config.silhouette_blur > 0 else alpha
     silhouette = blurred > config.silhouette_alpha
     label, run_pixels, runs = _row_runs(silhouette)
     flat = np.flatnonzero(silhouette.ravel() | (alpha.ravel() > 0))
-    depth_map = _depth_proxy(points, c2w, k, height, width, centre, config).ravel()
+    depth_map = _depth_proxy(points, c2w, k, height, width, centre, radius, config).ravel()
     pixel_depth = depth_map[flat]
     depth = pixel_depth.copy()
     centre_col = flat % width + 0.5
@@ -413,7 +419,8 @@ def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray
     Method: each image row's smoke run (alpha blurred by ``silhouette_blur`` above
     ``silhouette_alpha``; every other smoke pixel is a run of its own) is a radially symmetric
     cross-section, centred on the run's middle pixel at the depth proxy: the depths of the points
-    projected into the frame, Gaussian-interpolated (``depth_radius``) over the vertical plane
+    projected into the frame, Gaussian-interpolated (``depth_radius`` for a frame's own points,
+    ``initial_depth_radius`` for the initial ones) over the vertical plane
     through their centre (weight ``depth_prior``). An offset camera sees such a section's row
     profile unchanged about its moved centre, each pixel displaced along its own ray by its
     relief (its depth proxy minus the centre's). The centre's depth is uncertain by
@@ -445,8 +452,10 @@ def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray
     poses = np.zeros((frames, len(offsets), 4, 4))
     for t in range(frames):
         own = None if frame_points is None else np.asarray(frame_points[t], np.float64).reshape(-1, 3)
-        depth_points = own if own is not None and len(own) >= MIN_FRAME_POINTS else points
-        rows = _rows(smoke[t], alpha[t], c2w[t], k[t], depth_points, centre, config)
+        if own is not None and len(own) >= MIN_FRAME_POINTS:
+            rows = _rows(smoke[t], alpha[t], c2w[t], k[t], own, centre, config.depth_radius, config)
+        else:
+            rows = _rows(smoke[t], alpha[t], c2w[t], k[t], points, centre, config.initial_depth_radius, config)
         for i, azimuth in enumerate(offsets):
             poses[t, i] = orbit_pose(c2w[t], centre, azimuth, config.elevation_deg)
             images[t, i], alphas[t, i] = _view(rows, c2w[t], poses[t, i], k[t], height, width, config)

@@ -317,7 +317,7 @@ def test_builtin_frame_points_fall_back_to_the_initial_points():
     points = sample_points(density)
     plain = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points)
     few = points[: views.MIN_FRAME_POINTS - 1] + 0.3  # too few to trust: ignored
-    same = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points, frame_points=[points, few])
+    same = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points, frame_points=[points[:0], few])
     np.testing.assert_array_equal(same.images, plain.images)
     np.testing.assert_array_equal(same.alpha, plain.alpha)
     with pytest.raises(ValueError, match="frame_points"):

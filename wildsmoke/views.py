@@ -420,8 +420,8 @@ def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray
     ``silhouette_alpha``; every other smoke pixel is a run of its own) is a radially symmetric
     cross-section, centred on the run's middle pixel at the depth proxy: the depths of the points
     projected into the frame, Gaussian-interpolated (``depth_radius`` for a frame's own points,
-    ``initial_depth_radius`` for the initial ones) over the vertical plane
-    through their centre (weight ``depth_prior``). An offset camera sees such a section's row
+    ``initial_depth_radius`` for the initial ones) over the vertical plane through their centre
+    (weight ``depth_prior``). An offset camera sees such a section's row
     profile unchanged about its moved centre, each pixel displaced along its own ray by its
     relief (its depth proxy minus the centre's). The centre's depth is uncertain by
     +-``depth_spread`` x the run's half-width: the view averages, in opacity and radiance, renders
@@ -453,9 +453,10 @@ def builtin(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray
     for t in range(frames):
         own = None if frame_points is None else np.asarray(frame_points[t], np.float64).reshape(-1, 3)
         if own is not None and len(own) >= MIN_FRAME_POINTS:
-            rows = _rows(smoke[t], alpha[t], c2w[t], k[t], own, centre, config.depth_radius, config)
+            depth_points, radius = own, config.depth_radius
         else:
-            rows = _rows(smoke[t], alpha[t], c2w[t], k[t], points, centre, config.initial_depth_radius, config)
+            depth_points, radius = points, config.initial_depth_radius
+        rows = _rows(smoke[t], alpha[t], c2w[t], k[t], depth_points, centre, radius, config)
         for i, azimuth in enumerate(offsets):
             poses[t, i] = orbit_pose(c2w[t], centre, azimuth, config.elevation_deg)
             images[t, i], alphas[t, i] = _view(rows, c2w[t], poses[t, i], k[t], height, width, config)

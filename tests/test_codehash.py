@@ -32,3 +32,11 @@ def test_digest_changes_with_used_code_only(package):
     assert codehash.library_digest(script) == before
     (root / "imaging.py").write_text((root / "imaging.py").read_text() + "\n# edit\n")
     assert codehash.library_digest(script) != before
+
+
+def test_an_added_import_is_followed_after_the_file_is_parsed_once(package):
+    root, script = package
+    names = lambda: {p.name for p in codehash.library_files(script)}  # noqa: E731
+    assert "metrics.py" not in names()
+    script.write_text(script.read_text() + "from wildsmoke.metrics import iou\n")
+    assert "metrics.py" in names()

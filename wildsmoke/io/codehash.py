@@ -6,6 +6,7 @@ import it, directly or through other wildsmoke modules, and misses the between-w
 """
 
 import ast
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -15,8 +16,14 @@ import wildsmoke
 PACKAGE = "wildsmoke"
 
 
-def _imported_modules(source: str) -> set[str]:
-    """Names of the wildsmoke modules a piece of Python source imports."""
+@functools.cache
+def _imported_modules(source: str) -> frozenset[str]:
+    """Names of the wildsmoke modules a piece of Python source imports.
+
+    Cached by the source text: the workflow digests every rule's script when it loads, and
+    each parse of a shared module would otherwise be repeated per rule (about 3.5 s of a
+    4.9 s no-op rerun); an edited file is new text, so it is parsed again.
+    """
     names = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -24,7 +31,7 @@ def _imported_modules(source: str) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module)
             names.update(f"{node.module}.{alias.name}" for alias in node.names)
-    return {n for n in names if n == PACKAGE or n.startswith(PACKAGE + ".")}
+    return frozenset(n for n in names if n == PACKAGE or n.startswith(PACKAGE + "."))
 
 
 def _module_file(name: str, root: Path) -> Path | None:

@@ -7,6 +7,8 @@ Runs the real workflow on the synthetic scenes of ../shared/data (a scene config
 - the time of a first run of the toy scene's `results/toy/smoke.h5` from nothing, and of a
   rerun with nothing changed;
 - each scene's extraction, camera and view metrics (DUSt3R cameras), with per-stage times;
+- each scene's builtin cameras (the same scene without its dust3r.npz, scene `bench_<name>_builtin`:
+  the cameras and points from the frames and the workflow's own masks);
 - the real FoSp pair: the first frame's mask propagated to the second, IoU against its mask.
 Writes a JSON and a Markdown table.
 """
@@ -50,16 +52,18 @@ def snakemake(workdir: Path, *args: str) -> float:
     return time.perf_counter() - start
 
 
-def scene_entry(name: str) -> dict:
+def scene_entry(name: str, dust3r: bool = True) -> dict:
     info = yaml.safe_load((SHARED / name / "scene.yaml").read_text())
-    return {
+    entry = {
         "video": str(SHARED / name / "video.mp4"),
         "reference_mask": str(SHARED / name / "reference_mask.png"),
         "smoke": "auto",
         "frames": {"total": info["frames"], "train": info["train_frames"]},
         "gt": str(SHARED / name / "gt.npz"),
-        "dust3r": str(SHARED / name / "dust3r.npz"),
     }
+    if dust3r:
+        entry["dust3r"] = str(SHARED / name / "dust3r.npz")
+    return entry
 
 
 def stage_seconds(workdir: Path, scene: str, stages: list[str] = STAGES) -> dict:
@@ -103,7 +107,8 @@ def main() -> None:
     report = {"machine": f"{os.cpu_count()} cores", "toy_first_run_s": snakemake(args.workdir, "results/toy/smoke.h5")}
     report["toy_rerun_nothing_changed_s"] = snakemake(args.workdir, "results/toy/smoke.h5")
 
-    config = {"scenes": {f"bench_{name}": scene_entry(name) for name in args.scenes}}
+    config = {"scenes": {f"bench_{name}": scene_entry(name) for name in args.scenes}
+              | {f"bench_{name}_builtin": scene_entry(name, dust3r=False) for name in args.scenes}}
     (args.workdir / "bench.yaml").write_text(yaml.safe_dump(config))
     report["scenes"] = {}
     for name in args.scenes:
@@ -115,6 +120,11 @@ def main() -> None:
                                   "cameras": json.loads((args.workdir / targets[1]).read_text())["metrics"],
                                   "views": json.loads((args.workdir / targets[2]).read_text())["metrics"]}
         print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
+        target = f"results/{scene}_builtin/camera_metrics.json"
+        seconds = snakemake(args.workdir, target, "--configfile", "config.yaml", "bench.yaml")
+        report["scenes"][name]["builtin_cameras"] = json.loads((args.workdir / target).read_text())["metrics"]
+        report["scenes"][name]["builtin_cameras"]["wall_s"] = seconds
+        print(name, "builtin", json.dumps(report["scenes"][name]["builtin_cameras"], indent=1), flush=True)
     sys.path.insert(0, str(REPO))
     report["fosp"] = fosp_iou()
 
@@ -129,6 +139,12 @@ def main() -> None:
     rows.append("")
     rows.append(f"toy first run {report['toy_first_run_s']:.1f} s, rerun {report['toy_rerun_nothing_changed_s']:.1f} s; "
                 f"FoSp IoU {report['fosp']['iou_propagated']:.3f} (copy {report['fosp']['iou_copy_first_mask']:.3f})")
+    rows += ["", "| scene | cameras | relative rotation median deg | focal error | centre error max / path | "
+             "points inside (centre alignment) | points inside (pose alignment) |", "|---|---|---|---|---|---|---|"]
+    for name, entry in report["scenes"].items():
+        for c in (entry["cameras"], entry["builtin_cameras"]):
+            rows.append(f"| {name} | {c['backend']} | {c['rel_rot_err_median_deg']:.2f} | {c['focal_err_rel']:.3f} | "
+                        f"{c['centre_err_max_rel']:.4f} | {c['points_inside_frac']:.3f} | {c['points_inside_frac_pose_aligned']:.3f} |")
     (args.out / "extraction.md").write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
 

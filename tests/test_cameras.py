@@ -339,10 +339,27 @@ def test_evaluate_is_similarity_invariant_and_plot(scene):
     assert e["centre_err_max_rel"] < 1e-9 and e["rot_err_max_deg"] < 1e-5
     assert e["rel_rot_err_max_deg"] < 1e-5 and e["focal_err_rel"] == 0.0
     assert e["align_scale"] == pytest.approx(1 / 2.5)
-    assert e["points_inside_frac"] > 0.95
+    assert e["points_inside_frac"] > 0.95 and e["points_inside_frac_pose_aligned"] > 0.95
     img = C.plot_cameras(c2w, p)
     assert img.shape == (256, 512, 3) and img.dtype == np.float32
     assert 0.0 <= img.min() and img.max() <= 1.0 and img.min() < 0.5
+
+
+def test_pose_alignment_scores_points_the_centres_cannot_place(scene):
+    """A straight dolly: the centres fix no rotation about their line, the poses do."""
+    eyes = np.stack([np.linspace(-1.0, 1.0, 8), np.full(8, 0.3), np.full(8, 2.0)], axis=1)
+    gt = np.stack([look_at_gl(e, e - [0.0, 0.0, 2.0]) for e in eyes])
+    truth = np.array([0.0, 0.3, 0.0]) + np.random.default_rng(1).normal(0, 0.05, (150, 3))
+    sim = np.eye(4)  # 40 deg about the cameras' line (x axis through y = 0.3, z = 2)
+    sim[:3, :3] = cv2.Rodrigues(np.array([np.radians(40.0), 0.0, 0.0]))[0]
+    sim[:3, 3] = eyes[0] - sim[:3, :3] @ eyes[0]
+    c2w, p = C.apply_similarity(gt, truth, sim)
+    assert np.allclose(c2w[:, :3, 3], gt[:, :3, 3])  # the same centres
+    dens = np.zeros((20, 20, 20), np.float32)
+    dens[8:12, 8:12, 8:12] = 1.0
+    e = C.evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, np.array([0.0, 0.3, 0.0]) - 0.5, 0.05)
+    assert e["points_inside_frac"] < 0.05
+    assert e["points_inside_frac_pose_aligned"] > 0.95
 
 
 def test_cameras_imports_no_io():
@@ -396,5 +413,5 @@ def test_builtin_acceptance_dev_light():
                            float(gt["voxel"]), density_frame=0)
     assert e["rel_rot_err_median_deg"] <= 2.0
     assert e["focal_err_rel"] <= 0.1
-    assert e["points_inside_frac"] >= 0.7
+    assert e["points_inside_frac_pose_aligned"] >= 0.7
     assert 100 <= e["points"] <= 300

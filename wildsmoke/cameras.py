@@ -908,21 +908,25 @@ def evaluate_cameras(
     density_frame: int = 0,
     min_gap: int = 4,
     density_fraction: float = 0.01,
-    align: str = "centres",
 ) -> dict:
     """Figures of merit against ground truth (pure numpy). Shapes: c2w, gt_c2w (T,4,4) OpenGL;
     K (T,3,3) or (3,3), gt_K likewise, both in px of the same image size; points (N,3);
     gt_density (X,Y,Z) or (T,X,Y,Z) (``density_frame`` picks one), cells centred at
     ``grid_lo + (i+0.5) voxel``.
 
-    One similarity maps the estimate to the GT world: Umeyama on the camera centres
-    (``align="centres"``), or on the centres and the points one unit along each principal axis
-    (``"poses"``, which also pins the rotation about the path's chord; the unit is the estimate's
-    world unit, scaled into GT by the centres' alignment). Then:
+    One similarity maps the estimate to the GT world: Umeyama on the camera centres. Then:
     centre errors relative to the GT path length, rotation errors (deg) after alignment,
     relative focal errors, relative-rotation errors (deg, alignment-free) over all frame pairs
     at least ``min_gap`` apart, and the fraction of points where the GT density (trilinear)
     exceeds ``density_fraction`` of that frame's maximum.
+
+    The points are also scored after a second similarity, fitted to the whole poses: the
+    centres and the points one unit along each principal axis (the unit is the estimate's,
+    scaled into GT by the centres' alignment). On a short arc of noisy centres the first
+    alignment leaves the rotation about the arc's chord loose (dev_light's builtin cameras then
+    point 4 deg away from the truth after it, 2 deg after this one), which moves smoke a
+    camera-to-smoke distance away by that angle: an error of the alignment, not of where the
+    points sit relative to the cameras. ``points_inside_frac_pose_aligned`` holds that score.
     """
     c2w, gt_c2w = np.asarray(c2w, np.float64), np.asarray(gt_c2w, np.float64)
     t_n = len(c2w)
@@ -930,12 +934,8 @@ def evaluate_cameras(
     gk = np.broadcast_to(np.asarray(gt_K, np.float64), (t_n, 3, 3))
     c_est, c_gt = c2w[:, :3, 3], gt_c2w[:, :3, 3]
     scale, rot, trans = umeyama(c_est, c_gt)
-    if align == "poses":
-        src = np.concatenate([c_est, c_est - c2w[:, :3, 2]])
-        dst = np.concatenate([c_gt, c_gt - gt_c2w[:, :3, 2] * scale])
-        scale, rot, trans = umeyama(src, dst)
-    elif align != "centres":
-        raise ValueError(f"align must be 'centres' or 'poses', got {align!r}")
+    pose_sim = umeyama(np.concatenate([c_est, c_est - c2w[:, :3, 2]]),
+                       np.concatenate([c_gt, c_gt - gt_c2w[:, :3, 2] * scale]))
     path = float(np.linalg.norm(np.diff(c_gt, axis=0), axis=1).sum())
     aligned = c_est @ (scale * rot).T + trans
     cerr = np.linalg.norm(aligned - c_gt, axis=1) / max(path, RELATIVE_FLOOR)
@@ -948,9 +948,13 @@ def evaluate_cameras(
     dens = np.asarray(gt_density, np.float32)
     if dens.ndim == 4:
         dens = dens[density_frame]
-    pts_gt = np.asarray(points, np.float64) @ (scale * rot).T + trans
-    vals = sample_density(dens, grid_lo, voxel, pts_gt)
-    inside = vals > density_fraction * float(dens.max()) if len(vals) else np.zeros(0, bool)
+    level = density_fraction * float(dens.max())
+
+    def inside_frac(sim: tuple[float, np.ndarray, np.ndarray]) -> float:
+        s, r, tr = sim
+        vals = sample_density(dens, grid_lo, voxel, np.asarray(points, np.float64) @ (s * r).T + tr)
+        return float((vals > level).mean()) if len(vals) else 0.0
+
     return {
         "frames": int(t_n),
         "align_scale": float(scale),
@@ -965,10 +969,10 @@ def evaluate_cameras(
         "rel_rot_err_median_deg": float(np.median(rel)),
         "rel_rot_err_max_deg": float(np.max(rel)),
         "rel_rot_pairs": int(len(ii)),
-        "points": int(len(vals)),
-        "points_inside_frac": float(inside.mean()) if len(vals) else 0.0,
+        "points": int(len(points)),
+        "points_inside_frac": inside_frac((scale, rot, trans)),
+        "points_inside_frac_pose_aligned": inside_frac(pose_sim),
         "density_frame": int(density_frame),
-        "align": align,
     }
 
 

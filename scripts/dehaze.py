@@ -10,7 +10,6 @@ from wildsmoke.dehaze import (
     fine_tune,
     load_official_weights,
     recover_background,
-    smoke_free,
 )
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.h5 import read_h5, write_h5
@@ -18,7 +17,7 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import curve, overlay, strip
-from wildsmoke.reveal import align_to_frames, combine_backgrounds, reveal_background
+from wildsmoke.reveal import align_to_frames, combine_backgrounds, reveal_hidden
 
 log = start(snakemake.log[0], "dehaze")
 set_threads(snakemake.threads)
@@ -48,10 +47,9 @@ background = recover_background(model, frames, masks, config, device)
 rows = [frames, background]
 if config.reveal_window > 0:
     with progress(len(frames), "revealing the background in other frames") as bar:
-        clean = smoke_free(masks, config.clean_margin_px)
-        revealed, found = reveal_background(frames, clean, config.reveal_window, progress=bar.update)
-    hidden = int((~clean).sum())
-    log.info("revealed %d of %d hidden pixels (%.1f%%)", found.sum(), hidden, 100.0 * found.sum() / max(hidden, 1))
+        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, progress=bar.update)
+    log.info("%s", hidden.summary())
+    revealed, found = hidden.revealed, hidden.found
     if config.reveal_align_px > 0:
         revealed = align_to_frames(frames, revealed, found, config.reveal_align_px)
     background = combine_backgrounds(frames, masks, background, revealed, found, config.reveal_weight)

@@ -2,7 +2,6 @@
 
 import numpy as np
 
-from wildsmoke.dehaze import smoke_free
 from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
@@ -10,7 +9,7 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import strip
-from wildsmoke.reveal import fill_unrevealed, reveal_background
+from wildsmoke.reveal import fill_unrevealed, reveal_hidden
 
 log = start(snakemake.log[0], "extract")
 set_threads(snakemake.threads)
@@ -38,13 +37,11 @@ if smoke_type == "light":
 else:
     grey = background = None
     if settings["smoke_grey"] == "fit":
-        clean = smoke_free(soft_masks, settings["dense_clean_margin_px"])
         with progress(len(frames), "revealing the background behind the smoke") as bar:
-            revealed, found = reveal_background(frames, clean, settings["dense_reveal_window"], progress=bar.update)
-        hidden = int((~clean).sum())
-        log.info("revealed %d of %d hidden pixels (%.1f%%); push-pull fills the rest", found.sum(), hidden,
-                 100.0 * found.sum() / max(hidden, 1))
-        background = fill_unrevealed(revealed, clean | found)
+            hidden = reveal_hidden(frames, soft_masks, settings["dense_clean_margin_px"], settings["dense_reveal_window"],
+                                   progress=bar.update)
+        log.info("%s; push-pull fills the rest", hidden.summary())
+        background = fill_unrevealed(hidden.revealed, hidden.clean | hidden.found)
         grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"])
     if grey is None:
         log.warning("the background behind the smoke cannot separate its opacity from its radiance "

@@ -5,14 +5,22 @@ import numpy as np
 import pytest
 
 from wildsmoke.metrics import psnr
-from wildsmoke.reveal import align_to_frames, combine_backgrounds, fill_unrevealed, push_pull, reveal_background
+from wildsmoke.reveal import (
+    align_to_frames,
+    combine_backgrounds,
+    fill_unrevealed,
+    push_pull,
+    reveal_background,
+    reveal_hidden,
+    smoke_free,
+)
 
 
 def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
     """A smooth random texture panning ``speed`` px a frame behind an opaque band fixed in the image.
 
     Returns frames ``(t,h,w,3)``, clean ``(t,h,w)`` bool (outside the band grown by ``margin``
-    px, as ``dehaze.smoke_free`` grows the masks) and the true background.
+    px, as ``reveal.smoke_free`` grows the masks) and the true background.
     """
     rng = np.random.default_rng(seed)
     wide = rng.uniform(0, 1, (h // 4 + 1, (w + speed * t) // 4 + 2, 3)).astype(np.float32)
@@ -153,3 +161,19 @@ def test_combine_takes_the_weighted_mean_inside_the_masks_only():
     assert np.array_equal(out[~found], network[~found])
     assert np.array_equal(out[masks == 0], frames[masks == 0])
     assert np.array_equal(combine_backgrounds(frames, masks, network, revealed, found, 0.0), network)
+
+
+def test_smoke_free_grows_the_soft_support_and_reveal_hidden_reveals_it():
+    frames, _, truth = panning_scene()
+    masks = np.zeros(frames.shape[:3], np.float32)
+    masks[:, :, 24:36] = 1.0
+    clean = smoke_free(masks, 4)
+    assert not clean[:, :, 20:40].any() and clean[:, :, :20].all() and clean[:, :, 40:].all()
+    assert np.array_equal(smoke_free(masks, 0), masks <= 0.01)
+    hidden = reveal_hidden(frames, masks, 4, window=12)
+    assert np.array_equal(hidden.clean, clean) and not (hidden.found & clean).any()
+    assert hidden.found.sum() > 0.5 * (~clean).sum()
+    assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 25.0
+    assert hidden.summary().startswith(f"revealed {hidden.found.sum()} of {(~clean).sum()} hidden pixels")
+    none = reveal_hidden(frames, np.zeros_like(masks), 4, window=12)  # nothing hidden: no division by zero
+    assert none.summary() == "revealed 0 of 0 hidden pixels (0.0%)"

@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
+from wildsmoke.reveal import smoke_free
 
 # --- named constants (thresholds and guards) -------------------------------------------
 # Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
@@ -35,9 +36,6 @@ PAD_MULTIPLE = 32
 DATAPARALLEL_PREFIX = "module."
 # Atmospheric light floor (per channel) in the dark channel of I / A: black frames give A = 0.
 ATMOSPHERIC_FLOOR = 1e-3
-# A soft mask above this is part of the smoke's support (its Gaussian tail included): such
-# pixels may hold faint smoke and never count as clean training targets.
-MASK_SUPPORT_LEVEL = 0.01
 # Floor of the loss normaliser (number of weighted pixel-channels); a batch without any
 # smoke-free pixel then contributes zero loss instead of 0/0.
 LOSS_WEIGHT_FLOOR = 1.0
@@ -474,15 +472,6 @@ def coarse_opacity(frames: np.ndarray, masks: np.ndarray, A: np.ndarray, config:
             s = cv2.GaussianBlur(s, (0, 0), config.coarse_blur_px)
         out[t] = np.clip(s, 0.0, config.max_opacity)
     return out
-
-
-def smoke_free(masks: np.ndarray, margin_px: int) -> np.ndarray:
-    """Pixels that are truly smoke-free, ``(T, H, W)`` bool: outside the soft masks' support grown by ``margin_px``."""
-    support = (masks > MASK_SUPPORT_LEVEL).astype(np.uint8)
-    if margin_px > 0:
-        kernel = _disk(margin_px)
-        support = np.stack([cv2.dilate(m, kernel) for m in support])
-    return support == 0
 
 
 # --- checkpoints ----------------------------------------------------------------------------------

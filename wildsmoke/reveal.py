@@ -18,12 +18,16 @@ no smoke at all (the soft masks' support grown by a margin).
 """
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from wildsmoke.imaging import DisFlow
 
+# A soft mask above this is part of the smoke's support (its Gaussian tail included): such
+# pixels may hold faint smoke and never count as clean.
+MASK_SUPPORT_LEVEL = 0.01
 # Floor of the weight sum of a push-pull cell: a cell with no known pixel takes the coarser
 # level's value instead of 0/0.
 PUSH_PULL_WEIGHT_FLOOR = 1e-8
@@ -46,6 +50,15 @@ ALIGN_GREY_LEVELS_PER_STD = 40.0
 ALIGN_FLOW_SIGMA_PX = 2.0
 # Shorter alignment shifts than this (px) are not rescaled to the cap (the cap divides by the length).
 ALIGN_SHIFT_FLOOR = 1e-6
+
+
+def smoke_free(masks: np.ndarray, margin_px: int) -> np.ndarray:
+    """Pixels that are truly smoke-free, ``(T, H, W)`` bool: outside the soft masks' support grown by ``margin_px``."""
+    support = (masks > MASK_SUPPORT_LEVEL).astype(np.uint8)
+    if margin_px > 0:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+        support = np.stack([cv2.dilate(m, kernel) for m in support])
+    return support == 0
 
 
 def push_pull(values: np.ndarray, known: np.ndarray) -> np.ndarray:
@@ -155,6 +168,28 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
         if progress is not None:
             progress(1)
     return revealed, found
+
+
+class Hidden(NamedTuple):
+    """What :func:`reveal_hidden` finds: ``revealed (T,H,W,3)``, ``clean`` and ``found (T,H,W)`` bool."""
+
+    revealed: np.ndarray
+    clean: np.ndarray
+    found: np.ndarray
+
+    def summary(self) -> str:
+        """One line for the log: how many hidden pixels another frame revealed."""
+        hidden = int((~self.clean).sum())
+        found = int(self.found.sum())
+        return f"revealed {found} of {hidden} hidden pixels ({100.0 * found / max(hidden, 1):.1f}%)"  # max: none hidden
+
+
+def reveal_hidden(frames: np.ndarray, masks: np.ndarray, margin_px: int, window: int,
+                  progress: Callable[[int], object] | None = None) -> Hidden:
+    """:func:`reveal_background` of every pixel the soft ``masks (T,H,W)``, grown by ``margin_px``, may cover."""
+    clean = smoke_free(masks, margin_px)
+    revealed, found = reveal_background(frames, clean, window, progress)
+    return Hidden(revealed, clean, found)
 
 
 def _normalised_grey(image: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ rule cameras:
 
 
 rule evaluate_cameras:
-    """Cameras and points against ground truth, after one similarity alignment."""
+    """Cameras and points against ground truth, after a similarity fitted to the camera centres (the points also after one fitted to the whole poses)."""
     input:
         cameras="results/{scene}/cameras.h5",
         points="results/{scene}/points.h5",

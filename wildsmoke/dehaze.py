@@ -425,11 +425,6 @@ def _check_video(frames: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.
     return np.clip(frames, 0.0, 1.0), np.clip(masks, 0.0, 1.0)
 
 
-def _disk(radius: int) -> np.ndarray:
-    """Elliptic structuring element of the given radius (px), uint8."""
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-
-
 def dark_channel(image: np.ndarray, patch: int) -> np.ndarray:
     """Dark channel ``min over a patch x patch window of min over RGB``: ``(H, W, 3)`` -> ``(H, W)``."""
     return cv2.erode(np.ascontiguousarray(image.min(axis=-1)), np.ones((patch, patch), np.uint8),

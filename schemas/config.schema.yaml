@@ -195,6 +195,8 @@ properties:
       density_weight: {type: number}
       alpha_weight: {type: number}
       view_weight: {type: number}
+      future_velocity: {type: string, enum: [flow, fitted], description: "the velocity the future frames start from - the smoke's optical flow at the last training frame lifted to the particles, or the last fitted step"}
+      flow_lags: {type: array, minItems: 1, items: {type: integer, minimum: 1}, description: "frame gaps whose optical flows the future velocity averages"}
       seed: {type: integer}
       pbf:
         type: object

@@ -1,12 +1,14 @@
 """Physical and visual particle training on a tiny synthetic scene rendered by the renderer itself."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from wildsmoke.particles import Supervision, Switches
 from wildsmoke.pbf import PBFConfig
-from wildsmoke.physical import PhysicalConfig, train_physical
+from wildsmoke.physical import PhysicalConfig, flow_velocity, train_physical
 from wildsmoke.splat import render
 from wildsmoke.views import orbit_pose
 from wildsmoke.visual import VisualConfig, perturbation_offset, train_visual
@@ -112,3 +114,60 @@ def test_empty_smoke_frames_train_to_finite_faint_particles(scene):
                           VisualConfig(copies_per_point=2, first_frame_iterations=30, iterations_per_frame=2), Switches(), FRAMES)
     assert np.isfinite(physical.positions).all() and np.isfinite(visual.losses).all()
     assert visual.frames[0]["opacities"].mean() < VisualConfig().init_opacity  # fitting nothing fades the particles
+
+
+FLOW_SIZE, FLOW_FRAMES = 96, 8
+FLOW_VELOCITY = np.array([0.006, 0.009, 0.0], np.float32)  # world units per frame, across the line of sight
+
+
+def _cloud_frames(velocity: np.ndarray, degrees_per_frame: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A textured cloud moving at ``velocity`` seen by a camera orbiting the origin: images, c2w, K, last positions."""
+    rng = np.random.default_rng(3)
+    centres = rng.normal(0, 0.08, (80, 3)).astype(np.float32)
+    K = np.array([[120.0, 0, FLOW_SIZE / 2], [0, 120.0, FLOW_SIZE / 2], [0, 0, 1]], np.float32)
+    c2w = np.stack([_look_at_origin(degrees_per_frame * t) for t in range(FLOW_FRAMES)]).astype(np.float32)
+    colours = torch.as_tensor(rng.uniform(0.3, 1.0, 80).astype(np.float32))
+    images = []
+    for t in range(FLOW_FRAMES):
+        means = torch.as_tensor(centres + velocity * t)
+        im, _ = render(means, torch.full((80, 3), 0.025), torch.tensor([[1.0, 0, 0, 0]]).repeat(80, 1), torch.full((80,), 0.5), colours,
+                       torch.as_tensor(c2w[t : t + 1]), torch.as_tensor(K[None]), FLOW_SIZE, FLOW_SIZE)
+        images.append(im[0].numpy())
+    return np.stack(images), c2w, np.repeat(K[None], FLOW_FRAMES, 0), centres + velocity * (FLOW_FRAMES - 1)
+
+
+def test_flow_velocity_recovers_the_smoke_motion_and_not_the_camera_motion():
+    images, c2w, K, positions = _cloud_frames(FLOW_VELOCITY, 1.0)
+    velocity = flow_velocity(positions, images, c2w, K, FLOW_FRAMES - 1, (3, 4, 5))
+    error = np.linalg.norm(velocity - FLOW_VELOCITY, axis=1) / np.linalg.norm(FLOW_VELOCITY)
+    assert np.median(error) < 0.3, np.median(error)
+    mean = velocity.mean(axis=0)
+    assert mean @ FLOW_VELOCITY / (np.linalg.norm(mean) * np.linalg.norm(FLOW_VELOCITY)) > 0.95, mean
+
+    static, c2w, K, positions = _cloud_frames(np.zeros(3, np.float32), 1.0)  # only the camera moves
+    still = flow_velocity(positions, static, c2w, K, FLOW_FRAMES - 1, (3, 4, 5))
+    assert np.median(np.linalg.norm(still, axis=1)) < 0.25 * np.linalg.norm(FLOW_VELOCITY)
+
+
+def test_flow_velocity_hard_cases_give_zero_not_nan():
+    images, c2w, K, positions = _cloud_frames(FLOW_VELOCITY, 1.0)
+    black = flow_velocity(positions, np.zeros_like(images), c2w, K, FLOW_FRAMES - 1, (3, 4))
+    assert np.isfinite(black).all() and np.abs(black).max() < 1e-6
+    assert np.abs(flow_velocity(positions, images, c2w, K, 0, (3, 4))).max() == 0.0  # no earlier frame
+    behind = np.array([[0.0, 0.0, 3.0], [50.0, 0.0, 0.0]], np.float32)  # behind the camera at z = 1; far outside the image
+    assert np.abs(flow_velocity(behind, images, c2w, K, FLOW_FRAMES - 1, (3,))).max() == 0.0
+    assert flow_velocity(np.zeros((0, 3), np.float32), images, c2w, K, FLOW_FRAMES - 1, (3,)).shape == (0, 3)
+
+
+def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physical):
+    sup, points = scene
+    fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="fitted"), PBFConfig(), Switches(), FRAMES)
+    assert np.allclose(fitted.future_start_velocity, fitted.velocities[TRAIN - 1], atol=1e-5)
+    assert np.isfinite(physical.future_start_velocity).all()
+    assert physical.future_start_velocity[:, 1].mean() > 0  # the cloud rises
+    assert not np.allclose(physical.positions[TRAIN:], fitted.positions[TRAIN:])
+    assert np.allclose(physical.positions[:TRAIN], fitted.positions[:TRAIN])
+    with pytest.raises(ValueError, match="future_velocity"):
+        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="wind"), PBFConfig(), Switches(), FRAMES)
+    with pytest.raises(ValueError, match="flow_lags"):
+        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, flow_lags=(0,)), PBFConfig(), Switches(), FRAMES)

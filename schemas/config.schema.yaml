@@ -195,7 +195,7 @@ properties:
       density_weight: {type: number}
       alpha_weight: {type: number}
       view_weight: {type: number}
-      future_velocity: {type: string, enum: [flow, fitted], description: "the velocity the future frames start from - the smoke's optical flow at the last training frame lifted to the particles, or the last fitted step"}
+      future_velocity: {type: string, enum: [flow, fitted], description: "the velocity the future frames start from - across each particle's line of sight the smoke's optical flow at the last training frame, along it the last fitted step; or the last fitted step alone"}
       flow_lags: {type: array, minItems: 1, items: {type: integer, minimum: 1}, description: "frame gaps whose optical flows the future velocity averages"}
       seed: {type: integer}
       pbf:

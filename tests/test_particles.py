@@ -165,6 +165,15 @@ def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physica
     assert np.allclose(fitted.future_start_velocity, fitted.velocities[TRAIN - 1], atol=1e-5)
     assert np.isfinite(physical.future_start_velocity).all()
     assert physical.future_start_velocity[:, 1].mean() > 0  # the cloud rises
+    # along each particle's line of sight the flow starts from the fitted step too
+    sight = physical.positions[TRAIN - 1] - sup.c2w[TRAIN - 1, :3, 3]
+    sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+
+    def along(v):
+        return np.sum(v * sight, axis=1)
+
+    assert np.allclose(along(physical.future_start_velocity), along(fitted.future_start_velocity), atol=1e-4)
+    assert not np.allclose(physical.future_start_velocity, fitted.future_start_velocity, atol=1e-3)
     assert not np.allclose(physical.positions[TRAIN:], fitted.positions[TRAIN:])
     assert np.allclose(physical.positions[:TRAIN], fitted.positions[:TRAIN])
     with pytest.raises(ValueError, match="future_velocity"):

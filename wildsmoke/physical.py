@@ -18,11 +18,11 @@ are ``x_pbf(b0) + (b - b0) dt^2 e_y + correction`` with ``b0`` the value used in
 
 Future frames: PBF steps with the learned buoyancy and nothing fitted. The velocity they start
 from is, with ``future_velocity: flow``, the smoke's own motion at the last training frame:
-:func:`flow_velocity` lifts the optical flow of the input view's smoke over the last
-``flow_lags`` frames to each particle (the per-frame corrections are fitted to one frame's
-image each, so the fitted displacement of the last frame is mostly noise: on ``dev_light``
-starting the future from it scores 21.3 dB at the input view, from the flow 22.6). With
-``fitted`` the future starts from that last fitted displacement.
+across each particle's line of sight, :func:`flow_velocity` (the optical flow of the input
+view's smoke over the last ``flow_lags`` frames, lifted to the particle); along it, which one
+view cannot see, the last fitted step (fitted to the generated views too). The fitted step
+alone moves the smoke across the view badly: each frame's correction is fitted to that frame
+only. With ``fitted`` the future starts from the last fitted step alone.
 Output positions are world units; velocities world units per second at the video's fps.
 """
 
@@ -82,7 +82,7 @@ class PhysicalConfig:
     density_weight: float = 1.0  # weight of the PBF density-constraint loss
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
     view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
-    future_velocity: str = "flow"  # where the future starts: "flow" (flow_velocity) or "fitted" (last fitted step)
+    future_velocity: str = "flow"  # where the future starts: "flow" (flow across the sight, fit along) or "fitted"
     flow_lags: tuple[int, ...] = (3, 4, 5)  # frame gaps whose flows flow_velocity averages
     seed: int = 0
 
@@ -170,6 +170,15 @@ class PhysicalResult:
     frame_of_step: np.ndarray  # (steps,)
 
 
+def _flow_across_fitted_along(flow: np.ndarray, fitted: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
+    """Velocities (M,3): ``flow``'s part across each point's line of sight from camera ``c2w`` plus ``fitted``'s along it."""
+    sight = positions - c2w[:3, 3]
+    sight = sight / np.maximum(np.linalg.norm(sight, axis=1, keepdims=True), MIN_DEPTH)
+    flow_along = np.sum(flow * sight, axis=1, keepdims=True) * sight
+    fitted_along = np.sum(fitted * sight, axis=1, keepdims=True) * sight
+    return (flow - flow_along + fitted_along).astype(np.float32)
+
+
 def train_physical(
     supervision: Supervision,
     points: np.ndarray,
@@ -210,8 +219,8 @@ def train_physical(
     future_start = np.zeros_like(positions[0])
     for t in range(1, total_frames):
         if t == supervision.frames and config.future_velocity == "flow":
-            per_frame = flow_velocity(positions[-1], supervision.images, supervision.c2w, supervision.K, t - 1, config.flow_lags)
-            pbf_velocity = per_frame * scale / dt
+            across = flow_velocity(positions[-1], supervision.images, supervision.c2w, supervision.K, t - 1, config.flow_lags)
+            pbf_velocity = _flow_across_fitted_along(across * scale / dt, pbf_velocity, positions[-1], supervision.c2w[t - 1])
         if t == supervision.frames:
             future_start = pbf_velocity * dt / scale * fps  # PBF units / s -> world units per frame -> per second
         b0 = float(pbf.buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))

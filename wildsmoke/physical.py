@@ -21,8 +21,9 @@ from is, with ``future_velocity: flow``, the smoke's own motion at the last trai
 across each particle's line of sight, :func:`flow_velocity` (the optical flow of the input
 view's smoke over the last ``flow_lags`` frames, lifted to the particle); along it, which one
 view cannot see, the last fitted step (fitted to the generated views too). The fitted step
-alone moves the smoke across the view badly: each frame's correction is fitted to that frame
-only. With ``fitted`` the future starts from the last fitted step alone.
+alone moves the smoke across the view badly, each frame's correction being fitted to that frame
+only: on dev_light the future started from it scores 21.3 / 19.6 dB at the input / novel view,
+started as here 22.0 / 21.8. With ``fitted`` the future starts from the last fitted step alone.
 Output positions are world units; velocities world units per second at the video's fps.
 """
 
@@ -54,11 +55,11 @@ FLOW_IMAGE_FLOOR = 1e-6
 # A point whose pixel holds less smoke than this fraction of that scale sees no texture to
 # follow (the flow there is the smoothing's guess): its velocity is left zero.
 FLOW_SMOKE_LEVEL = 0.01
-# Farneback flow settings (pyramid scale, levels, window px, iterations, poly_n, poly_sigma):
-# OpenCV's suggested values with a 15 px window; smoke is smooth, and on dev_light / dev_dense /
-# toy this flow's velocities predicted the future better than DIS's (22.6 / 22.5 / 26.7 dB
-# against 22.6 / 23.1 / 26.4 at the input view, 21.3 / 17.9 / 22.7 against 20.4 / 17.9 / 22.5
-# at the novel view).
+# Farneback flow settings (pyramid scale, levels, window px, iterations, poly_n, poly_sigma,
+# flags): OpenCV's suggested values with a 15 px window. Smoke is smooth; lifted to the bench's
+# dev_light / dev_dense / toy assets (flow alone, moved at constant velocity), this flow predicted
+# the future better than the DIS flow the other stages use: 22.6 / 22.5 / 26.7 dB against
+# 22.6 / 23.1 / 26.4 at the input view, 21.3 / 17.9 / 22.7 against 20.4 / 17.9 / 22.5 at the novel view.
 FARNEBACK = (0.5, 3, 15, 3, 5, 1.2, 0)
 # A projection Jacobian J (2x3) with det(J J^T) below this (px^2 per world unit, squared) has
 # no usable inverse: that point's velocity is left zero for that lag.

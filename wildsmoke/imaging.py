@@ -25,6 +25,12 @@ def resize_stack(images: np.ndarray, size: tuple[int, int], nearest: bool = Fals
     return np.stack([cv2.resize(im, (width, height), interpolation=interpolation) for im in images])
 
 
+def disk(radius_px: float) -> np.ndarray:
+    """Elliptic structuring element (uint8) of ``radius_px`` rounded to whole pixels, at least 0."""
+    r = max(int(round(radius_px)), 0)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
 def to_gray(images: np.ndarray) -> np.ndarray:
     """(..., 3) RGB -> (...) luma, same dtype range."""
     return images @ LUMA_WEIGHTS

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from wildsmoke.imaging import DisFlow
+from wildsmoke.imaging import DisFlow, disk
 
 # ---- numerical guards -------------------------------------------------------------------
 # Floor for a local variance before its square root: flat, black or saturated frames have
@@ -192,11 +192,6 @@ def _blur(x: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(x, (0, 0), sigma)
 
 
-def _disk(radius_px: float) -> np.ndarray:
-    r = max(int(round(radius_px)), 0)
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-
-
 def _appearance_features(img: np.ndarray) -> np.ndarray:
     """(H,W,3) float32 RGB in [0,1] -> (H,W,17) float32 colour, contrast and context."""
     lab = cv2.cvtColor(img, cv2.COLOR_RGB2Lab) / np.array([100.0, 128.0, 128.0], np.float32)
@@ -220,7 +215,7 @@ def _motion_features(flow: DisFlow, t: int, n_frames: int, prior: np.ndarray, cf
     """(H,W,6) float32: flow to the next and previous frame (per frame step) minus the
     background flow interpolated from outside the dilated ``prior`` mask, and log magnitudes."""
     h, w = prior.shape
-    outside = 1.0 - cv2.dilate(prior.astype(np.uint8), _disk(cfg.flow_exclusion_px)).astype(np.float32)
+    outside = 1.0 - cv2.dilate(prior.astype(np.uint8), disk(cfg.flow_exclusion_px)).astype(np.float32)
     weight = _blur(outside, cfg.flow_background_sigma_px) + EPS_WEIGHT
     feats = []
     for step in (1, -1):
@@ -539,7 +534,7 @@ def smoke_visibility(frames: np.ndarray, masks: np.ndarray, core_fraction: float
         depth = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3)
         core = m & (depth >= np.quantile(depth[m], core_fraction))
         m8 = m.astype(np.uint8)
-        ring = cv2.dilate(m8, _disk(ring_px)).astype(bool) & ~cv2.dilate(m8, _disk(VISIBILITY_RING_GAP_PX)).astype(bool)
+        ring = cv2.dilate(m8, disk(ring_px)).astype(bool) & ~cv2.dilate(m8, disk(VISIBILITY_RING_GAP_PX)).astype(bool)
         if core.sum() < VISIBILITY_MIN_PIXELS or ring.sum() < VISIBILITY_MIN_PIXELS:
             continue
         gray = np.ascontiguousarray(img.mean(axis=2))

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from wildsmoke.imaging import DisFlow
+from wildsmoke.imaging import DisFlow, disk
 
 # A soft mask above this is part of the smoke's support (its Gaussian tail included): such
 # pixels may hold faint smoke and never count as clean.
@@ -56,7 +56,7 @@ def smoke_free(masks: np.ndarray, margin_px: int) -> np.ndarray:
     """Pixels that are truly smoke-free, ``(T, H, W)`` bool: outside the soft masks' support grown by ``margin_px``."""
     support = (masks > MASK_SUPPORT_LEVEL).astype(np.uint8)
     if margin_px > 0:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+        kernel = disk(margin_px)
         support = np.stack([cv2.dilate(m, kernel) for m in support])
     return support == 0
 
@@ -96,9 +96,7 @@ def fill_unrevealed(revealed: np.ndarray, known: np.ndarray) -> np.ndarray:
 
 def _trusted(clean: np.ndarray) -> np.ndarray:
     """``clean (H,W)`` bool shrunk by FLOW_MARGIN_PX: where a frame's flow measures the background."""
-    size = 2 * FLOW_MARGIN_PX + 1
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-    return cv2.erode(clean.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
+    return cv2.erode(clean.astype(np.uint8), disk(FLOW_MARGIN_PX), borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
 
 
 class _BackgroundFlows:

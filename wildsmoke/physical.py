@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from wildsmoke import pbf
-from wildsmoke.cameras import MIN_DEPTH
+from wildsmoke.cameras import MIN_DEPTH, project_gl
 from wildsmoke.particles import (
     FitWeights,
     Supervision,
@@ -99,20 +99,18 @@ def check_config(config: PhysicalConfig) -> None:
         raise ValueError(f"physical: flow_lags = {config.flow_lags}: expected one or more frame gaps >= 1")
 
 
-def _projection_jacobian(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels (N,2), d(pixel)/d(world point) (N,2,3) and a front-of-camera flag (N,) of one OpenGL camera."""
-    rotation, centre = c2w[:3, :3], c2w[:3, 3]
-    xc = (points - centre) @ rotation
+def _projection_jacobian(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """d(pixel)/d(world point) (N,2,3) of :func:`wildsmoke.cameras.project_gl` (zero behind the camera)."""
+    rotation = c2w[:3, :3]
+    xc = (points - c2w[:3, 3]) @ rotation
     depth = -xc[:, 2]
-    front = depth > MIN_DEPTH
-    d = np.where(front, depth, 1.0)
+    d = np.where(depth > MIN_DEPTH, depth, np.inf)  # behind the camera: no derivative
     fx, fy = k[0, 0], k[1, 1]
-    uv = np.stack([fx * xc[:, 0] / d + k[0, 2], k[1, 2] - fy * xc[:, 1] / d], axis=1)
     zero = np.zeros_like(d)
     # u = fx x / d + cx, v = cy - fy y / d, d = -z: derivatives in camera coordinates
     j_cam = np.stack([np.stack([fx / d, zero, fx * xc[:, 0] / d**2], axis=1),
                       np.stack([zero, -fy / d, -fy * xc[:, 1] / d**2], axis=1)], axis=1)
-    return uv, j_cam @ rotation.T, front
+    return j_cam @ rotation.T
 
 
 def flow_velocity(positions: np.ndarray, images: np.ndarray, c2w: np.ndarray, K: np.ndarray, frame: int,
@@ -138,19 +136,21 @@ def flow_velocity(positions: np.ndarray, images: np.ndarray, c2w: np.ndarray, K:
     def to_u8(image: np.ndarray) -> np.ndarray:
         return (np.clip(image / scale, 0.0, 1.0) * 255.0).round().astype(np.uint8)
 
-    uv_now, _, front_now = _projection_jacobian(points, c2w[frame], K[frame])
+    uv_now, depth_now = project_gl(points, c2w[frame], K[frame])
+    front_now = depth_now > MIN_DEPTH
     pixel = np.round(uv_now).astype(np.int64)
     inside = front_now & (pixel[:, 0] >= 0) & (pixel[:, 0] < width) & (pixel[:, 1] >= 0) & (pixel[:, 1] < height)
     pixel = np.clip(pixel, 0, [width - 1, height - 1])
     inside &= images[frame][pixel[:, 1], pixel[:, 0]] >= FLOW_SMOKE_LEVEL * scale
     for lag in usable:
         back = cv2.calcOpticalFlowFarneback(to_u8(images[frame]), to_u8(images[frame - lag]), None, *FARNEBACK)
-        uv_then, jacobian, front_then = _projection_jacobian(points, c2w[frame - lag], K[frame - lag])
+        uv_then, depth_then = project_gl(points, c2w[frame - lag], K[frame - lag])
+        jacobian = _projection_jacobian(points, c2w[frame - lag], K[frame - lag])
         # the point was at x - L v at frame - L: uv_then - L J v = uv_now + back flow
         observed = uv_then - uv_now - back[pixel[:, 1], pixel[:, 0]]
         jjt = jacobian @ jacobian.transpose(0, 2, 1)
         det = np.linalg.det(jjt)
-        ok = inside & front_then & (det > JACOBIAN_DET_FLOOR)
+        ok = inside & (depth_then > MIN_DEPTH) & (det > JACOBIAN_DET_FLOOR)
         safe = np.where(ok[:, None, None], jjt, np.eye(2))
         solution = (jacobian.transpose(0, 2, 1) @ np.linalg.solve(safe, observed[..., None]))[..., 0] / lag
         velocity += np.where(ok[:, None], solution, 0.0)

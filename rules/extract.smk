@@ -1,5 +1,5 @@
 rule extract:
-    """Clean smoke: invert the haze model (light) or mask the frame (dense)."""
+    """Clean smoke: invert the haze model (light; dense against the background other frames reveal)."""
     input:
         unpack(extract_input),
     output:

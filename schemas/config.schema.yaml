@@ -174,6 +174,7 @@ properties:
       window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: "light smoke, and dense smoke's opacity: Gaussian sigma (px) of the neighbourhood whose pixels S and m are fitted to (0 - the pixel alone)"}
       dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: "dense smoke: frames each way searched for the background behind the smoke, whose contrast with the frame gives the opacity (0 - only the push-pull fill from around the smoke)"}
       dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: "dense smoke: px the masks grow by before their complement counts as smoke-free background"}
+      dense_radiance: {enum: [haze, masked], default: haze, description: "dense smoke's radiance - from the same haze-model fit as its opacity, so the background its thin edges let through is not smoke; or the paper's masked grey frame f_g(M) * I. Both are the masked frame where the background cannot be fitted (see smoke_grey)"}
   physical:
     type: object
     additionalProperties: false

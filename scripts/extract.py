@@ -49,7 +49,8 @@ else:
         smoke, alpha = dense_smoke(frames, soft_masks)
     else:
         log.info("smoke grey %.3f fitted", grey)
-        smoke, alpha = dense_smoke(frames, soft_masks, background, grey, settings["colour_prior"], settings["window_sigma_px"])
+        smoke, alpha = dense_smoke(frames, soft_masks, background, grey, settings["colour_prior"], settings["window_sigma_px"],
+                                   settings["dense_radiance"])
         attrs["smoke_grey"] = grey
 inside = soft_masks > SMOKE_MASK_LEVEL
 log.info("%s smoke: mean opacity in the masks %.3f", smoke_type, alpha[inside].mean() if inside.any() else 0.0)

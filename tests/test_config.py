@@ -30,6 +30,7 @@ def test_shipped_config_is_valid(config):
         (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]), r"scenes\.toy"),
         (lambda c: c.update(physical={"future_velocity": "wind"}), r"physical\.future_velocity = 'wind': .*flow.*fitted"),
         (lambda c: c.update(physical={"flow_lags": [0, 3]}), r"physical\.flow_lags\.0 = 0: .*minimum"),
+        (lambda c: c.update(extract={"dense_radiance": "mask"}), r"extract\.dense_radiance = 'mask': .*haze.*masked"),
     ],
 )
 def test_schema_errors_name_key_value_and_expectation(config, edit, message):

@@ -71,16 +71,25 @@ def test_light_smoke_hard_cases_finite_and_in_range():
     assert opacity.max() == 0  # no contrast: no measurable smoke
 
 
-def test_dense_smoke_radiance_is_the_masked_grey_frame_and_its_opacity_the_haze_fit():
+def test_dense_smoke_opacity_is_the_haze_fit_and_its_radiance_leaves_out_the_background():
     frames, background, alpha, light, grey = _scene()
     masks = np.zeros(alpha.shape, np.float32)
     masks[:, 2:14, 2:14] = 1.0
-    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0)
-    np.testing.assert_allclose(radiance, masks * to_gray(frames), atol=1e-6)  # the paper's f_g(M) * grey(I)
     inside = masks > 0
+    truth = grey * alpha * masks
+    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0)
     assert np.abs(opacity[inside] - alpha[inside]).max() < 0.05  # the mask would say 1 there
-    assert opacity[~inside].max() == 0
-    assert np.isfinite(opacity).all() and opacity.min() >= 0 and opacity.max() <= 1
+    assert opacity[~inside].max() == 0 and radiance[~inside].max() == 0
+    masked, masked_opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0,
+                                         window_sigma_px=0.0, radiance="masked")
+    np.testing.assert_allclose(masked, masks * to_gray(frames), atol=1e-6)  # the paper's f_g(M) * grey(I)
+    np.testing.assert_array_equal(masked_opacity, opacity)
+    # the masked frame counts the background seen through the smoke as smoke; the haze fit does not
+    assert np.abs(radiance - truth)[inside].mean() < 0.05 * np.abs(masked - truth)[inside].mean()  # measured 0.006x
+    for array in (radiance, opacity):
+        assert np.isfinite(array).all() and array.min() >= 0 and array.max() <= 1
+    with pytest.raises(ValueError, match="radiance must be one of"):
+        dense_smoke(frames, masks, background, float(light.mean()), radiance="mask")
 
 
 def test_dense_smoke_without_a_background_fit_keeps_the_mask_as_opacity():

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
@@ -46,7 +46,7 @@ else:
     if grey is None:
         log.warning("the background behind the smoke cannot separate its opacity from its radiance "
                     "(uniform in colour, or smoke_grey is not 'fit'): the opacity is the mask")
-        smoke, alpha = dense_smoke(frames, soft_masks)
+        smoke, alpha = masked_smoke(frames, soft_masks)
     else:
         log.info("smoke grey %.3f fitted", grey)
         smoke, alpha = dense_smoke(frames, soft_masks, background, grey, settings["colour_prior"], settings["window_sigma_px"],

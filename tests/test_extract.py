@@ -3,7 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
-from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke
+from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
 from wildsmoke.imaging import to_gray
 
 RNG = np.random.default_rng(0)
@@ -77,7 +77,8 @@ def test_dense_smoke_opacity_is_the_haze_fit_and_its_radiance_leaves_out_the_bac
     masks[:, 2:14, 2:14] = 1.0
     inside = masks > 0
     truth = grey * alpha * masks
-    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0)
+    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0,
+                                    radiance="haze")
     assert np.abs(opacity[inside] - alpha[inside]).max() < 0.05  # the mask would say 1 there
     assert opacity[~inside].max() == 0 and radiance[~inside].max() == 0
     masked, masked_opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0,
@@ -89,14 +90,14 @@ def test_dense_smoke_opacity_is_the_haze_fit_and_its_radiance_leaves_out_the_bac
     for array in (radiance, opacity):
         assert np.isfinite(array).all() and array.min() >= 0 and array.max() <= 1
     with pytest.raises(ValueError, match="radiance must be one of"):
-        dense_smoke(frames, masks, background, float(light.mean()), radiance="mask")
+        dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="mask")
 
 
-def test_dense_smoke_without_a_background_fit_keeps_the_mask_as_opacity():
+def test_masked_smoke_is_the_masked_grey_frame_with_the_mask_as_opacity():
     frames = np.full((1, 4, 4, 3), 0.5, np.float32)
     masks = np.zeros((1, 4, 4), np.float32)
     masks[0, 1:3, 1:3] = 1.0
-    radiance, opacity = dense_smoke(frames, masks)
+    radiance, opacity = masked_smoke(frames, masks)
     np.testing.assert_allclose(radiance, 0.5 * masks, atol=1e-6)
     np.testing.assert_array_equal(opacity, masks)
 

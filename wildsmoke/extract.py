@@ -110,27 +110,32 @@ def light_smoke(
     return radiance, opacity
 
 
-def dense_smoke(
-    frames: np.ndarray, soft_masks: np.ndarray, background: np.ndarray | None = None, smoke_grey: float | None = None,
-    colour_prior: float = 1.0, window_sigma_px: float = 1.0, radiance: str = "haze",
-) -> tuple[np.ndarray, np.ndarray]:
-    """Dense smoke: (radiance, opacity), each (T,H,W) in [0,1].
+def masked_smoke(frames: np.ndarray, soft_masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's dense smoke: radiance ``f_g(M) * grey(I)`` and opacity ``f_g(M)``, each (T,H,W) in [0,1].
 
-    With ``background`` (the background behind the smoke as other frames reveal it, filled in
-    where none does) and ``smoke_grey`` (``fit_smoke_grey`` against it), the opacity is that of
+    What dense smoke falls back to where the background behind it cannot be fitted: a background
+    of one colour (black, as in studio footage) cannot separate opacity from radiance, and a grey
+    guessed from the smoke itself scored worse on ScalarFlow's novel view.
+    """
+    radiance = np.clip(soft_masks * to_gray(frames), 0.0, 1.0).astype(np.float32)
+    return radiance, np.clip(soft_masks, 0.0, 1.0).astype(np.float32)
+
+
+def dense_smoke(
+    frames: np.ndarray, soft_masks: np.ndarray, background: np.ndarray, smoke_grey: float,
+    colour_prior: float, window_sigma_px: float, radiance: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dense smoke fitted against the background behind it: (radiance, opacity), each (T,H,W) in [0,1].
+
+    ``background`` (T,H,W,3) is the background behind the smoke as other frames reveal it, filled
+    in where none does; ``smoke_grey`` is ``fit_smoke_grey`` against it. The opacity is that of
     ``light_smoke`` (settings as there): on dev_dense its PSNR rises from 14.1 dB (``f_g(M)``,
     opacity 1 across the smoke's thin edges) to 21.7 dB. ``radiance="haze"`` takes the radiance
     from the same fit, so the background that thin edges let through is not counted as smoke
     (dev_dense smoke PSNR 26.0 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.2 dB).
-    The two agree where the smoke is opaque. Without a background fit the radiance is the
-    paper's and the opacity ``f_g(M)``: a background of one colour (black, as in studio footage)
-    cannot separate opacity from radiance, and a grey guessed from the smoke itself scored worse
-    on ScalarFlow's novel view.
+    The two agree where the smoke is opaque.
     """
     if radiance not in DENSE_RADIANCE:
         raise ValueError(f"dense_smoke: radiance must be one of {DENSE_RADIANCE}, got {radiance!r}")
-    masked = np.clip(soft_masks * to_gray(frames), 0.0, 1.0).astype(np.float32)
-    if background is None or smoke_grey is None:
-        return masked, np.clip(soft_masks, 0.0, 1.0).astype(np.float32)
     haze, opacity = light_smoke(frames, background, smoke_grey, soft_masks, colour_prior, window_sigma_px)
-    return (haze if radiance == "haze" else masked), opacity
+    return (haze if radiance == "haze" else masked_smoke(frames, soft_masks)[0]), opacity

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from wildsmoke.cameras import MIN_DEPTH, project_gl
 from wildsmoke.imaging import resize_stack, to_gray
 from wildsmoke.metrics import psnr, ssim
 from wildsmoke.preview import pick_frames
@@ -46,8 +47,6 @@ MAX_ALPHA = 1.0 - 1e-4
 ALPHA_FLOOR = 1e-4
 # Optical depth below which a splatted pixel's colour is not normalised (no smoke arrived).
 TAU_FLOOR = 1e-8
-# Points closer to a camera's plane than this (world units) are treated as behind it.
-MIN_DEPTH = 1e-6
 # Total weight below which the point-depth interpolation is not normalised; the prior weight
 # (ViewsConfig.depth_prior) is always larger, so this only guards a zero prior.
 WEIGHT_FLOOR = 1e-12
@@ -194,21 +193,6 @@ def frame_weights(total: int, length: int = 21, decay: float = 0.02, min_weight:
 # ---------------------------------------------------------------------------------------------
 # Camera helpers
 # ---------------------------------------------------------------------------------------------
-def _to_camera(points: np.ndarray, c2w: np.ndarray) -> np.ndarray:
-    """World points (..., 3) -> camera coordinates x_c = R^T (X - C), (..., 3)."""
-    return (points - c2w[:3, 3]) @ c2w[:3, :3]
-
-
-def _project(points_c: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Camera points (M,3) -> (u, v, depth) (M,) each; depth = -z_c, u, v NaN where depth <= MIN_DEPTH."""
-    depth = -points_c[:, 2]
-    ahead = depth > MIN_DEPTH
-    inv = np.where(ahead, 1.0 / np.where(ahead, depth, 1.0), np.nan)
-    u = k[0, 0] * points_c[:, 0] * inv + k[0, 2]
-    v = k[1, 2] - k[1, 1] * points_c[:, 1] * inv
-    return u, v, depth
-
-
 def _pixel_rays(k: np.ndarray, height: int, width: int) -> np.ndarray:
     """Camera-space ray directions through pixel centres with z_c = -1, (H, W, 3)."""
     j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
@@ -245,7 +229,7 @@ def _plane_depth(c2w: np.ndarray, k: np.ndarray, height: int, width: int, centre
     """
     forward = -c2w[:3, 2]
     normal = np.array([forward[0], 0.0, forward[2]])
-    centre_depth = max(float(-_to_camera(centre, c2w)[2]), MIN_DEPTH)
+    centre_depth = max(float(project_gl(centre[None], c2w, k)[1][0]), MIN_DEPTH)
     length = np.linalg.norm(normal)
     if length < NORM_FLOOR:
         return np.full((height, width), centre_depth)
@@ -266,9 +250,9 @@ def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int
     with the weight ``config.depth_prior``.
     """
     plane = _plane_depth(c2w, k, height, width, centre)
-    u, v, depth = _project(_to_camera(points, c2w), k)
-    col, row = np.floor(u), np.floor(v)
-    keep = np.isfinite(u) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    uv, depth = project_gl(points, c2w, k)
+    col, row = np.floor(uv[:, 0]), np.floor(uv[:, 1])
+    keep = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
     index = row[keep].astype(np.int64) * width + col[keep].astype(np.int64)
     weight = np.bincount(index, minlength=height * width).reshape(height, width).astype(np.float32)
     summed = np.bincount(index, depth[keep], minlength=height * width).reshape(height, width).astype(np.float32)

@@ -267,6 +267,7 @@ def test_ablation_table_has_every_row_and_finite_scores(built):
 def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, tmp_path):
     import h5py
 
+    from wildsmoke.extract import masked_smoke
     from wildsmoke.metrics import psnr
 
     override = tmp_path / "dense.yaml"
@@ -287,4 +288,10 @@ def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, 
     measured = json.loads((results / "extraction_metrics.json").read_text())["metrics"]
     assert measured["opacity_psnr"] == pytest.approx(psnr(alpha, truth), abs=1e-3)
     assert measured["opacity_psnr"] > psnr(masks, truth) + 3.0  # thin smoke: the mask's opacity 1 is far off
+    # the radiance comes from the same fit: the masked grey frame would count the background as smoke
+    with h5py.File(results / "frames.h5") as f:
+        masked, _ = masked_smoke(f["frames"][()], masks)
+    smoke_truth = np.load(built / "data" / "toy" / "gt.npz")["smoke_input"][: len(smoke)].astype(np.float32)
+    assert measured["smoke_psnr"] == pytest.approx(psnr(smoke, smoke_truth), abs=1e-3)
+    assert measured["smoke_psnr"] > psnr(masked, smoke_truth) + 5.0  # measured 29.3 against 18.2 dB on toy's bench masks
     assert (results / "smoke.png").exists() and not (results / "background.h5").exists()

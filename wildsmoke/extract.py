@@ -132,7 +132,7 @@ def dense_smoke(
     ``light_smoke`` (settings as there): on dev_dense its PSNR rises from 14.1 dB (``f_g(M)``,
     opacity 1 across the smoke's thin edges) to 21.7 dB. ``radiance="haze"`` takes the radiance
     from the same fit, so the background that thin edges let through is not counted as smoke
-    (dev_dense smoke PSNR 26.0 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.2 dB).
+    (dev_dense smoke PSNR 25.8 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.1 dB).
     The two agree where the smoke is opaque.
     """
     if radiance not in DENSE_RADIANCE:

@@ -4,6 +4,7 @@ rule dehaze:
         unpack(dehaze_weights_input),
         frames="results/{scene}/frames.h5",
         masks="results/{scene}/masks.h5",
+        cameras="results/{scene}/cameras.h5",
     output:
         model="results/{scene}/dehaze/model.pt",
         background="results/{scene}/background.h5",

@@ -164,6 +164,8 @@ properties:
       reveal_window: {type: integer}
       reveal_align_px: {type: number}
       reveal_weight: {type: number}
+      reveal_method: {type: string, enum: [depth, flow], description: "how the background behind the smoke is revealed - by the cameras' per-pixel depth where they carry one (DUSt3R), else by chained optical flow; or always by flow"}
+      depth_reveal_weight: {type: number}
   extract:
     type: object
     additionalProperties: false
@@ -173,6 +175,7 @@ properties:
       smoke_grey: {enum: [fit, atmospheric], default: fit, description: "the grey a the prior pulls towards - fitted to the video where the background's colours allow (else the atmospheric light's), or the atmospheric light's; dense smoke has no atmospheric light: its opacity is fitted only with `fit` (where the background allows), else it is the mask"}
       window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: "light smoke, and dense smoke's opacity: Gaussian sigma (px) of the neighbourhood whose pixels S and m are fitted to (0 - the pixel alone)"}
       dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: "dense smoke: frames each way searched for the background behind the smoke, whose contrast with the frame gives the opacity (0 - only the push-pull fill from around the smoke)"}
+      dense_reveal_method: {type: string, enum: [depth, flow], default: depth, description: "dense smoke: how the background behind it is found - by the cameras' per-pixel depth where they carry one (DUSt3R), else by chained optical flow; or always by flow"}
       dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: "dense smoke: px the masks grow by before their complement counts as smoke-free background"}
       dense_radiance: {enum: [haze, masked], default: haze, description: "dense smoke's radiance - from the same haze-model fit as its opacity, so the background its thin edges let through is not smoke; or the paper's masked grey frame f_g(M) * I. Both are the masked frame where the background cannot be fitted (see smoke_grey)"}
   physical:

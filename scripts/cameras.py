@@ -58,18 +58,25 @@ for note in cameras.notes:
 log.info("%s cameras: %d frames, %d points", cameras.backend, len(cameras.c2w), len(cameras.points))
 
 provenance = make_provenance("cameras", dict(snakemake.params.items()), dict(snakemake.input.items()))
+camera_arrays = {"c2w": cameras.c2w.astype(np.float64), "K": cameras.K.astype(np.float64),
+                 "source_to_world": cameras.source_to_world}
+camera_attrs = {
+    "c2w": {"units": "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "shape": "(T, 4, 4)"},
+    "K": {"units": "intrinsics in px of the working size", "shape": "(T, 3, 3)"},
+    "source_to_world": {"units": "similarity from the backend's own world", "shape": "(4, 4)"},
+}
+if cameras.depth is not None:
+    camera_arrays["depth"] = cameras.depth
+    camera_attrs["depth"] = {"units": "depth of each pixel's surface along the camera's view axis, world units; "
+                                      "NaN = not measured", "shape": "(T, H, W)"}
+    log.info("per-pixel depth measured at %.1f%% of the pixels", 100.0 * float(np.isfinite(cameras.depth).mean()))
 write_h5(
     snakemake.output.cameras,
-    {"c2w": cameras.c2w.astype(np.float64), "K": cameras.K.astype(np.float64),
-     "source_to_world": cameras.source_to_world},
+    camera_arrays,
     provenance,
     attrs={"width": width, "height": height, "backend": cameras.backend, "notes": json.dumps(cameras.notes),
            "world_unit": "mean distance from the camera centres to the smoke points' centroid"},
-    dataset_attrs={
-        "c2w": {"units": "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "shape": "(T, 4, 4)"},
-        "K": {"units": "intrinsics in px of the working size", "shape": "(T, 3, 3)"},
-        "source_to_world": {"units": "similarity from the backend's own world", "shape": "(4, 4)"},
-    },
+    dataset_attrs=camera_attrs,
 )
 point_arrays = {"points": cameras.points.astype(np.float32)}
 point_attrs = {"points": {"units": "world units, smoke centroid at the origin", "shape": "(N, 3)"}}

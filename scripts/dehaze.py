@@ -12,7 +12,7 @@ from wildsmoke.dehaze import (
     recover_background,
 )
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.h5 import read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -46,13 +46,18 @@ with progress(config.iterations, "fine-tuning DehazeFormer-T") as bar:
 background = recover_background(model, frames, masks, config, device)
 rows = [frames, background]
 if config.reveal_window > 0:
+    geometry = read_depth_cameras(snakemake.input.cameras) if config.reveal_method == "depth" else None  # None: by flow
     with progress(len(frames), "revealing the background in other frames") as bar:
-        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, progress=bar.update)
+        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window,
+                               geometry, progress=bar.update)
     log.info("%s", hidden.summary())
     revealed, found = hidden.revealed, hidden.found
-    if config.reveal_align_px > 0:
-        revealed = align_to_frames(frames, revealed, found, config.reveal_align_px)
-    background = combine_backgrounds(frames, masks, background, revealed, found, config.reveal_weight)
+    weight = config.depth_reveal_weight
+    if hidden.method == "flow":
+        weight = config.reveal_weight
+        if config.reveal_align_px > 0:
+            revealed = align_to_frames(frames, revealed, found, config.reveal_align_px)
+    background = combine_backgrounds(frames, masks, background, revealed, found, weight)
     rows += [overlay(revealed, found), background]
 
 provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()))

@@ -4,7 +4,7 @@ import numpy as np
 
 from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
-from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+from wildsmoke.io.h5 import read_attrs, read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -37,9 +37,10 @@ if smoke_type == "light":
 else:
     grey = background = None
     if settings["smoke_grey"] == "fit":
+        geometry = read_depth_cameras(snakemake.input.cameras) if settings["dense_reveal_method"] == "depth" else None  # None: by flow
         with progress(len(frames), "revealing the background behind the smoke") as bar:
             hidden = reveal_hidden(frames, soft_masks, settings["dense_clean_margin_px"], settings["dense_reveal_window"],
-                                   progress=bar.update)
+                                   geometry, progress=bar.update)
         log.info("%s; push-pull fills the rest", hidden.summary())
         background = fill_unrevealed(hidden.revealed, hidden.clean | hidden.found)
         grey = fit_smoke_grey(frames, background, soft_masks, settings["window_sigma_px"])

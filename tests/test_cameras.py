@@ -173,6 +173,30 @@ def test_dust3r_frame_points_drop_the_background_seen_through_a_mask(scene):
     assert all(len(p) == 0 for p in run_dust3r(scene, config=C.CameraConfig(frame_points=0)).frame_points)
 
 
+def test_dust3r_depth_lifts_each_pixel_to_the_surface_it_sees(scene):
+    cam = run_dust3r(scene)
+    t, h, w = len(scene["gt"]), scene["h"], scene["w"]
+    assert cam.depth.shape == (t, h, w) and cam.depth.dtype == np.float32
+    assert np.isfinite(cam.depth).all() and (cam.depth > 0).all()  # every conf (3 and 6) is above 2
+    truth, _ = render_scene(scene["gt"], scene["k"], w, h)  # the surface points, ground-truth world
+    s, r, t_ = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    j, i = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    uv = np.stack([j.ravel(), i.ravel()], 1)
+    for f in range(0, t, 5):
+        rays = C.camera_rays_gl(cam.c2w[f], cam.K[f], uv)
+        along = -(rays @ cam.c2w[f, :3, :3])[:, 2]  # view-axis component of each unit ray
+        lifted = cam.c2w[f, :3, 3] + rays * (cam.depth[f].ravel() / along)[:, None]
+        np.testing.assert_allclose(lifted @ (s * r).T + t_, truth[f].reshape(-1, 3), atol=0.02)  # float16 pointmaps
+    low = dict(scene["npz"])
+    low["conf"] = low["conf"].copy()
+    low["conf"][:, :, :10] = 1.5
+    unsure = C.from_dust3r(low["poses"], low["focals"], low["pp"], low["pts3d"], low["conf"], scene["masks"], (w, h))
+    assert np.isnan(unsure.depth[:, :, :10]).all() and np.isfinite(unsure.depth[:, :, 10:]).all()
+    big = run_dust3r(scene, working=(2 * w, 2 * h))  # nearest pixel: no depth blended across an edge
+    assert big.depth.shape == (t, 2 * h, 2 * w)
+    np.testing.assert_allclose(big.depth[:, ::2, ::2], cam.depth, rtol=1e-6)
+
+
 def test_intrinsics_rescale_to_working_size(scene):
     cam = run_dust3r(scene, working=(128, 96))
     assert cam.width == 128 and cam.height == 96

@@ -31,6 +31,8 @@ def test_shipped_config_is_valid(config):
         (lambda c: c.update(physical={"future_velocity": "wind"}), r"physical\.future_velocity = 'wind': .*flow.*fitted"),
         (lambda c: c.update(physical={"flow_lags": [0, 3]}), r"physical\.flow_lags\.0 = 0: .*minimum"),
         (lambda c: c.update(extract={"dense_radiance": "mask"}), r"extract\.dense_radiance = 'mask': .*haze.*masked"),
+        (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),
+        (lambda c: c.update(extract={"dense_reveal_method": "pose"}), r"extract\.dense_reveal_method = 'pose': .*depth.*flow"),
     ],
 )
 def test_schema_errors_name_key_value_and_expectation(config, edit, message):

@@ -6,11 +6,13 @@ import pytest
 
 from wildsmoke.metrics import psnr
 from wildsmoke.reveal import (
+    DepthCameras,
     align_to_frames,
     combine_backgrounds,
     fill_unrevealed,
     push_pull,
     reveal_background,
+    reveal_by_depth,
     reveal_hidden,
     smoke_free,
 )
@@ -176,4 +178,72 @@ def test_smoke_free_grows_the_soft_support_and_reveal_hidden_reveals_it():
     assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 25.0
     assert hidden.summary().startswith(f"revealed {hidden.found.sum()} of {(~clean).sum()} hidden pixels")
     none = reveal_hidden(frames, np.zeros_like(masks), 4, window=12)  # nothing hidden: no division by zero
-    assert none.summary() == "revealed 0 of 0 hidden pixels (0.0%)"
+    assert none.summary() == "revealed 0 of 0 hidden pixels (0.0%) by flow"
+
+
+# ---- reveal_by_depth ---------------------------------------------------------------------------
+PLANE_DEPTH = 3.0
+FOCAL_PX = 50.0
+
+
+def panning_cameras(frames, speed=2):
+    """Cameras that film ``panning_scene``: a fronto-parallel plane PLANE_DEPTH away, the camera
+    sliding along +x by ``speed`` px of the plane a frame. Returns DepthCameras with the plane's
+    depth at every pixel except the band, where the depth is the (nearer) smoke's."""
+    t, h, w = frames.shape[:3]
+    c2w = np.tile(np.eye(4), (t, 1, 1))
+    c2w[:, 0, 3] = np.arange(t) * speed * PLANE_DEPTH / FOCAL_PX
+    k = np.tile(np.array([[FOCAL_PX, 0, w / 2], [0, FOCAL_PX, h / 2], [0, 0, 1.0]]), (t, 1, 1))
+    depth = np.full((t, h, w), PLANE_DEPTH, np.float32)
+    depth[:, :, 24:36] = 0.5 * PLANE_DEPTH  # the opaque band is the surface DUSt3R sees there
+    return DepthCameras(c2w, k, depth)
+
+
+def test_reveal_by_depth_finds_the_exact_background_behind_the_smoke():
+    frames, clean, truth = panning_scene()
+    cameras = panning_cameras(frames)
+    revealed, found = reveal_by_depth(frames, clean, *cameras, window=12)
+    assert not (found & clean).any() and np.array_equal(revealed[clean], frames[clean])
+    assert found.sum() > 0.6 * (~clean).sum()
+    # whole-pixel shifts: no resampling blur and no drift, unlike the chained flow
+    assert psnr(revealed[found], truth[found]) > 50.0
+    flow_revealed, flow_found = reveal_background(frames, clean, 12)
+    both = found & flow_found
+    assert psnr(revealed[both], truth[both]) > psnr(flow_revealed[both], truth[both]) + 10.0
+
+
+def test_reveal_by_depth_skips_a_source_frame_that_sees_something_nearer_there():
+    frames, clean, truth = panning_scene()
+    cameras = panning_cameras(frames)
+    # Frame 7 has a dark occluder (unmasked, half as far) where frame 6's left smoke edge lands.
+    occluded = frames.copy()
+    occluded[7, :, 10:20] = 0.0
+    cameras.depth[7, :, 10:20] = 0.5 * PLANE_DEPTH
+    revealed, found = reveal_by_depth(occluded, clean, *cameras, window=12)
+    edge = np.zeros(found.shape, bool)
+    edge[6, :, 20:22] = True  # seen by frame 7 at columns 18-19, behind the occluder
+    assert found[edge].all()
+    assert psnr(revealed[edge], truth[edge]) > 50.0  # from frame 8, not the occluder's black
+    # without its depth the same occluder would have been taken as the background
+    cameras.depth[7, :, 10:20] = PLANE_DEPTH
+    fooled, _ = reveal_by_depth(occluded, clean, *cameras, window=12)
+    assert np.abs(fooled[edge]).max() == 0.0
+
+
+def test_reveal_by_depth_without_any_measured_depth_finds_nothing():
+    frames, clean, _ = panning_scene()
+    cameras = panning_cameras(frames)
+    unmeasured = np.full_like(cameras.depth, np.nan)
+    revealed, found = reveal_by_depth(frames, clean, cameras.c2w, cameras.K, unmeasured, window=12)
+    assert not found.any() and np.array_equal(revealed, frames)
+    with pytest.raises(ValueError, match="depth"):
+        reveal_by_depth(frames, clean, cameras.c2w, cameras.K, unmeasured[:, :-1], window=12)
+
+
+def test_reveal_hidden_by_depth_when_given_cameras():
+    frames, _, truth = panning_scene()
+    masks = np.zeros(frames.shape[:3], np.float32)
+    masks[:, :, 24:36] = 1.0
+    hidden = reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames))
+    assert hidden.method == "depth" and hidden.summary().endswith("by depth")
+    assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 50.0

@@ -151,11 +151,12 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, TARGET, "-n", configs=configs)) == {"evaluate_extraction": 1}
     override.write_text("masks: {smoothing_sigma: 2.5}\n")
     jobs = planned(snakemake(built, TARGET, "-n", configs=configs))
-    assert set(jobs) == {"masks", "dehaze", "extract", "evaluate_extraction"}
+    assert set(jobs) == {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}
     override.write_text("views: {offsets: [-10, 10]}\n")
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
-    override.write_text("cameras: {conf_threshold: 3.0}\n")
-    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"cameras": 1, "views": 1}
+    override.write_text("cameras: {conf_threshold: 3.0}\n")  # the depth that reveals the background changes too
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"cameras": 1, "dehaze": 1, "extract": 1,
+                                                                              "evaluate_extraction": 1, "views": 1}
     override.write_text("visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 3}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
     override.write_text("asset: {grid_resolution: 20}\n")
@@ -198,7 +199,7 @@ def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_pat
     second = checkout(tmp_path / "second")
     output = snakemake(second, "results/toy_copy/smoke.h5", "--cache", cache=cache)
     # every stage came from the cache: no job ran, so every log is empty
-    for stage in {"ingest", "annotate", "masks", "dehaze", "extract"}:
+    for stage in {"ingest", "annotate", "masks", "cameras", "dehaze", "extract"}:
         assert (second / "logs" / "toy_copy" / f"{stage}.log").stat().st_size == 0, stage
     assert "Symlinking output file results/toy_copy/smoke.h5 from cache" in output
     assert (second / "results" / "toy_copy" / "smoke.h5").read_bytes() == (first / "results" / "toy" / "smoke.h5").read_bytes()

@@ -166,7 +166,10 @@ class Cameras:
     notes: warnings and fallbacks taken, in words; source_to_world (4,4): the similarity
     ``x_world = s R x_source + t`` applied to the backend's own world (after the F flip for
     DUSt3R); frame_points: per frame (P_t,3) smoke surface points measured in that frame
-    (DUSt3R pointmaps), or None when the backend measures no per-frame depth.
+    (DUSt3R pointmaps), or None when the backend measures no per-frame depth; depth: (T,H,W)
+    float32 each working pixel's depth along its camera's view axis (world units) from the
+    pointmaps (smoke surface or background, whichever DUSt3R saw), NaN where not confident, or
+    None likewise.
     """
 
     c2w: np.ndarray
@@ -178,6 +181,7 @@ class Cameras:
     notes: list[str] = field(default_factory=list)
     source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     frame_points: list[np.ndarray] | None = None
+    depth: np.ndarray | None = None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -646,7 +650,8 @@ def from_dust3r(
     Fallbacks (each adds a note): fewer than min_points pixels -> the threshold is lowered,
     halving (threshold - 1) up to ``conf_steps`` times, then every masked pixel is kept; still
     too few -> jittered copies are added; no smoke pixel at all -> a ball at the scene centre.
-    Frame points: see :func:`dust3r_frame_points` (the threshold as finally used).
+    Frame points: see :func:`dust3r_frame_points` (the threshold as finally used); depth: see
+    :func:`dust3r_depth` (the same threshold).
     """
     _check_config(config)
     thr = float(config.conf_threshold if conf_threshold is None else conf_threshold)
@@ -728,7 +733,29 @@ def from_dust3r(
     surface = dust3r_frame_points(pts3d, conf, all_smoke, c2w, thr, config)
     c2w, points, sim, n2 = normalise_world(c2w, points, config.level_world)
     frame_points = [p @ sim[:3, :3].T + sim[:3, 3] for p in surface]
-    return Cameras(c2w, k, points, width, height, "dust3r", notes + n2, sim, frame_points)
+    depth = dust3r_depth(pts3d, conf, c2w, sim, thr, (width, height))
+    return Cameras(c2w, k, points, width, height, "dust3r", notes + n2, sim, frame_points, depth)
+
+
+def dust3r_depth(pts3d: np.ndarray, conf: np.ndarray, c2w: np.ndarray, source_to_world: np.ndarray,
+                 conf_threshold: float, working_size: tuple[int, int]) -> np.ndarray:
+    """Each pixel's depth (T,H,W) float32 along its camera's view axis, world units, from the pointmaps.
+
+    pts3d (T,h,w,3) DUSt3R (OpenCV) world; conf (T,h,w) raw; c2w (T,4,4) OpenGL cameras in the
+    normalised world, ``source_to_world`` the similarity from the flipped DUSt3R world to it;
+    working_size (W,H). Pixels with conf <= ``conf_threshold``, non-finite points or points on or
+    behind the camera are NaN. A pointmap of another size is resampled to the nearest pixel
+    (interpolating would blend the smoke's depth with the background's across its edge).
+    """
+    width, height = int(working_size[0]), int(working_size[1])
+    out = np.full((len(pts3d), height, width), np.nan, np.float32)
+    for t in range(len(pts3d)):
+        world = (pts3d[t].astype(np.float64) * POINT_FLIP) @ source_to_world[:3, :3].T + source_to_world[:3, 3]
+        depth = -((world - c2w[t, :3, 3]) @ c2w[t, :3, :3])[..., 2]
+        good = (conf[t] > conf_threshold) & np.isfinite(depth) & (depth > MIN_DEPTH)
+        depth = np.where(good, depth, np.nan).astype(np.float32)
+        out[t] = depth if depth.shape == (height, width) else cv2.resize(depth, (width, height), interpolation=cv2.INTER_NEAREST)
+    return out
 
 
 def dust3r_frame_points(pts3d: np.ndarray, conf: np.ndarray, smoke: np.ndarray, c2w: np.ndarray,

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from wildsmoke.imaging import SMOKE_MASK_LEVEL
-from wildsmoke.reveal import smoke_free
+from wildsmoke.reveal import REVEAL_METHODS, smoke_free
 
 # --- named constants (thresholds and guards) -------------------------------------------
 # Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
@@ -87,12 +87,22 @@ class DehazeConfig:
     # 0.1 dB of 0.85, the best opacity (0.5 / 0.7 / 0.8 / 1.0: opacity 21.8 / 24.8 / 25.7 / 24.0
     # dB on dev_light).
     reveal_weight: float = 0.8
+    # "depth": where the cameras carry a per-pixel depth (DUSt3R), the background is found by it
+    # (reveal.reveal_by_depth: no flow, no drift, no alignment needed); else, and with "flow",
+    # by the chained flow above.
+    reveal_method: str = "depth"
+    # 0..1: the depth-revealed background's share in the blend with the network's. It is not
+    # misaligned, so the network adds only its smoke residue: 1.0 gives the best smoke and opacity
+    # on toy and dev_light (0.8 / 1.0: smoke 30.2 / 30.9, opacity 26.1 / 26.6 dB on dev_light).
+    depth_reveal_weight: float = 1.0
 
     def __post_init__(self):
         for name, (low, high) in CONFIG_RANGES.items():
             value = getattr(self, name)
             if not low <= value <= high:
                 raise ValueError(f"DehazeConfig.{name} = {value} is outside [{low}, {high}]")
+        if self.reveal_method not in REVEAL_METHODS:
+            raise ValueError(f"DehazeConfig.reveal_method = {self.reveal_method!r}: expected one of {REVEAL_METHODS}")
         if self.dark_patch % 2 == 0:
             raise ValueError(f"DehazeConfig.dark_patch must be odd, got {self.dark_patch}")
         for low, high in (("opacity_gain_min", "opacity_gain_max"), ("scale_min", "scale_max")):
@@ -109,7 +119,7 @@ CONFIG_RANGES = {
     "min_clean_fraction": (0.0, 1.0), "iterations": (0, 100_000), "batch": (1, 256), "crop": (8, 1024),
     "lr": (1e-6, 0.1), "weight_decay": (0.0, 1.0), "grad_clip": (1e-3, 1e3), "warmup": (0, 10_000),
     "seed": (0, 2**31 - 1), "inference_batch": (1, 256), "reveal_window": (0, 10_000),
-    "reveal_align_px": (0.0, 16.0), "reveal_weight": (0.0, 1.0),
+    "reveal_align_px": (0.0, 16.0), "reveal_weight": (0.0, 1.0), "depth_reveal_weight": (0.0, 1.0),
 }
 
 

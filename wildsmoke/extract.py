@@ -130,9 +130,9 @@ def dense_smoke(
     ``background`` (T,H,W,3) is the background behind the smoke as other frames reveal it, filled
     in where none does; ``smoke_grey`` is ``fit_smoke_grey`` against it. The opacity is that of
     ``light_smoke`` (settings as there): on dev_dense its PSNR rises from 14.1 dB (``f_g(M)``,
-    opacity 1 across the smoke's thin edges) to 21.7 dB. ``radiance="haze"`` takes the radiance
+    opacity 1 across the smoke's thin edges) to 21.9 dB. ``radiance="haze"`` takes the radiance
     from the same fit, so the background that thin edges let through is not counted as smoke
-    (dev_dense smoke PSNR 25.8 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.1 dB).
+    (dev_dense smoke PSNR 26.7 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.1 dB).
     The two agree where the smoke is opaque.
     """
     if radiance not in DENSE_RADIANCE:

@@ -13,6 +13,14 @@ smoke lets the background's texture show through, so the revealed background is 
 to each frame by optical flow between the two, both normalised to local zero mean and unit
 contrast (the smoke's haze changes an image's local mean and contrast, not its texture).
 
+Where the cameras carry a per-pixel depth (DUSt3R's pointmaps), :func:`reveal_by_depth` needs no
+flow: the background is static, so the smoke-free pixels of nearby frames, lifted to 3D by their
+depth and z-buffered into frame ``t`` (the median over the frames), give the depth behind its
+smoke; each hidden pixel is then
+lifted to that depth and looked up, nearest frame first, where another camera sees it smoke-free
+and unoccluded. Nothing drifts with the distance to the source frame (on dev_light the background
+inside the smoke scores 25.6 dB against the flow's 23.4 after alignment).
+
 Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
 no smoke at all (the soft masks' support grown by a margin).
 """
@@ -23,6 +31,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from wildsmoke.cameras import MIN_DEPTH, project_gl
 from wildsmoke.imaging import DisFlow, disk
 
 # A soft mask above this is part of the smoke's support (its Gaussian tail included): such
@@ -38,6 +47,16 @@ FLOW_MARGIN_PX = 8
 # A warped pixel counts as smoke-free when the bilinear blend of its source's clean indicator
 # is above this, i.e. all four source pixels are clean (up to round-off).
 SOURCE_CLEAN_LEVEL = 0.99
+# How the background behind the smoke is revealed (DehazeConfig.reveal_method, the schema's
+# extract.dense_reveal_method): by the cameras' depth where they carry one, or by flow.
+REVEAL_METHODS = ("depth", "flow")
+# reveal_by_depth: a hidden pixel lifted to 3D counts as seen by a source frame only when its
+# depth there is within this fraction of the source's own depth at the pixel it lands on;
+# otherwise something else (the smoke, a nearer object) is in front of it, or a depth is wrong.
+DEPTH_TOLERANCE = 0.05
+# Floor of an inverse depth (1 / world units) before inverting it back: the z-buffer's holes are
+# filled by push-pull of 1 / depth, which is 0 only where no depth at all is known.
+INVERSE_DEPTH_FLOOR = 1e-6
 # Local contrast normalisation before aligning a revealed background to its frame: Gaussian
 # window (px), floor added to the local standard deviation (grey in [0, 1]; about 2.5 grey levels,
 # below a compressed video's noise: flat, black or saturated areas map to 0, never divide by 0)
@@ -168,26 +187,125 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
     return revealed, found
 
 
+def _lift(depth: np.ndarray, c2w: np.ndarray, k: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """World points (N,3) of pixels (rows, cols) at ``depth (N,)`` along the OpenGL camera's view axis."""
+    x = (cols + 0.5 - k[0, 2]) / k[0, 0] * depth  # pixel j covers [j, j+1): its centre is j + 0.5
+    y = -(rows + 0.5 - k[1, 2]) / k[1, 1] * depth
+    return np.stack([x, y, -depth], axis=1) @ c2w[:3, :3].T + c2w[:3, 3]
+
+
+def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H,W) depth of the background in each pixel of one camera, from ``points`` (world, (N_s,3) per frame).
+
+    Each frame's points are z-buffered on their own (nearest in each pixel); a pixel's depth is
+    the median over the frames that reach it, so an object that passes through a few frames
+    (a walker, a car) does not hide the static background behind it. Push-pull fills the pixels
+    no frame reaches.
+    """
+    nearest = np.full((len(points), height * width), np.inf)
+    for layer, cloud in zip(nearest, points):
+        uv, depth = project_gl(cloud, c2w, k)
+        col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
+        ok = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+        np.minimum.at(layer, row[ok] * width + col[ok], depth[ok])
+    reached = np.isfinite(nearest)
+    known = reached.any(axis=0)
+    median = np.nanmedian(np.where(reached, nearest, np.nan)[:, known], axis=0)
+    inverse = np.zeros(height * width, np.float32)
+    inverse[known] = 1.0 / median  # finite and > MIN_DEPTH by the z-buffer's test
+    inverse = push_pull(inverse.reshape(height, width, 1), known.reshape(height, width))[..., 0]
+    return 1.0 / np.maximum(inverse, INVERSE_DEPTH_FLOOR)
+
+
+def reveal_by_depth(frames: np.ndarray, clean: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray,
+                    window: int, progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The background of each frame where another frame shows it smoke-free, found by depth (module docs).
+
+    ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool; OpenGL cameras ``c2w (T,4,4)``, ``k (T,3,3)`` px;
+    ``depth (T,H,W)`` each pixel's depth along its camera's view axis (world units, NaN where not
+    measured). Frames up to ``window`` away are used, nearest first (later before earlier at equal
+    distance). Returns ``revealed`` and ``found`` as :func:`reveal_background` does.
+    """
+    n_frames, height, width, _ = frames.shape
+    for name, array in (("clean", clean), ("depth", depth)):
+        if array.shape != frames.shape[:3]:
+            raise ValueError(f"reveal_by_depth: {name} {array.shape} does not match frames {frames.shape[:3]}")
+    if c2w.shape != (n_frames, 4, 4) or k.shape != (n_frames, 3, 3):
+        raise ValueError(f"reveal_by_depth: cameras {c2w.shape}, {k.shape}: expected ({n_frames},4,4), ({n_frames},3,3)")
+    measured = clean & np.isfinite(depth)
+    clouds = []
+    for s in range(n_frames):
+        rows, cols = np.nonzero(measured[s])
+        clouds.append(_lift(depth[s][rows, cols].astype(np.float64), c2w[s], k[s], rows, cols))
+    clean_f = clean.astype(np.float32)
+    revealed = frames.copy()
+    found = np.zeros(clean.shape, bool)
+    for t in range(n_frames):
+        rows, cols = np.nonzero(~clean[t])
+        near = [clouds[s] for s in range(max(0, t - window), min(n_frames, t + window + 1)) if len(clouds[s])]
+        if len(rows) and near:
+            behind = _background_depth(near, c2w[t], k[t], height, width)[rows, cols]
+            points = _lift(behind, c2w[t], k[t], rows, cols)
+            todo = np.ones(len(rows), bool)
+            for distance in range(1, window + 1):
+                for source in (t + distance, t - distance):
+                    if not 0 <= source < n_frames or not todo.any():
+                        continue
+                    uv, seen_depth = project_gl(points, c2w[source], k[source])
+                    map_x = (uv[:, 0] - 0.5).astype(np.float32)[:, None]  # remap samples at pixel centres
+                    map_y = (uv[:, 1] - 0.5).astype(np.float32)[:, None]
+                    hit = todo & (seen_depth > MIN_DEPTH) & (map_x[:, 0] >= 0) & (map_x[:, 0] <= width - 1)
+                    hit &= (map_y[:, 0] >= 0) & (map_y[:, 0] <= height - 1)
+                    hit &= cv2.remap(clean_f[source], map_x, map_y, cv2.INTER_LINEAR)[:, 0] > SOURCE_CLEAN_LEVEL
+                    own = cv2.remap(depth[source], map_x, map_y, cv2.INTER_NEAREST)[:, 0]
+                    with np.errstate(invalid="ignore"):  # NaN (unmeasured) compares False: not seen
+                        hit &= np.abs(own - seen_depth) < DEPTH_TOLERANCE * seen_depth
+                    if hit.any():
+                        colour = cv2.remap(frames[source], map_x, map_y, cv2.INTER_LINEAR)[:, 0]
+                        revealed[t][rows[hit], cols[hit]] = colour[hit]
+                        found[t][rows[hit], cols[hit]] = True
+                        todo &= ~hit
+        if progress is not None:
+            progress(1)
+    return revealed, found
+
+
 class Hidden(NamedTuple):
-    """What :func:`reveal_hidden` finds: ``revealed (T,H,W,3)``, ``clean`` and ``found (T,H,W)`` bool."""
+    """What :func:`reveal_hidden` finds: ``revealed (T,H,W,3)``, ``clean`` and ``found (T,H,W)`` bool, and how ("depth" | "flow")."""
 
     revealed: np.ndarray
     clean: np.ndarray
     found: np.ndarray
+    method: str
 
     def summary(self) -> str:
-        """One line for the log: how many hidden pixels another frame revealed."""
+        """One line for the log: how many hidden pixels another frame revealed, and how."""
         hidden = int((~self.clean).sum())
         found = int(self.found.sum())
-        return f"revealed {found} of {hidden} hidden pixels ({100.0 * found / max(hidden, 1):.1f}%)"  # max: none hidden
+        return f"revealed {found} of {hidden} hidden pixels ({100.0 * found / max(hidden, 1):.1f}%) by {self.method}"  # max: none hidden
 
 
-def reveal_hidden(frames: np.ndarray, masks: np.ndarray, margin_px: int, window: int,
+class DepthCameras(NamedTuple):
+    """Cameras with a per-pixel depth, as ``cameras.h5`` holds them: ``c2w (T,4,4)``, ``K (T,3,3)``, ``depth (T,H,W)``."""
+
+    c2w: np.ndarray
+    K: np.ndarray
+    depth: np.ndarray
+
+
+def reveal_hidden(frames: np.ndarray, masks: np.ndarray, margin_px: int, window: int, cameras: DepthCameras | None = None,
                   progress: Callable[[int], object] | None = None) -> Hidden:
-    """:func:`reveal_background` of every pixel the soft ``masks (T,H,W)``, grown by ``margin_px``, may cover."""
+    """Reveal every pixel the soft ``masks (T,H,W)``, grown by ``margin_px``, may cover.
+
+    By :func:`reveal_by_depth` when ``cameras`` ``(c2w, K, depth)`` are given, else by
+    :func:`reveal_background`.
+    """
     clean = smoke_free(masks, margin_px)
+    if cameras is not None:
+        revealed, found = reveal_by_depth(frames, clean, *cameras, window, progress)
+        return Hidden(revealed, clean, found, "depth")
     revealed, found = reveal_background(frames, clean, window, progress)
-    return Hidden(revealed, clean, found)
+    return Hidden(revealed, clean, found, "flow")
 
 
 def _normalised_grey(image: np.ndarray) -> np.ndarray:

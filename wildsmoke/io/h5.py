@@ -68,3 +68,10 @@ def read_attrs(path: str | os.PathLike) -> dict:
     if "provenance" in attrs:
         attrs["provenance"] = json.loads(attrs["provenance"])
     return attrs
+
+
+def read_depth_cameras(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(c2w, K, depth)`` of a ``cameras.h5`` whose backend measured a per-pixel depth, else None."""
+    if "depth" not in dataset_names(path):
+        return None
+    return read_h5(path, "c2w", "K", "depth")

@@ -61,9 +61,12 @@ def reference_input(wildcards):
     return {"mask": mask} if mask else {}
 
 
-def mask_import_input(wildcards):
+def mask_inputs(wildcards):
+    """Masks to import, or (propagated masks, DUSt3R cameras) the dust3r.npz whose depth completes them."""
     folder = scene(wildcards).get("masks")
-    return {"imported": folder} if folder else {}
+    if folder:
+        return {"imported": folder}
+    return {"dust3r": scene(wildcards)["dust3r"]} if camera_backend(wildcards) == "dust3r" else {}
 
 
 def dehaze_weights_input(wildcards):

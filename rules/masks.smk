@@ -1,10 +1,10 @@
 checkpoint masks:
-    """Propagate the reference mask to every frame (or import masks), smooth, decide smoke type.
+    """Propagate the reference mask to every frame (completed by DUSt3R's depth; or import masks), smooth, decide smoke type.
 
     A checkpoint: for `smoke: auto` the smoke type it stores decides whether dehaze runs.
     """
     input:
-        unpack(mask_import_input),
+        unpack(mask_inputs),
         frames="results/{scene}/frames.h5",
         reference="results/{scene}/reference_mask.png",
     output:
@@ -13,6 +13,7 @@ checkpoint masks:
     params:
         smoke=lambda w: scene(w)["smoke"],
         settings=config["masks"],
+        conf_threshold=config["cameras"].get("conf_threshold"),  # of the DUSt3R depth that completes the masks
         code=script_digest("masks"),
     log:
         "logs/{scene}/masks.log",

@@ -62,6 +62,10 @@ properties:
       visibility_threshold: {maximum: 1.0, minimum: 0.0, type: number}
       visibility_core_fraction: {maximum: 0.95, minimum: 0.0, type: number}
       visibility_ring_px: {maximum: 64, minimum: 2, type: integer}
+      complete_reach_px: {maximum: 32, minimum: 0, type: integer}
+      complete_opacity: {maximum: 1.0, minimum: 0.0, type: number}
+      complete_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
+      complete_window: {maximum: 10000, minimum: 1, type: integer}
   cameras:
     type: object
     additionalProperties: false

@@ -11,8 +11,7 @@ from wildsmoke.io.h5 import read_attrs, read_h5, row_offsets, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
-
-DUST3R_ARRAYS = ("poses", "focals", "pp", "pts3d", "conf")
+from wildsmoke.io.scene import read_dust3r
 
 log = start(snakemake.log[0], "cameras")
 set_threads(snakemake.threads)
@@ -27,14 +26,7 @@ attrs = read_attrs(snakemake.input.frames)
 
 if backend == "dust3r":
     path = snakemake.input.dust3r
-    with np.load(path) as npz:
-        missing = [k for k in DUST3R_ARRAYS if k not in npz.files]
-        if missing:
-            raise ValueError(f"{path}: missing arrays {missing}; expected {list(DUST3R_ARRAYS)} (DESIGN.md)")
-        arrays = {k: npz[k] for k in DUST3R_ARRAYS}
-    if len(arrays["poses"]) < len(frames):
-        raise ValueError(f"{path}: poses has {len(arrays['poses'])} frames, expected frames.total = {len(frames)}")
-    arrays = {k: v[: len(frames)] for k, v in arrays.items()}
+    arrays = read_dust3r(path, len(frames))
     try:
         cameras = from_dust3r(**arrays, masks=masks, working_size=(width, height), config=config)
     except ValueError as error:

@@ -3,12 +3,14 @@
 import numpy as np
 
 from wildsmoke.annotate import fit_reference_mask
+from wildsmoke.cameras import from_dust3r
 from wildsmoke.config import stage_config
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.masks import MaskConfig, classify_smoke_type, propagate_masks, smoke_visibility, smooth_boundary
+from wildsmoke.io.scene import read_dust3r
+from wildsmoke.masks import MaskConfig, classify_smoke_type, complete_masks, propagate_masks, smoke_visibility, smooth_boundary
 from wildsmoke.preview import overlay, strip
 
 log = start(snakemake.log[0], "masks")
@@ -34,6 +36,15 @@ else:
     backend = "builtin"
     with progress(len(frames), "propagating masks") as bar:
         masks = propagate_masks(frames, reference, 0, config, progress=bar.update)
+    if "dust3r" in snakemake.input.keys():
+        path = snakemake.input.dust3r
+        try:
+            cameras = from_dust3r(**read_dust3r(path, len(frames)), masks=smooth_boundary(masks, config.smoothing_sigma),
+                                  working_size=(working[1], working[0]), conf_threshold=snakemake.params.conf_threshold)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
+        masks, summary = complete_masks(frames, masks, 0, cameras.c2w, cameras.K, cameras.depth, config)
+        log.info("%s", summary)
 
 soft = smooth_boundary(masks, config.smoothing_sigma)
 visibility = smoke_visibility(frames, masks)

@@ -213,6 +213,47 @@ def _read_scene(name):
     return np.stack(frames), ref, alpha
 
 
+def faint_rim_clip():
+    """``tests.test_reveal.panning_scene`` with a faint smoke rim (opacity 0.15, 3 px) each side of
+    its opaque band, the band alone as the masks, and the cameras that film it."""
+    from tests.test_reveal import panning_cameras, panning_scene
+
+    frames, _, background = panning_scene()
+    rim = np.zeros(frames.shape[:3], bool)
+    rim[:, :, 21:24] = rim[:, :, 36:39] = True
+    frames[rim] = 0.85 * background[rim] + 0.15 * 0.9
+    band = np.zeros(frames.shape[:3], bool)
+    band[:, :, 24:36] = True
+    return frames, band, rim, panning_cameras(frames)
+
+
+def test_completion_adds_the_faint_rim_and_nothing_far_from_the_masks():
+    frames, band, rim, cameras = faint_rim_clip()
+    completed, summary = masks.complete_masks(frames, band, 0, *cameras, masks.MaskConfig())
+    assert np.array_equal(completed[0], band[0])  # the annotated reference stays as drawn
+    later = slice(1, None)
+    assert completed[later][rim[later]].mean() > 0.85  # the rim's outer column is half-blurred away (complete_sigma_px)
+    reach = np.zeros_like(rim)
+    reach[:, :, 20:40] = True  # the band, the rim and the one column each side that the smoothing blurs it into
+    assert not completed[~reach].any()
+    assert summary.startswith("completion added ")
+    off, line = masks.complete_masks(frames, band, 0, *cameras, masks.MaskConfig(complete_reach_px=0))
+    assert np.array_equal(off, band) and line == "completion off"
+
+
+def test_completion_without_a_background_or_a_depth_changes_nothing():
+    frames, band, _, cameras = faint_rim_clip()
+    flat = np.full_like(frames, 0.5)  # a flat frame: no colour to fit the smoke's grey against
+    completed, summary = masks.complete_masks(flat, band, 0, *cameras, masks.MaskConfig())
+    assert np.array_equal(completed, band) and "too uniform" in summary
+    unmeasured = np.full_like(cameras.depth, np.nan)
+    completed, _ = masks.complete_masks(frames, band, 0, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig())
+    assert np.array_equal(completed, band)  # no other frame is found: the background is the frame itself
+    for edge_case in (np.zeros_like(band), np.ones_like(band)):  # empty masks: nothing near; full: nothing clean
+        completed, _ = masks.complete_masks(frames, edge_case, 0, *cameras, masks.MaskConfig())
+        assert np.array_equal(completed, edge_case)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not (SHARED_DATA / "toy").is_dir(), reason="shared test data not found")
 def test_toy_scene_acceptance():

@@ -154,8 +154,8 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert set(jobs) == {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}
     override.write_text("views: {offsets: [-10, 10]}\n")
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
-    override.write_text("cameras: {conf_threshold: 3.0}\n")  # the depth that reveals the background changes too
-    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"cameras": 1, "dehaze": 1, "extract": 1,
+    override.write_text("cameras: {conf_threshold: 3.0}\n")  # the depth that completes the masks and reveals the background
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"masks": 1, "cameras": 1, "dehaze": 1, "extract": 1,
                                                                               "evaluate_extraction": 1, "views": 1}
     override.write_text("visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 3}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
@@ -167,13 +167,17 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"physical": 1, "visual": 1, "asset": 1, "evaluate": 1}
 
 
-@pytest.mark.parametrize("path", ["wildsmoke/extract.py", "scripts/extract.py"])
-def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, path):
+@pytest.mark.parametrize("path, stages", [
+    # the masks' completion fits the haze model too: masks and all after them
+    ("wildsmoke/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
+    ("scripts/extract.py", {"extract", "evaluate_extraction"}),
+])
+def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, path, stages):
     code = built / path
     original = code.read_text()
     try:
         code.write_text(original + "\n# an edit\n")
-        assert set(planned(snakemake(built, TARGET, "-n"))) == {"extract", "evaluate_extraction"}
+        assert set(planned(snakemake(built, TARGET, "-n"))) == stages
     finally:
         code.write_text(original)
     assert planned(snakemake(built, TARGET, "-n")) == {}

@@ -20,6 +20,14 @@ Method (``propagate_masks``):
 4. Refinement: a fresh classifier learned from all frames of the first pass (a far more
    varied background sample than any single frame) re-runs the filter.
 
+Completion (``complete_masks``, when the cameras carry DUSt3R's per-pixel depth): the faint
+smoke at the masks' edge (opacity 0.03-0.15) looks like the background through it, so the
+classifier misses it. Against the background that other frames show at the same 3D point
+(``reveal.reveal_by_depth``), its haze-model opacity shows: pixels within ``complete_reach_px``
+of a mask whose smoothed opacity exceeds ``complete_opacity`` join it (bench/measure_extraction.py:
+mean IoU toy / dev_light / dev_dense 0.819 / 0.791 / 0.853 -> 0.827 / 0.809 / 0.902; the settings
+were chosen on the same three scenes, and gain on each over reach 2-6 px and opacity 0.08-0.12).
+
 Frames later than the reference are processed forwards from it, earlier ones backwards.
 """
 
@@ -34,7 +42,9 @@ import numpy as np
 import torch
 from scipy import ndimage
 
+from wildsmoke.extract import fit_smoke_grey, light_smoke
 from wildsmoke.imaging import DisFlow, disk
+from wildsmoke.reveal import reveal_by_depth, smoke_free
 
 # ---- numerical guards -------------------------------------------------------------------
 # Floor for a local variance before its square root: flat, black or saturated frames have
@@ -83,6 +93,11 @@ VISIBILITY_RING_GAP_PX = 2
 MAX_SHARE = 0.95
 # Optical-flow fields kept per clip (each frame needs its two neighbours' flows).
 FLOW_CACHE_PAIRS = 8
+# Completion: the masks grow by this (px) before their complement serves as smoke-free background
+# (dehaze's clean_margin_px default), and the opacity is fitted as extract's defaults fit it.
+COMPLETE_CLEAN_MARGIN_PX = 3
+COMPLETE_COLOUR_PRIOR = 1.0
+COMPLETE_WINDOW_SIGMA_PX = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +139,10 @@ class MaskConfig:
     visibility_threshold: float = 0.4  # smoke_visibility below this is "dense", else "light" (0..1)
     visibility_core_fraction: float = VISIBILITY_CORE_FRACTION  # deepest share of the mask used as the smoke core (0..0.95)
     visibility_ring_px: int = VISIBILITY_RING_PX  # width of the background ring around the mask (2..64)
+    complete_reach_px: int = 4  # completion: farthest a pixel may lie from a mask to join it, px of the frames (0 = off; 0..32)
+    complete_opacity: float = 0.08  # completion: least smoothed opacity against the revealed background (0..1)
+    complete_sigma_px: float = 1.0  # completion: Gaussian smoothing of that opacity, px (0..8)
+    complete_window: int = 32  # completion: frames each way searched for the background (1..10000)
 
     def __post_init__(self):
         for name, (lo, hi) in MASK_CONFIG_RANGES.items():
@@ -165,6 +184,10 @@ MASK_CONFIG_RANGES: dict[str, tuple[float, float]] = {
     "visibility_threshold": (0.0, 1.0),
     "visibility_core_fraction": (0.0, MAX_SHARE),
     "visibility_ring_px": (2, 64),
+    "complete_reach_px": (0, 32),
+    "complete_opacity": (0.0, 1.0),
+    "complete_sigma_px": (0.0, 8.0),
+    "complete_window": (1, 10000),
 }
 
 
@@ -552,3 +575,38 @@ def classify_smoke_type(frames: np.ndarray, masks: np.ndarray, config: MaskConfi
     """"dense" if ``smoke_visibility`` is below ``config.visibility_threshold``, else "light"."""
     v = smoke_visibility(frames, masks, config.visibility_core_fraction, config.visibility_ring_px)
     return "dense" if v < config.visibility_threshold else "light"
+
+
+def complete_masks(frames: np.ndarray, masks: np.ndarray, reference_index: int, c2w: np.ndarray, k: np.ndarray,
+                   depth: np.ndarray, config: MaskConfig) -> tuple[np.ndarray, str]:
+    """Add the faint smoke next to the masks that the background seen in other frames reveals (module docs).
+
+    frames (T,H,W,3) RGB in [0,1]; masks (T,H,W) bool; OpenGL cameras ``c2w (T,4,4)``, ``k (T,3,3)``
+    px and ``depth (T,H,W)`` (world units, NaN where not measured) as ``cameras.from_dust3r``
+    gives them. The reference frame's mask is kept as annotated. Returns the completed masks
+    (T,H,W) bool and a line for the log; the masks are returned unchanged when the completion is
+    off or the background is too uniform in colour to fit the smoke's grey.
+    """
+    masks = np.asarray(masks, bool)
+    if config.complete_reach_px == 0:
+        return masks, "completion off"
+    soft = smooth_boundary(masks, config.smoothing_sigma)
+    clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
+    revealed, found = reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window,
+                                      targets=np.ones(masks.shape, bool))
+    background = np.where(found[..., None], revealed, frames)
+    grey = fit_smoke_grey(frames, background, soft, COMPLETE_WINDOW_SIGMA_PX)
+    if grey is None:
+        return masks, "completion skipped: the background is too uniform in colour to fit the smoke's grey"
+    _, opacity = light_smoke(frames, background, grey, np.ones(masks.shape, np.float32), COMPLETE_COLOUR_PRIOR,
+                             COMPLETE_WINDOW_SIGMA_PX)
+    reach = disk(config.complete_reach_px)
+    completed = masks.copy()
+    for t in range(len(masks)):
+        if t == reference_index:
+            continue
+        smoothed = _blur(opacity[t], config.complete_sigma_px) if config.complete_sigma_px > 0 else opacity[t]
+        near = cv2.dilate(masks[t].astype(np.uint8), reach).astype(bool)
+        completed[t] |= near & found[t] & (smoothed > config.complete_opacity)
+    added = int((completed & ~masks).sum())
+    return completed, f"completion added {added} px ({100.0 * added / max(int(masks.sum()), 1):.1f}% of the masks' area; smoke grey {grey:.3f})"

@@ -218,16 +218,20 @@ def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, 
 
 
 def reveal_by_depth(frames: np.ndarray, clean: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray,
-                    window: int, progress: Callable[[int], object] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    window: int, progress: Callable[[int], object] | None = None,
+                    targets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The background of each frame where another frame shows it smoke-free, found by depth (module docs).
 
     ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool; OpenGL cameras ``c2w (T,4,4)``, ``k (T,3,3)`` px;
     ``depth (T,H,W)`` each pixel's depth along its camera's view axis (world units, NaN where not
     measured). Frames up to ``window`` away are used, nearest first (later before earlier at equal
-    distance). Returns ``revealed`` and ``found`` as :func:`reveal_background` does.
+    distance). Returns ``revealed`` and ``found`` as :func:`reveal_background` does, for the
+    pixels ``targets (T,H,W)`` bool (default: the hidden ones, ``~clean``); a clean target is
+    looked up in the other frames too, never in its own.
     """
     n_frames, height, width, _ = frames.shape
-    for name, array in (("clean", clean), ("depth", depth)):
+    targets = ~clean if targets is None else targets
+    for name, array in (("clean", clean), ("depth", depth), ("targets", targets)):
         if array.shape != frames.shape[:3]:
             raise ValueError(f"reveal_by_depth: {name} {array.shape} does not match frames {frames.shape[:3]}")
     if c2w.shape != (n_frames, 4, 4) or k.shape != (n_frames, 3, 3):
@@ -241,7 +245,7 @@ def reveal_by_depth(frames: np.ndarray, clean: np.ndarray, c2w: np.ndarray, k: n
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
     for t in range(n_frames):
-        rows, cols = np.nonzero(~clean[t])
+        rows, cols = np.nonzero(targets[t])
         near = [clouds[s] for s in range(max(0, t - window), min(n_frames, t + window + 1)) if len(clouds[s])]
         if len(rows) and near:
             behind = _background_depth(near, c2w[t], k[t], height, width)[rows, cols]

@@ -138,8 +138,6 @@ def evaluate_input(wildcards):
         inputs["gt"] = gt
     if smoke_type(wildcards) == "light":
         inputs["background"] = f"results/{wildcards.scene}/background.h5"
-    else:
-        inputs["cameras"] = f"results/{wildcards.scene}/cameras.h5"  # their depth reveals the background
     return inputs
 
 

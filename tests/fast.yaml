@@ -10,6 +10,7 @@ scenes:
     reference_mask: data/toy/reference_mask.png
     smoke: light
     frames: {total: 32, train: 28}
+    dust3r: data/toy/dust3r.npz
     gt: data/toy/gt.npz
 dehaze:
   iterations: 60

@@ -279,7 +279,8 @@ def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, 
     override.write_text(_scene_yaml("toy_dense", smoke="dense", gt="data/toy/gt.npz"))
     configs = ("config.yaml", "tests/fast.yaml", str(override))
     target = "results/toy_dense/extraction_metrics.json"
-    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {"ingest", "annotate", "masks", "extract",
+    # no dehaze; the cameras (builtin here: the scene has no dust3r.npz) would give the depth that reveals the background
+    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {"ingest", "annotate", "masks", "cameras", "extract",
                                                                              "evaluate_extraction"}
     snakemake(built, target, configs=configs)
     results = built / "results" / "toy_dense"

@@ -93,7 +93,8 @@ class DehazeConfig:
     reveal_method: str = "depth"
     # 0..1: the depth-revealed background's share in the blend with the network's. It is not
     # misaligned, so the network adds only its smoke residue: 1.0 gives the best smoke and opacity
-    # on toy and dev_light (0.8 / 1.0: smoke 30.2 / 30.9, opacity 26.1 / 26.6 dB on dev_light).
+    # on toy and dev_light (0.8 / 1.0: smoke 29.5 / 31.0, opacity 24.9 / 26.6 dB on dev_light,
+    # the smoke's grey fitted to each).
     depth_reveal_weight: float = 1.0
 
     def __post_init__(self):

@@ -130,6 +130,16 @@ def test_flip_gives_opengl_camera_looking_at_origin():
     assert np.allclose(uv[1], [100 * xc[0] / xc[2] + 32, 100 * xc[1] / xc[2] + 24])
 
 
+def test_lift_inverts_project(scene):
+    rng = np.random.default_rng(0)
+    cam, k = scene["gt"][3], scene["k"]
+    uv = rng.uniform(0, [scene["w"], scene["h"]], (50, 2))
+    depth = rng.uniform(0.5, 5.0, 50)
+    back_uv, back_depth = C.project_gl(C.lift_gl(uv, depth, cam, k), cam, k)
+    np.testing.assert_allclose(back_uv, uv, atol=1e-9)
+    np.testing.assert_allclose(back_depth, depth, rtol=1e-12)
+
+
 def test_dust3r_recovers_cameras_and_points(scene):
     cam = run_dust3r(scene)
     assert cam.backend == "dust3r"

@@ -262,6 +262,13 @@ def project_gl(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.n
     return np.stack([u, v], axis=1), depth
 
 
+def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """World points (N,3) of pixels uv (N,2) at ``depth (N,)`` along one OpenGL camera's view axis: the inverse of :func:`project_gl`."""
+    x = (uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX) * depth
+    y = -(uv[:, 1] - k[1, 2]) / max(k[1, 1], MIN_FOCAL_PX) * depth
+    return np.stack([x, y, -depth], axis=1) @ c2w[:3, :3].T + c2w[:3, 3]
+
+
 def camera_rays_gl(c2w: np.ndarray, k: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """World directions (N,3), unit, of the rays through pixels uv (N,2) of one OpenGL camera."""
     d = np.stack(

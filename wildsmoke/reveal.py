@@ -31,7 +31,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from wildsmoke.cameras import MIN_DEPTH, project_gl
+from wildsmoke.cameras import MIN_DEPTH, lift_gl, project_gl
 from wildsmoke.imaging import DisFlow, disk
 
 # A soft mask above this is part of the smoke's support (its Gaussian tail included): such
@@ -188,10 +188,9 @@ def reveal_background(frames: np.ndarray, clean: np.ndarray, window: int,
 
 
 def _lift(depth: np.ndarray, c2w: np.ndarray, k: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """World points (N,3) of pixels (rows, cols) at ``depth (N,)`` along the OpenGL camera's view axis."""
-    x = (cols + 0.5 - k[0, 2]) / k[0, 0] * depth  # pixel j covers [j, j+1): its centre is j + 0.5
-    y = -(rows + 0.5 - k[1, 2]) / k[1, 1] * depth
-    return np.stack([x, y, -depth], axis=1) @ c2w[:3, :3].T + c2w[:3, 3]
+    """World points (N,3) of the centres of pixels (rows, cols) at ``depth (N,)`` along the camera's view axis."""
+    centres = np.stack([cols + 0.5, rows + 0.5], axis=1)  # pixel j covers [j, j+1)
+    return lift_gl(centres, depth, c2w, k)
 
 
 def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> np.ndarray:

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from wildsmoke.particles import Supervision, Switches
-from wildsmoke.pbf import PBFConfig
+from wildsmoke.pbf import PBFConfig, step
 from wildsmoke.physical import PhysicalConfig, flow_velocity, train_physical
 from wildsmoke.splat import render
 from wildsmoke.views import orbit_pose
@@ -180,3 +180,20 @@ def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physica
         train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="wind"), PBFConfig(), Switches(), FRAMES)
     with pytest.raises(ValueError, match="flow_lags"):
         train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, flow_lags=(0,)), PBFConfig(), Switches(), FRAMES)
+
+
+def test_future_steps_take_the_future_pbf_settings_and_training_is_unchanged(scene, physical):
+    """The future frames are PBF steps with future_unilateral / future_gas_drag; the fitted frames ignore them."""
+    sup, points = scene
+    pbf_config = PBFConfig()
+    as_fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_unilateral=False, future_gas_drag=pbf_config.gas_drag),
+                               pbf_config, Switches(), FRAMES)
+    assert np.array_equal(as_fitted.positions[:TRAIN], physical.positions[:TRAIN])
+    scale = physical.world_scale
+    for result, settings in ((physical, replace(pbf_config, unilateral=True, gas_drag=0.0)), (as_fitted, pbf_config)):
+        x, v = result.positions[TRAIN - 1] * scale, result.future_start_velocity / 24.0 * scale / pbf_config.dt
+        expected, _ = step(x, v, result.buoyancy, settings)
+        assert np.allclose(result.positions[TRAIN], expected / scale, atol=1e-5)
+    assert not np.allclose(as_fitted.positions[TRAIN], physical.positions[TRAIN], atol=1e-5)
+    with pytest.raises(ValueError, match="future_gas_drag"):
+        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_gas_drag=-1.0), PBFConfig(), Switches(), FRAMES)

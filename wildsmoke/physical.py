@@ -22,14 +22,20 @@ across each particle's line of sight, :func:`flow_velocity` (the optical flow of
 view's smoke over the last ``flow_lags`` frames, lifted to the particle); along it, which one
 view cannot see, the last fitted step (fitted to the generated views too). The fitted step
 alone moves the smoke across the view badly, each frame's correction being fitted to that frame
-only: on dev_light the future started from it scores 21.3 / 19.6 dB at the input / novel view,
-started as here 22.0 / 21.8. With ``fitted`` the future starts from the last fitted step alone.
+only: on dev_light the future started from it scores 20.2 / 19.3 dB at the input / novel view,
+started as here 23.1 / 21.9. With ``fitted`` the future starts from the last fitted step alone.
+The future's PBF steps differ from the fitted ones in two settings, ``future_unilateral`` and
+``future_gas_drag``: nothing corrects them any more, and the bilateral constraint (which pulls
+the sparse edge of the cloud together) and the gas drag (which slows it) then shrink and stall
+the plume. On the asset bench's dev_light / dev_dense / toy assets, future steps with the fitted
+steps' settings score 22.75 / 22.91 / 29.24 dB at the input view and 21.76 / 19.15 / 24.17 at the
+novel view; unilateral and drag-free, 23.14 / 23.68 / 29.51 and 21.92 / 19.36 / 24.11.
 Output positions are world units; velocities world units per second at the video's fps.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import cv2
@@ -84,7 +90,9 @@ class PhysicalConfig:
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
     view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
     future_velocity: str = "flow"  # where the future starts: "flow" (flow across the sight, fit along) or "fitted"
-    flow_lags: tuple[int, ...] = (3, 4, 5)  # frame gaps whose flows flow_velocity averages
+    flow_lags: tuple[int, ...] = (2, 3, 4)  # frame gaps whose flows flow_velocity averages
+    future_unilateral: bool = True  # the future's PBF steps enforce only rho <= rho0 (PBFConfig.unilateral)
+    future_gas_drag: float = 0.0  # ... and their gas drag (PBFConfig.gas_drag, 1 / s per iteration)
     seed: int = 0
 
 
@@ -97,6 +105,8 @@ def check_config(config: PhysicalConfig) -> None:
         raise ValueError(f"physical: future_velocity = {config.future_velocity!r}: expected 'flow' or 'fitted'")
     if not config.flow_lags or min(config.flow_lags) < 1:
         raise ValueError(f"physical: flow_lags = {config.flow_lags}: expected one or more frame gaps >= 1")
+    if config.future_gas_drag < 0:
+        raise ValueError(f"physical: future_gas_drag = {config.future_gas_drag}: expected >= 0")
 
 
 def _projection_jacobian(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -217,6 +227,7 @@ def train_physical(
     pbf_velocity = np.zeros_like(positions[0])  # PBF units / s (a PBF step of dt s per video frame)
     buoyancy_trace = [float(pbf.buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))]
 
+    future_config = replace(pbf_config, unilateral=config.future_unilateral, gas_drag=config.future_gas_drag)
     future_start = np.zeros_like(positions[0])
     for t in range(1, total_frames):
         if t == supervision.frames and config.future_velocity == "flow":
@@ -225,7 +236,8 @@ def train_physical(
         if t == supervision.frames:
             future_start = pbf_velocity * dt / scale * fps  # PBF units / s -> world units per frame -> per second
         b0 = float(pbf.buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))
-        predicted, predicted_velocity = pbf.step(positions[-1] * scale, pbf_velocity, b0, pbf_config)
+        predicted, predicted_velocity = pbf.step(positions[-1] * scale, pbf_velocity, b0,
+                                                 pbf_config if t < supervision.frames else future_config)
         if t < supervision.frames:
             base = torch.as_tensor(predicted / scale, dtype=torch.float32)
             correction = torch.zeros_like(base, requires_grad=True)

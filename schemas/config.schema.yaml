@@ -203,7 +203,7 @@ properties:
       density_weight: {type: number}
       alpha_weight: {type: number}
       view_weight: {type: number}
-      future_velocity: {type: string, enum: [flow, fitted], description: "the velocity the future frames start from - across each particle's line of sight the smoke's optical flow at the last training frame, along it the last fitted step; or the last fitted step alone"}
+      future_velocity: {type: string, enum: [flow, flow_fitted_along, fitted], description: "the velocity the future frames start from - across each particle's line of sight the smoke's optical flow at the last training frame and nothing along it; that flow and the last fitted step along the sight; or the last fitted step alone"}
       flow_lags: {type: array, minItems: 1, items: {type: integer, minimum: 1}, description: "frame gaps whose optical flows the future velocity averages"}
       future_unilateral: {type: boolean, description: "the future frames' PBF steps enforce only rho <= rho0, not the fitted steps' bilateral constraint"}
       future_gas_drag: {type: number, minimum: 0, description: "the gas drag of the future frames' PBF steps (1 / s per solver iteration; the fitted steps use pbf.gas_drag)"}

@@ -28,7 +28,7 @@ def test_shipped_config_is_valid(config):
         (lambda c: c["scenes"]["toy"].update(vidoe="x.mp4"), r"vidoe.*scenes\.toy.*allowed keys: .*video"),
         (lambda c: c.update(ingest={"max_size": "big"}), r"ingest\.max_size = 'big': .*integer"),
         (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]), r"scenes\.toy"),
-        (lambda c: c.update(physical={"future_velocity": "wind"}), r"physical\.future_velocity = 'wind': .*flow.*fitted"),
+        (lambda c: c.update(physical={"future_velocity": "wind"}), r"physical\.future_velocity = 'wind': .*flow.*flow_fitted_along.*fitted"),
         (lambda c: c.update(physical={"flow_lags": [0, 3]}), r"physical\.flow_lags\.0 = 0: .*minimum"),
         (lambda c: c.update(extract={"dense_radiance": "mask"}), r"extract\.dense_radiance = 'mask': .*haze.*masked"),
         (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),

@@ -162,17 +162,25 @@ def test_flow_velocity_hard_cases_give_zero_not_nan():
 def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physical):
     sup, points = scene
     fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="fitted"), PBFConfig(), Switches(), FRAMES)
+    fitted_along = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="flow_fitted_along"), PBFConfig(),
+                                  Switches(), FRAMES)
     assert np.allclose(fitted.future_start_velocity, fitted.velocities[TRAIN - 1], atol=1e-5)
     assert np.isfinite(physical.future_start_velocity).all()
     assert physical.future_start_velocity[:, 1].mean() > 0  # the cloud rises
-    # along each particle's line of sight the flow starts from the fitted step too
     sight = physical.positions[TRAIN - 1] - sup.c2w[TRAIN - 1, :3, 3]
     sight /= np.linalg.norm(sight, axis=1, keepdims=True)
 
     def along(v):
         return np.sum(v * sight, axis=1)
 
-    assert np.allclose(along(physical.future_start_velocity), along(fitted.future_start_velocity), atol=1e-4)
+    def across(v):
+        return v - along(v)[:, None] * sight
+
+    # "flow": nothing along each particle's line of sight; "flow_fitted_along": the fitted step there
+    assert np.allclose(along(physical.future_start_velocity), 0.0, atol=1e-6)
+    assert np.abs(along(fitted.future_start_velocity)).max() > 1e-3  # so the next line tests something
+    assert np.allclose(along(fitted_along.future_start_velocity), along(fitted.future_start_velocity), atol=1e-4)
+    assert np.allclose(across(fitted_along.future_start_velocity), across(physical.future_start_velocity), atol=1e-5)
     assert not np.allclose(physical.future_start_velocity, fitted.future_start_velocity, atol=1e-3)
     assert not np.allclose(physical.positions[TRAIN:], fitted.positions[TRAIN:])
     assert np.allclose(physical.positions[:TRAIN], fitted.positions[:TRAIN])

@@ -17,19 +17,23 @@ are ``x_pbf(b0) + (b - b0) dt^2 e_y + correction`` with ``b0`` the value used in
 (first-order in b; the constraint's dependence on b is neglected).
 
 Future frames: PBF steps with the learned buoyancy and nothing fitted. The velocity they start
-from is, with ``future_velocity: flow``, the smoke's own motion at the last training frame:
+from is, with ``future_velocity: flow``, the smoke's own motion at the last training frame
 across each particle's line of sight, :func:`flow_velocity` (the optical flow of the input
-view's smoke over the last ``flow_lags`` frames, lifted to the particle); along it, which one
-view cannot see, the last fitted step (fitted to the generated views too). The fitted step
-alone moves the smoke across the view badly, each frame's correction being fitted to that frame
-only: on dev_light the future started from it scores 20.2 / 19.3 dB at the input / novel view,
-started as here 23.1 / 21.9. With ``fitted`` the future starts from the last fitted step alone.
+view's smoke over the last ``flow_lags`` frames, lifted to the particle), and nothing along it,
+which one view cannot see. ``flow_fitted_along`` takes the last fitted step along the line of
+sight instead, and ``fitted`` the last fitted step alone. Each frame's correction is fitted to
+that frame only, so the fitted step carries that frame's residual, across the view and along
+it. On the asset bench's dev_light / dev_dense / toy assets (future steps as below), the future
+scores, input / novel view dB: ``flow`` 23.49 / 22.50, 23.94 / 18.75, 29.57 / 23.88;
+``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11; ``fitted`` 20.24 / 19.25,
+23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the ground truth rendered at
+the view cameras (what a faithful view generator would give), ``flow`` scores 26.21 / 24.61 and
+``flow_fitted_along`` 25.27 / 19.01: the fitted step's motion along the sight is its residual.
 The future's PBF steps differ from the fitted ones in two settings, ``future_unilateral`` and
 ``future_gas_drag``: nothing corrects them any more, and the bilateral constraint (which pulls
 the sparse edge of the cloud together) and the gas drag (which slows it) then shrink and stall
-the plume. On the asset bench's dev_light / dev_dense / toy assets, future steps with the fitted
-steps' settings score 22.75 / 22.91 / 29.24 dB at the input view and 21.76 / 19.15 / 24.17 at the
-novel view; unilateral and drag-free, 23.14 / 23.68 / 29.51 and 21.92 / 19.36 / 24.11.
+the plume. With ``flow_fitted_along``, future steps with the fitted steps' settings score
+22.75 / 21.76, 22.91 / 19.15, 29.24 / 24.17; unilateral and drag-free, the figures above.
 Output positions are world units; velocities world units per second at the video's fps.
 """
 
@@ -72,6 +76,9 @@ FARNEBACK = (0.5, 3, 15, 3, 5, 1.2, 0)
 JACOBIAN_DET_FLOOR = 1e-12
 
 
+FUTURE_VELOCITIES = ("flow", "flow_fitted_along", "fitted")
+
+
 @dataclass(frozen=True)
 class PhysicalConfig:
     copies_per_point: int = 4  # physical particles seeded around each initial point
@@ -89,7 +96,7 @@ class PhysicalConfig:
     density_weight: float = 1.0  # weight of the PBF density-constraint loss
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
     view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
-    future_velocity: str = "flow"  # where the future starts: "flow" (flow across the sight, fit along) or "fitted"
+    future_velocity: str = "flow"  # where the future starts: "flow", "flow_fitted_along" or "fitted" (module docstring)
     flow_lags: tuple[int, ...] = (2, 3, 4)  # frame gaps whose flows flow_velocity averages
     future_unilateral: bool = True  # the future's PBF steps enforce only rho <= rho0 (PBFConfig.unilateral)
     future_gas_drag: float = 0.0  # ... and their gas drag (PBFConfig.gas_drag, 1 / s per iteration)
@@ -101,8 +108,8 @@ def check_config(config: PhysicalConfig) -> None:
         raise ValueError(f"physical: copies_per_point, first_frame_iterations >= 1, iterations_per_frame >= 0 expected, got {config}")
     if not 0.0 < config.buoyancy_init < 1.0:
         raise ValueError(f"physical: buoyancy_init = {config.buoyancy_init}: expected (0, 1), a fraction of the buoyancy range")
-    if config.future_velocity not in ("flow", "fitted"):
-        raise ValueError(f"physical: future_velocity = {config.future_velocity!r}: expected 'flow' or 'fitted'")
+    if config.future_velocity not in FUTURE_VELOCITIES:
+        raise ValueError(f"physical: future_velocity = {config.future_velocity!r}: expected one of {', '.join(FUTURE_VELOCITIES)}")
     if not config.flow_lags or min(config.flow_lags) < 1:
         raise ValueError(f"physical: flow_lags = {config.flow_lags}: expected one or more frame gaps >= 1")
     if config.future_gas_drag < 0:
@@ -181,13 +188,15 @@ class PhysicalResult:
     frame_of_step: np.ndarray  # (steps,)
 
 
-def _flow_across_fitted_along(flow: np.ndarray, fitted: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
-    """Velocities (M,3): ``flow``'s part across each point's line of sight from camera ``c2w`` plus ``fitted``'s along it."""
+def _across_and_along(across_from: np.ndarray, along_from: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
+    """Velocities (M,3): ``across_from``'s part across each point's line of sight from camera ``c2w`` plus ``along_from``'s along it."""
     sight = positions - c2w[:3, 3]
     sight = sight / np.maximum(np.linalg.norm(sight, axis=1, keepdims=True), MIN_DEPTH)
-    flow_along = np.sum(flow * sight, axis=1, keepdims=True) * sight
-    fitted_along = np.sum(fitted * sight, axis=1, keepdims=True) * sight
-    return (flow - flow_along + fitted_along).astype(np.float32)
+
+    def along_sight(v: np.ndarray) -> np.ndarray:
+        return np.sum(v * sight, axis=1, keepdims=True) * sight
+
+    return (across_from - along_sight(across_from) + along_sight(along_from)).astype(np.float32)
 
 
 def train_physical(
@@ -230,9 +239,10 @@ def train_physical(
     future_config = replace(pbf_config, unilateral=config.future_unilateral, gas_drag=config.future_gas_drag)
     future_start = np.zeros_like(positions[0])
     for t in range(1, total_frames):
-        if t == supervision.frames and config.future_velocity == "flow":
+        if t == supervision.frames and config.future_velocity != "fitted":
             across = flow_velocity(positions[-1], supervision.images, supervision.c2w, supervision.K, t - 1, config.flow_lags)
-            pbf_velocity = _flow_across_fitted_along(across * scale / dt, pbf_velocity, positions[-1], supervision.c2w[t - 1])
+            along = pbf_velocity if config.future_velocity == "flow_fitted_along" else np.zeros_like(pbf_velocity)
+            pbf_velocity = _across_and_along(across * scale / dt, along, positions[-1], supervision.c2w[t - 1])
         if t == supervision.frames:
             future_start = pbf_velocity * dt / scale * fps  # PBF units / s -> world units per frame -> per second
         b0 = float(pbf.buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))

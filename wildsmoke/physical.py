@@ -24,7 +24,7 @@ which one view cannot see. ``flow_fitted_along`` takes the last fitted step alon
 sight instead, and ``fitted`` the last fitted step alone. Each frame's correction is fitted to
 that frame only, so the fitted step carries that frame's residual, across the view and along
 it. On the asset bench's dev_light / dev_dense / toy assets (future steps as below), the future
-scores, input / novel view dB: ``flow`` 23.49 / 22.50, 23.94 / 18.75, 29.57 / 23.88;
+scores, input / novel view dB: ``flow`` 23.50 / 22.49, 23.96 / 18.69, 29.56 / 23.94;
 ``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11; ``fitted`` 20.24 / 19.25,
 23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the ground truth rendered at
 the view cameras (what a faithful view generator would give), ``flow`` scores 26.21 / 24.61 and

@@ -449,3 +449,17 @@ def test_builtin_acceptance_dev_light():
     assert e["focal_err_rel"] <= 0.1
     assert e["points_inside_frac_pose_aligned"] >= 0.7
     assert 100 <= e["points"] <= 300
+
+
+def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_depth():
+    K = np.array([[50.0, 0, 4.0], [0, 50.0, 3.0], [0, 0, 1]])
+    c2w = np.eye(4)  # at the origin looking along -z
+    points = np.array([
+        [0.0, 0.0, -2.0],  # the principal point: pixel (col 4, row 3), depth 2
+        [-0.16, 0.12, -2.0],  # u = 4 - 4 = 0, v = 3 - 3 = 0: the corner pixel (0, 0)
+        [0.0, 0.0, 2.0],  # behind the camera
+        [0.0, 0.0, 0.0],  # on the camera centre
+        [1.0, 0.0, -2.0],  # u = 29: right of the 8 px wide image
+    ])
+    index, depth = C.pixel_bins(points, c2w, K, height=6, width=8)
+    assert index.tolist() == [3 * 8 + 4, 0] and np.allclose(depth, [2.0, 2.0])

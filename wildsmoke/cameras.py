@@ -262,6 +262,16 @@ def project_gl(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.n
     return np.stack([u, v], axis=1), depth
 
 
+def pixel_bins(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels world points (N,3) fall in, seen by one OpenGL camera with an image (height, width):
+    flat indices ``row * width + col`` (n,) and depths (n,) of the n points in front of the camera
+    and inside the image (pixel (col j, row i) covers [j, j+1) x [i, i+1))."""
+    uv, depth = project_gl(points, c2w, k)
+    col, row = np.floor(uv[:, 0]), np.floor(uv[:, 1])
+    inside = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    return row[inside].astype(np.int64) * width + col[inside].astype(np.int64), depth[inside]
+
+
 def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
     """World points (N,3) of pixels uv (N,2) at ``depth (N,)`` along one OpenGL camera's view axis: the inverse of :func:`project_gl`."""
     x = (uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX) * depth

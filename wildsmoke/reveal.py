@@ -31,7 +31,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from wildsmoke.cameras import MIN_DEPTH, lift_gl, project_gl
+from wildsmoke.cameras import MIN_DEPTH, lift_gl, pixel_bins, project_gl
 from wildsmoke.imaging import DisFlow, disk
 
 # A soft mask above this is part of the smoke's support (its Gaussian tail included): such
@@ -203,10 +203,8 @@ def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, 
     """
     nearest = np.full((len(points), height * width), np.inf)
     for layer, cloud in zip(nearest, points):
-        uv, depth = project_gl(cloud, c2w, k)
-        col, row = np.floor(uv[:, 0]).astype(np.int64), np.floor(uv[:, 1]).astype(np.int64)
-        ok = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
-        np.minimum.at(layer, row[ok] * width + col[ok], depth[ok])
+        index, depth = pixel_bins(cloud, c2w, k, height, width)
+        np.minimum.at(layer, index, depth)
     reached = np.isfinite(nearest)
     known = reached.any(axis=0)
     median = np.nanmedian(np.where(reached, nearest, np.nan)[:, known], axis=0)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from wildsmoke.cameras import MIN_DEPTH, project_gl
+from wildsmoke.cameras import MIN_DEPTH, pixel_bins, project_gl
 from wildsmoke.imaging import resize_stack, to_gray
 from wildsmoke.metrics import psnr, ssim
 from wildsmoke.preview import pick_frames
@@ -250,12 +250,9 @@ def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int
     with the weight ``config.depth_prior``.
     """
     plane = _plane_depth(c2w, k, height, width, centre)
-    uv, depth = project_gl(points, c2w, k)
-    col, row = np.floor(uv[:, 0]), np.floor(uv[:, 1])
-    keep = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
-    index = row[keep].astype(np.int64) * width + col[keep].astype(np.int64)
+    index, depth = pixel_bins(points, c2w, k, height, width)
     weight = np.bincount(index, minlength=height * width).reshape(height, width).astype(np.float32)
-    summed = np.bincount(index, depth[keep], minlength=height * width).reshape(height, width).astype(np.float32)
+    summed = np.bincount(index, depth, minlength=height * width).reshape(height, width).astype(np.float32)
     sigma = radius * max(height, width)
     weight = cv2.GaussianBlur(weight, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
     summed = cv2.GaussianBlur(summed, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)

@@ -43,7 +43,8 @@ if "imported" in snakemake.input.keys():
         for number, offset in enumerate(config.offsets, start=1):
             path = folder / f"{first:06d}_v{number:03d}.mp4"
             if not path.exists():
-                raise ValueError(f"{folder}: missing {path.name}, the view at {offset:+g} deg of the clip starting at frame {first}")
+                raise ValueError(f"{folder}: missing {path.name}, the view at {offset:+g} deg of the clip starting at frame {first} "
+                                 f"(views.offsets = {list(config.offsets)}: the azimuths the videos v001, v002, ... were generated at)")
             frames, _ = read_frames(path, last - first + 1)
             videos[offset] = frames.astype(np.float32) / 255.0
         clip_images, clip_alpha = import_sv4d(videos, (height, width), config.offsets, smoke_colour=colour)

@@ -78,7 +78,14 @@ SHADING_AMBIENT = 0.600
 class ViewsConfig:
     """Settings of the views stage (units and ranges in the comments)."""
 
-    offsets: tuple[float, ...] = (-10.0, 10.0, 20.0, 30.0)  # deg, azimuth offsets, each in [-180, 180]
+    # deg, azimuth offsets, each in [-180, 180]: three each side of the input path, so that a novel
+    # camera on either side is near some. The paper asks SV4D 2.0 for -10, 10, 20, 30; set those
+    # (or whatever was generated) when importing SV4D videos. Against the paper's four, the
+    # asset bench's dev_light / dev_dense / toy scored novel view 27.75 / 22.17 / 30.67 dB against
+    # 27.55 / 22.06 / 30.47, future at the input view 23.63 / 23.95 / 29.70 against 23.50 / 23.96 /
+    # 29.56 and at the novel view 23.10 / 19.27 / 24.29 against 22.49 / 18.69 / 23.94 (3a1151c);
+    # the visual stage takes about 1.5x as long.
+    offsets: tuple[float, ...] = (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0)
     elevation_deg: float = 0.0  # deg, pitch offset of every view, [-90, 90]
     clip_length: int = 21  # frames per generated clip (SV4D 2.0: 21), >= 2
     decay: float = 0.02  # k, 1/frame, >= 0

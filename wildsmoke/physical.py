@@ -23,10 +23,10 @@ view's smoke over the last ``flow_lags`` frames, lifted to the particle), and no
 which one view cannot see. ``flow_fitted_along`` takes the last fitted step along the line of
 sight instead, and ``fitted`` the last fitted step alone. Each frame's correction is fitted to
 that frame only, so the fitted step carries that frame's residual, across the view and along
-it. On the asset bench's dev_light / dev_dense / toy assets (future steps as below), the future
-scores, input / novel view dB: ``flow`` 23.50 / 22.49, 23.96 / 18.69, 29.56 / 23.94;
-``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11; ``fitted`` 20.24 / 19.25,
-23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the ground truth rendered at
+it. On the asset bench's dev_light / dev_dense / toy assets at 3a1151c (future steps as below,
+four views then), the future scores, input / novel view dB: ``flow`` 23.50 / 22.49,
+23.96 / 18.69, 29.56 / 23.94; ``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11;
+``fitted`` 20.24 / 19.25, 23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the ground truth rendered at
 the view cameras (what a faithful view generator would give), ``flow`` scores 26.21 / 24.61 and
 ``flow_fitted_along`` 25.27 / 19.01: the fitted step's motion along the sight is its residual.
 The future's PBF steps differ from the fitted ones in two settings, ``future_unilateral`` and

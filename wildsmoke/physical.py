@@ -26,9 +26,10 @@ that frame only, so the fitted step carries that frame's residual, across the vi
 it. On the asset bench's dev_light / dev_dense / toy assets at 3a1151c (future steps as below,
 four views then), the future scores, input / novel view dB: ``flow`` 23.50 / 22.49,
 23.96 / 18.69, 29.56 / 23.94; ``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11;
-``fitted`` 20.24 / 19.25, 23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the ground truth rendered at
-the view cameras (what a faithful view generator would give), ``flow`` scores 26.21 / 24.61 and
-``flow_fitted_along`` 25.27 / 19.01: the fitted step's motion along the sight is its residual.
+``fitted`` 20.24 / 19.25, 23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the
+ground truth rendered at the view cameras (what a faithful view generator would give), ``flow``
+scores 26.21 / 24.61 and ``flow_fitted_along`` 25.27 / 19.01: the fitted step's motion along the
+sight is its residual.
 The future's PBF steps differ from the fitted ones in two settings, ``future_unilateral`` and
 ``future_gas_drag``: nothing corrects them any more, and the bilateral constraint (which pulls
 the sparse edge of the cloud together) and the gas drag (which slows it) then shrink and stall

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from wildsmoke.config import physical_configs, stage_config
+from wildsmoke.config import stage_config, stage_configs
 from wildsmoke.evaluation import gt_scores, render_predictions
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.h5 import read_h5
@@ -20,7 +20,8 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles import Switches
-from wildsmoke.physical import train_physical
+from wildsmoke.pbf import PBFConfig
+from wildsmoke.physical import PhysicalConfig, train_physical
 from wildsmoke.visual import VisualConfig, train_visual
 
 ROWS = [
@@ -38,7 +39,7 @@ from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi 
 
 init(snakemake.threads)
 
-physical_config, pbf_config = physical_configs(snakemake.params.physical)
+physical_config, pbf_config = stage_configs(snakemake.params.physical, "physical", PhysicalConfig, "pbf", PBFConfig)
 visual_config = stage_config(VisualConfig, dict(snakemake.params.visual), "visual")
 train, total = snakemake.params.train, snakemake.params.total
 (points,) = read_h5(snakemake.input.points, "points")

@@ -11,7 +11,7 @@ from wildsmoke.io.h5 import read_attrs, read_h5, row_offsets, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
-from wildsmoke.io.scene import read_dust3r
+from wildsmoke.io.dust3r import read_dust3r
 
 log = start(snakemake.log[0], "cameras")
 set_threads(snakemake.threads)

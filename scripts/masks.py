@@ -9,7 +9,7 @@ from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.io.scene import read_dust3r
+from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.masks import MaskConfig, classify_smoke_type, complete_masks, propagate_masks, smoke_visibility, smooth_boundary
 from wildsmoke.preview import overlay, strip
 

@@ -1,14 +1,15 @@
 """physical: PBF particles fitted to the smoke, then simulated into the future -> physical.h5, physical.png."""
 
 import numpy as np
-from wildsmoke.config import physical_configs, stage_config
+from wildsmoke.config import stage_config, stage_configs
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles import Switches
-from wildsmoke.physical import train_physical
+from wildsmoke.pbf import PBFConfig
+from wildsmoke.physical import PhysicalConfig, train_physical
 from wildsmoke.preview import curve
 
 log = start(snakemake.log[0], "physical")
@@ -17,7 +18,7 @@ from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi 
 
 init(snakemake.threads)
 
-config, pbf_config = physical_configs(snakemake.params.settings)
+config, pbf_config = stage_configs(snakemake.params.settings, "physical", PhysicalConfig, "pbf", PBFConfig)
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
 train, total = snakemake.params.train, snakemake.params.total
 views = snakemake.input.get("views") if switches.multiview else None

@@ -1,4 +1,5 @@
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -40,3 +41,15 @@ def test_an_added_import_is_followed_after_the_file_is_parsed_once(package):
     assert "metrics.py" not in names()
     script.write_text(script.read_text() + "from wildsmoke.metrics import iou\n")
     assert "metrics.py" in names()
+
+
+UPSTREAM_STAGES = ("ingest", "masks", "dehaze", "extract", "cameras", "views")
+PARTICLE_MODULES = {"particles.py", "splat.py", "pbf.py", "physical.py", "visual.py", "taichi_runtime.py"}
+
+
+@pytest.mark.parametrize("stage", UPSTREAM_STAGES)
+def test_an_edit_to_the_particle_code_reruns_no_stage_before_it(stage):
+    scripts = Path(__file__).resolve().parents[1] / "scripts"
+    covered = {p.name for p in codehash.library_files(scripts / f"{stage}.py")}
+    assert f"{stage}.py" in covered
+    assert not covered & PARTICLE_MODULES, f"scripts/{stage}.py's digest covers {sorted(covered & PARTICLE_MODULES)}"

@@ -64,11 +64,12 @@ def stage_config(cls, section: dict, key: str):
     return cls(**section)
 
 
-def physical_configs(section: dict) -> tuple:
-    """(PhysicalConfig, PBFConfig) from config section ``physical`` (its ``pbf`` subsection is the PBF's)."""
-    from wildsmoke.pbf import PBFConfig
-    from wildsmoke.physical import PhysicalConfig
+def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:
+    """(``cls``, ``sub_cls``) from config section ``key`` and its subsection ``sub_key`` (as :func:`stage_config`).
 
+    The classes come from the caller: this module imports no stage code, since every stage
+    script imports it and the stages' code digests (:mod:`wildsmoke.io.codehash`) would cover it.
+    """
     settings = dict(section)
-    pbf = stage_config(PBFConfig, settings.pop("pbf", {}), "physical.pbf")
-    return stage_config(PhysicalConfig, settings, "physical"), pbf
+    sub = stage_config(sub_cls, settings.pop(sub_key, {}), f"{key}.{sub_key}")
+    return stage_config(cls, settings, key), sub

@@ -1,4 +1,4 @@
-"""Reading a scene's inputs and stage results: DUSt3R's npz, and what the particle stages fit (wildsmoke.particles.Supervision)."""
+"""Reading what the particle stages fit (wildsmoke.particles.Supervision) from the stage results."""
 
 import os
 
@@ -8,19 +8,6 @@ from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.particles import Supervision, Switches, build_supervision
 
 DEFAULT_FPS = 24.0  # a frame folder has no frame rate; DESIGN.md's synthetic clips are 24 fps
-DUST3R_ARRAYS = ("poses", "focals", "pp", "pts3d", "conf")  # dust3r.npz (DESIGN.md)
-
-
-def read_dust3r(path: str | os.PathLike, frames: int) -> dict[str, np.ndarray]:
-    """The arrays of a dust3r.npz (DESIGN.md), cut to the clip's first ``frames`` frames; clear errors name the file."""
-    with np.load(path) as npz:
-        missing = [k for k in DUST3R_ARRAYS if k not in npz.files]
-        if missing:
-            raise ValueError(f"{path}: missing arrays {missing}; expected {list(DUST3R_ARRAYS)} (DESIGN.md)")
-        arrays = {k: npz[k] for k in DUST3R_ARRAYS}
-    if len(arrays["poses"]) < frames:
-        raise ValueError(f"{path}: poses has {len(arrays['poses'])} frames, expected frames.total = {frames}")
-    return {k: v[:frames] for k, v in arrays.items()}
 
 
 def read_supervision(smoke: str | os.PathLike, frames: str | os.PathLike, cameras: str | os.PathLike,

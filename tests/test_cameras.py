@@ -463,3 +463,13 @@ def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_de
     ])
     index, depth = C.pixel_bins(points, c2w, K, height=6, width=8)
     assert index.tolist() == [3 * 8 + 4, 0] and np.allclose(depth, [2.0, 2.0])
+    every, depths, inside = C.pixel_indices(points, c2w, K, height=6, width=8)
+    assert inside.tolist() == [True, True, False, False, False]
+    assert every.tolist() == [3 * 8 + 4, 0, 0, 0, 0] and np.allclose(depths[:2], [2.0, 2.0])
+    # multiview_vote over two copies of this camera: the first point is in the mask in one of
+    # them, the second in both; the rest are seen by neither and get 0
+    masks = np.zeros((2, 6, 8), bool)
+    masks[0, 3, 4] = True
+    masks[:, 0, 0] = True
+    vote = C.multiview_vote(points, np.stack([c2w, c2w]), np.stack([K, K]), masks, dilate_px=0)
+    assert np.allclose(vote, [0.5, 1.0, 0.0, 0.0, 0.0])

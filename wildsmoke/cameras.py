@@ -262,14 +262,23 @@ def project_gl(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.n
     return np.stack([u, v], axis=1), depth
 
 
-def pixel_bins(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+def pixel_indices(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pixels world points (N,3) fall in, seen by one OpenGL camera with an image (height, width):
-    flat indices ``row * width + col`` (n,) and depths (n,) of the n points in front of the camera
-    and inside the image (pixel (col j, row i) covers [j, j+1) x [i, i+1))."""
+    flat indices ``row * width + col`` (N,) int64 (0 where not seen), depths (N,), and whether each
+    point is in front of the camera and inside the image (N,) bool (pixel (col j, row i) covers
+    [j, j+1) x [i, i+1))."""
     uv, depth = project_gl(points, c2w, k)
     col, row = np.floor(uv[:, 0]), np.floor(uv[:, 1])
     inside = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
-    return row[inside].astype(np.int64) * width + col[inside].astype(np.int64), depth[inside]
+    index = np.where(inside, row, 0.0).astype(np.int64) * width + np.where(inside, col, 0.0).astype(np.int64)
+    return index, depth, inside
+
+
+def pixel_bins(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pixel_indices` of the n points seen only: flat indices (n,) and depths (n,)."""
+    index, depth, inside = pixel_indices(points, c2w, k, height, width)
+    return index[inside], depth[inside]
 
 
 def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -593,12 +602,9 @@ def multiview_vote(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, smoke: np
     kernel = np.ones((2 * dilate_px + 1, 2 * dilate_px + 1), np.uint8)
     for t in range(len(smoke)):
         m = cv2.dilate(smoke[t].astype(np.uint8), kernel) > 0 if dilate_px > 0 else smoke[t]
-        uv, depth = project_gl(points, c2w[t], k[t])
-        col = np.floor(uv[:, 0]).astype(np.int64)
-        row = np.floor(uv[:, 1]).astype(np.int64)
-        ok = (depth > MIN_DEPTH) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+        index, _, ok = pixel_indices(points, c2w[t], k[t], height, width)
         seen += ok
-        inside[ok] += m[row[ok], col[ok]]
+        inside[ok] += m.ravel()[index[ok]]
     return inside / np.maximum(seen, MIN_COUNT)
 
 

@@ -524,7 +524,6 @@ def silhouette_points(mask: np.ndarray, c2w: np.ndarray, k: np.ndarray, row_dept
     step = max(1, int(math.sqrt(len(ys) / 4000.0)))
     pts = []
     fx = max(k[0, 0], MIN_FOCAL_PX)
-    axis = -c2w[:3, 2]
     shrink = config.silhouette_shrink
     for row in np.unique(ys)[::step]:
         cols = xs[ys == row]
@@ -535,14 +534,11 @@ def silhouette_points(mask: np.ndarray, c2w: np.ndarray, k: np.ndarray, row_dept
             continue
         depth = float(row_depth[row])
         uv = np.stack([cols + 0.5, np.full(len(cols), row + 0.5)], axis=1)
-        dirs = camera_rays_gl(c2w, k, uv)
-        cosang = np.maximum(dirs @ axis, MIN_DEPTH)
         r = shrink * half * depth / fx
         x = (cols + 0.5 - centre) * depth / fx
         thick = np.sqrt(np.maximum(r**2 - x**2, 0.0))
         for f in np.linspace(-1.0, 1.0, 5):
-            z = np.maximum(depth + f * thick, MIN_DEPTH)
-            pts.append(c2w[:3, 3] + dirs * (z / cosang)[:, None])
+            pts.append(lift_gl(uv, np.maximum(depth + f * thick, MIN_DEPTH), c2w, k))
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 

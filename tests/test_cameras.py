@@ -473,3 +473,23 @@ def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_de
     masks[:, 0, 0] = True
     vote = C.multiview_vote(points, np.stack([c2w, c2w]), np.stack([K, K]), masks, dilate_px=0)
     assert np.allclose(vote, [0.5, 1.0, 0.0, 0.0, 0.0])
+
+
+def test_vertical_axis_depths_put_the_rows_on_a_vertical_line():
+    K = np.array([[60.0, 0, 32.0], [0, 60.0, 40.0], [0, 0, 1]])
+    pitch = np.radians(17.0)  # looking up, as ScalarFlow's train00 does
+    c2w = np.eye(4)
+    c2w[:3, :3] = np.array([[1, 0, 0], [0, np.cos(pitch), -np.sin(pitch)], [0, np.sin(pitch), np.cos(pitch)]])
+    c2w[:3, 3] = [0.2, -0.1, 3.0]
+    depths = C.vertical_axis_depths(c2w, K, 80, 2.5)
+    uv = np.stack([np.full(80, K[0, 2]), np.arange(80) + 0.5], axis=1)
+    line = C.lift_gl(uv, depths, c2w, K)
+    assert np.allclose(line[:, [0, 2]], line[0, [0, 2]], atol=1e-9)  # one vertical line
+    principal = C.lift_gl(np.array([[K[0, 2], K[1, 2]]]), np.array([2.5]), c2w, K)[0]
+    assert np.allclose(line[0, [0, 2]], principal[[0, 2]])  # through the point on the axis at depth 2.5
+    assert np.ptp(depths) > 0.3  # a pitched camera sees it at depths that vary by row
+    level = np.eye(4)
+    assert np.allclose(C.vertical_axis_depths(level, K, 80, 2.5), 2.5)
+    up = np.eye(4)
+    up[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # looking straight up: no vertical plane faces it
+    assert np.allclose(-up[:3, 2], [0, 1, 0]) and np.allclose(C.vertical_axis_depths(up, K, 80, 2.5), 2.5)

@@ -74,6 +74,9 @@ MIN_FOCAL_PX = 1e-3
 # rotation (pure-rotation fallback); also guards the division by the smallest one.
 SINGULAR_FLOOR = 1e-12
 
+# Rays whose direction per unit depth has a component along a vertical plane's normal below
+# this (more than ~89 deg from facing it) do not meet the plane at a usable depth.
+FACING_FLOOR = 1e-2
 # Floor for the number of items a sum is divided by (empty selections give 0, not NaN).
 MIN_COUNT = 1
 # Levenberg-Marquardt: damping added to the diagonal on top of lambda x diag, so that blocks
@@ -508,6 +511,25 @@ def scene_centre_depth(c2w: np.ndarray, config: CameraConfig, world_origin_hint:
     return 1.0, "unit depth (no depth cue)"
 
 
+def vertical_axis_depths(c2w: np.ndarray, k: np.ndarray, height: int, depth: float) -> np.ndarray:
+    """Per image row (H,), the depth along the principal axis of a vertical line (world +y) that
+    crosses the principal axis at ``depth``, where the ray through the row's principal column meets
+    the vertical plane through that point facing the camera. A level camera gives ``depth`` on every
+    row; a camera looking straight up or down, or a row whose ray runs along the plane, keeps it.
+    """
+    axis = -c2w[:3, 2]
+    normal = np.array([axis[0], 0.0, axis[2]])
+    length = float(np.linalg.norm(normal))
+    if length < NORM_FLOOR:
+        return np.full(height, float(depth))
+    normal /= length
+    rows = np.arange(height) + 0.5
+    rays = np.stack([np.zeros(height), (k[1, 2] - rows) / max(k[1, 1], MIN_FOCAL_PX), -np.ones(height)], axis=1)
+    facing = (rays @ c2w[:3, :3].T) @ normal  # n . (world direction per unit depth)
+    ok = facing > FACING_FLOOR
+    return np.where(ok, depth * float(normal @ axis) / np.where(ok, facing, 1.0), float(depth))
+
+
 def silhouette_points(mask: np.ndarray, c2w: np.ndarray, k: np.ndarray, row_depth: np.ndarray,
                       config: CameraConfig) -> np.ndarray:
     """Points (N,3) filling a silhouette (H,W) bool seen by one OpenGL camera.
@@ -816,10 +838,10 @@ def _points_from_views(c2w: np.ndarray, k: np.ndarray, smoke: np.ndarray, config
     The reference view is the first frame with smoke (within ``point_frames``). When the
     cameras move, the depth of the smoke's axis at each of its rows is triangulated from the
     chord centres of the masks in up to ``axis_views`` frames (:func:`axis_depths`; rows that
-    fail are interpolated, then median-filtered); else (single view) every row gets the scene
-    centre's depth (:func:`scene_centre_depth`). The silhouette is then filled as a body of
-    revolution (:func:`silhouette_points`) and the multi-view mask vote drops what the other
-    views contradict.
+    fail are interpolated, then median-filtered); else (single view) the rows' depths are those of
+    a vertical axis through the scene centre (:func:`vertical_axis_depths`,
+    :func:`scene_centre_depth`). The silhouette is then filled as a body of revolution
+    (:func:`silhouette_points`) and the multi-view mask vote drops what the other views contradict.
     """
     from scipy.ndimage import median_filter
 
@@ -853,8 +875,8 @@ def _points_from_views(c2w: np.ndarray, k: np.ndarray, smoke: np.ndarray, config
         notes.append(f"smoke axis triangulated on {int(valid.sum())} of {int(mask_rows.sum())} rows of frame {ref} "
                      f"from {len(views)} views")
     else:
-        rows = np.full(height, depth0)
-        notes.append(f"single-view fallback: silhouette of frame {ref} at {how} ({depth0:.3g})")
+        rows = vertical_axis_depths(c2w[ref], k[ref], height, depth0)
+        notes.append(f"single-view fallback: silhouette of frame {ref} about a vertical axis at {how} ({depth0:.3g})")
     found = silhouette_points(smoke[ref], c2w[ref], k[ref], rows, config)
     if triangulated:  # one view fixes no depth: the other masks then say nothing about it
         found = _consistent(found, c2w[views], k[views], smoke[views], config, notes)

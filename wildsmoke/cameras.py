@@ -77,6 +77,7 @@ SINGULAR_FLOOR = 1e-12
 # Rays whose direction per unit depth has a component along a vertical plane's normal below
 # this (more than ~89 deg from facing it) do not meet the plane at a usable depth.
 FACING_FLOOR = 1e-2
+
 # Floor for the number of items a sum is divided by (empty selections give 0, not NaN).
 MIN_COUNT = 1
 # Levenberg-Marquardt: damping added to the diagonal on top of lambda x diag, so that blocks
@@ -511,23 +512,34 @@ def scene_centre_depth(c2w: np.ndarray, config: CameraConfig, world_origin_hint:
     return 1.0, "unit depth (no depth cue)"
 
 
-def vertical_axis_depths(c2w: np.ndarray, k: np.ndarray, height: int, depth: float) -> np.ndarray:
-    """Per image row (H,), the depth along the principal axis of a vertical line (world +y) that
-    crosses the principal axis at ``depth``, where the ray through the row's principal column meets
-    the vertical plane through that point facing the camera. A level camera gives ``depth`` on every
-    row; a camera looking straight up or down, or a row whose ray runs along the plane, keeps it.
+def vertical_plane_depths(c2w: np.ndarray, k: np.ndarray, uv: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Depths (N,) along one OpenGL camera's view axis where the rays through pixels ``uv`` (N,2)
+    meet the vertical plane (world +y in it) through world ``point`` (3,) that faces the camera.
+
+    Smoke rises: a plume is closer to a vertical sheet than to one square to a pitched camera's
+    axis. Where there is no such depth (a camera looking straight up or down, a ray within
+    ~1 deg of the plane, or a meeting behind the camera) the depth is ``point``'s own.
     """
     axis = -c2w[:3, 2]
+    point_depth = max(float(np.dot(np.asarray(point, np.float64) - c2w[:3, 3], axis)), MIN_DEPTH)
     normal = np.array([axis[0], 0.0, axis[2]])
     length = float(np.linalg.norm(normal))
     if length < NORM_FLOOR:
-        return np.full(height, float(depth))
+        return np.full(len(uv), point_depth)
     normal /= length
-    rows = np.arange(height) + 0.5
-    rays = np.stack([np.zeros(height), (k[1, 2] - rows) / max(k[1, 1], MIN_FOCAL_PX), -np.ones(height)], axis=1)
+    rays = np.stack([(uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX), (k[1, 2] - uv[:, 1]) / max(k[1, 1], MIN_FOCAL_PX),
+                     -np.ones(len(uv))], axis=1)
     facing = (rays @ c2w[:3, :3].T) @ normal  # n . (world direction per unit depth)
     ok = facing > FACING_FLOOR
-    return np.where(ok, depth * float(normal @ axis) / np.where(ok, facing, 1.0), float(depth))
+    depth = float(normal @ (point - c2w[:3, 3])) / np.where(ok, facing, 1.0)
+    return np.where(ok & (depth > MIN_DEPTH), depth, point_depth)
+
+
+def vertical_axis_depths(c2w: np.ndarray, k: np.ndarray, height: int, depth: float) -> np.ndarray:
+    """Per image row (H,), the depth of a vertical line that crosses the principal axis at ``depth``,
+    seen through the row's principal column (:func:`vertical_plane_depths`)."""
+    uv = np.stack([np.full(height, k[0, 2]), np.arange(height) + 0.5], axis=1)
+    return vertical_plane_depths(c2w, k, uv, c2w[:3, 3] - depth * c2w[:3, 2])
 
 
 def silhouette_points(mask: np.ndarray, c2w: np.ndarray, k: np.ndarray, row_depth: np.ndarray,

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from wildsmoke.cameras import MIN_DEPTH, pixel_bins, project_gl
+from wildsmoke.cameras import MIN_DEPTH, pixel_bins, project_gl, vertical_plane_depths
 from wildsmoke.imaging import resize_stack, to_gray
 from wildsmoke.metrics import psnr, ssim
 from wildsmoke.preview import pick_frames
@@ -50,12 +50,8 @@ TAU_FLOOR = 1e-8
 # Total weight below which the point-depth interpolation is not normalised; the prior weight
 # (ViewsConfig.depth_prior) is always larger, so this only guards a zero prior.
 WEIGHT_FLOOR = 1e-12
-# Vectors shorter than this are not normalised (a camera looking straight up or down has no
-# horizontal forward direction).
+# Ray directions shorter than this are not normalised.
 NORM_FLOOR = 1e-9
-# Rays whose direction per unit depth has a component along the plane normal below this (more
-# than ~89 deg from facing the plane) do not meet the plane at a usable depth.
-FACING_FLOOR = 1e-2
 # Ray-direction components smaller than this are treated as parallel to a box face.
 DIRECTION_FLOOR = 1e-12
 # SV4D import: (1 - smoke colour) is floored here before dividing; a colour this close to the
@@ -227,36 +223,17 @@ def _row_runs(inside: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return label, flat, np.stack([first, last], axis=1)
 
 
-def _plane_depth(c2w: np.ndarray, k: np.ndarray, height: int, width: int, centre: np.ndarray) -> np.ndarray:
-    """Depth (H,W) along -z_c of the vertical plane through ``centre`` that faces the camera.
-
-    Smoke rises: a plume is closer to a vertical sheet (world y up) than to one perpendicular to
-    a pitched camera. A camera looking straight up or down, or rays parallel to the plane, fall
-    back to the depth of ``centre``.
-    """
-    forward = -c2w[:3, 2]
-    normal = np.array([forward[0], 0.0, forward[2]])
-    centre_depth = max(float(project_gl(centre[None], c2w, k)[1][0]), MIN_DEPTH)
-    length = np.linalg.norm(normal)
-    if length < NORM_FLOOR:
-        return np.full((height, width), centre_depth)
-    normal /= length
-    facing = _pixel_rays(k, height, width) @ (c2w[:3, :3].T @ normal)  # n . (world direction per unit depth)
-    distance = float(normal @ (centre - c2w[:3, 3]))
-    ok = facing > FACING_FLOOR
-    depth = distance / np.where(ok, facing, 1.0)
-    return np.where(ok & (depth > MIN_DEPTH), depth, centre_depth)
-
-
 def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int,
                  centre: np.ndarray, radius: float, config: ViewsConfig) -> np.ndarray:
     """Per-pixel smoke depth (H,W), world units along -z_c.
 
     Gaussian-weighted mean (radius ``radius`` x max(H, W)) of the depths of the points projected
-    into the frame, pulled towards the vertical plane through ``centre`` (:func:`_plane_depth`)
+    into the frame, pulled towards the vertical plane through ``centre``
+    (:func:`wildsmoke.cameras.vertical_plane_depths`)
     with the weight ``config.depth_prior``.
     """
-    plane = _plane_depth(c2w, k, height, width, centre)
+    j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    plane = vertical_plane_depths(c2w, k, np.stack([j.ravel(), i.ravel()], axis=1), centre).reshape(height, width)
     index, depth = pixel_bins(points, c2w, k, height, width)
     weight = np.bincount(index, minlength=height * width).reshape(height, width).astype(np.float32)
     summed = np.bincount(index, depth, minlength=height * width).reshape(height, width).astype(np.float32)

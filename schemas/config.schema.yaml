@@ -254,6 +254,7 @@ properties:
       perturb_dt_min: {type: integer}
       perturb_dt_max: {type: integer}
       perturb_start: {type: number}
+      future_stretch: {type: boolean}
       seed: {type: integer}
   ablation:
     type: object

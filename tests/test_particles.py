@@ -11,7 +11,7 @@ from wildsmoke.pbf import PBFConfig, step
 from wildsmoke.physical import PhysicalConfig, flow_velocity, train_physical
 from wildsmoke.splat import render
 from wildsmoke.views import orbit_pose
-from wildsmoke.visual import VisualConfig, perturbation_offset, train_visual
+from wildsmoke.visual import MIN_STRETCH, VisualConfig, axis_stretch, perturbation_offset, train_visual
 
 SIZE = 32
 FRAMES, TRAIN = 5, 4
@@ -68,17 +68,62 @@ def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
 def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
     sup, points = scene
     result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
+    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False),
+                         Switches(), FRAMES)
     assert len(result.frames) == FRAMES
     frame0 = result.losses[result.frame_of_step == 0]
     assert frame0[-5:].mean() < 0.6 * frame0[:5].mean()
-    last, future = result.frames[TRAIN - 1], result.frames[TRAIN]
+    for t in range(TRAIN):  # future_stretch changes no fitted frame
+        assert all(np.array_equal(result.frames[t][k], rigid.frames[t][k]) for k in result.frames[t])
+    last, future, held = result.frames[TRAIN - 1], result.frames[TRAIN], rigid.frames[TRAIN]
     for name in ("colors", "opacities", "scales", "rotations"):
-        assert np.array_equal(last[name], future[name]), name  # held, never fitted
+        assert np.array_equal(last[name], held[name]), name  # held, never fitted
+    for name in ("colors", "opacities", "rotations", "positions"):
+        assert np.array_equal(future[name], held[name]), name
     assert not np.array_equal(last["positions"], future["positions"])  # moved by the physical particles
+    before, after = physical.positions[TRAIN - 1], physical.positions[TRAIN]
+    factors = axis_stretch(last["positions"], torch.as_tensor(last["rotations"]), before, after - before, physical.kernel_radius)
+    assert np.allclose(future["scales"], last["scales"] * factors, rtol=1e-4)
+    assert not np.allclose(factors, 1.0)
     assert set(np.unique(result.frame_of_step)) == set(range(TRAIN))
     for f in result.frames:
         assert all(np.isfinite(v).all() for v in f.values())
         assert np.allclose(np.linalg.norm(f["rotations"], axis=1), 1.0, atol=1e-5)
+
+
+def _lattice(n: int = 12, spacing: float = 0.1) -> np.ndarray:
+    axis = (np.arange(n) - (n - 1) / 2) * spacing
+    return np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def test_axis_stretch_follows_the_displacement_field():
+    particles = _lattice()
+    radius = 0.25
+    rng = np.random.default_rng(0)
+    inner = rng.uniform(-0.2, 0.2, size=(30, 3))  # well inside the lattice, whose half-width is 0.55
+    quats = torch.as_tensor(rng.normal(size=(30, 4)), dtype=torch.float32)
+    # a uniform expansion by 10% stretches every axis by 1.1, whatever its direction
+    expansion = axis_stretch(inner, quats, particles, 0.1 * particles, radius)
+    assert np.allclose(expansion, 1.1, atol=0.01)
+    # a translation stretches nothing
+    shift = np.broadcast_to(np.array([0.03, -0.02, 0.05]), particles.shape)
+    assert np.allclose(axis_stretch(inner, quats, particles, shift, radius), 1.0, atol=1e-5)
+    # a vertical stretch of 20%: the unrotated (identity) axes stretch 1, 1.2, 1
+    vertical = particles * np.array([0.0, 0.2, 0.0])
+    identity = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(30, 1)
+    assert np.allclose(axis_stretch(inner, identity, particles, vertical, radius), [1.0, 1.2, 1.0], atol=0.01)
+
+
+def test_axis_stretch_hard_cases_are_finite_and_bounded():
+    particles = np.zeros((20, 3))  # coincident physical particles
+    points = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [5.0, 5.0, 5.0]])  # on them, beside them, out of reach
+    quats = torch.tensor([[0.0, 0.0, 0.0, 0.0], [1e-20, 0.0, 0.0, 0.0], [0.3, -0.2, 0.9, 0.1]])  # zero and tiny quaternions
+    folding = -np.ones((20, 3))  # every particle displaced the same: no gradient
+    factors = axis_stretch(points, quats, particles, folding, 0.05)
+    assert np.isfinite(factors).all() and (factors >= MIN_STRETCH).all()
+    assert np.allclose(factors[2], 1.0)  # no particle in reach: no displacement, no stretch
+    collapse = -_lattice()  # x -> 0: the field folds every axis onto a point
+    assert (axis_stretch(np.zeros((1, 3)), quats[2:], _lattice(), collapse, 0.25) >= MIN_STRETCH).all()
 
 
 @pytest.mark.parametrize("switches", [Switches(perturbation=False, multiview=False), Switches(point_init=False)])

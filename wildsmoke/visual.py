@@ -15,7 +15,18 @@ pose perturbation, after ``perturb_start`` of a frame's steps, the cameras of fr
 ``perturb_dt_min`` to ``perturb_dt_max`` over the training frames.
 
 Future frames (after the training frames) are never fitted: the last fitted particles are
-advected by the physical displacement, their other attributes held.
+advected by the physical displacement, their colour, opacity and rotation held. With
+``future_stretch`` each Gaussian's axes also stretch with the displacement field: axis r_k (a
+column of its rotation) is scaled by ``|(I + J) r_k|``, J the displacement's gradient at its
+centre (central differences ``STRETCH_STEP`` kernel radii wide). That is the axis length of
+``F Sigma F^T``, F = I + J, to first order in J; the shear that would turn the axes is dropped.
+The density is carried, not divided by the volume change, as semi-Lagrangian smoke advection
+carries it. On the asset bench's dev_light / dev_dense / toy assets at fd10179 (re-advected from
+their stored particles), the future at the input view scores 24.37 / 24.76 / 29.91 dB against
+23.63 / 23.95 / 29.70 rigid, at the novel view 23.88 / 19.11 / 24.35 against 23.10 / 19.27 /
+24.29. The full ``F Sigma F^T`` (axes turned too) scored 24.32 / 24.52 / 29.42 and
+23.75 / 18.90 / 24.30. Much of the gain is the plume's spread: every scale grown by 4% a frame
+scored 24.25 / 24.00 on dev_light.
 """
 
 from __future__ import annotations
@@ -40,6 +51,14 @@ from wildsmoke.particles import (
 )
 from wildsmoke.losses import warmup
 from wildsmoke.pbf import visual_velocity
+from wildsmoke.splat import quat_to_rotmat
+
+# Central-difference step of the displacement gradient for future_stretch, in kernel radii:
+# half a radius averages the gradient over the kernel's core instead of one neighbour's jump.
+STRETCH_STEP = 0.5
+# A Gaussian's axis is never stretched by less than this factor (a displacement field that
+# folds an axis onto itself would otherwise give a zero scale and log(0)).
+MIN_STRETCH = 1e-3
 
 
 @dataclass(frozen=True)
@@ -63,6 +82,7 @@ class VisualConfig:
     perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
     perturb_dt_max: int = 4  # ... and at the last training frame
     perturb_start: float = 0.5  # fraction of a frame's steps before the perturbed targets join
+    future_stretch: bool = True  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
     seed: int = 0
 
 
@@ -88,11 +108,33 @@ def perturbation_offset(t: int, frames: int, config: VisualConfig) -> int:
     return int(round(config.perturb_dt_min + (config.perturb_dt_max - config.perturb_dt_min) * t / span))
 
 
-def advect(gaussians: Gaussians, before: np.ndarray, after: np.ndarray, radius: float) -> Gaussians:
-    """Move the Gaussians by the physical particles' displacement ``after - before`` (M,3), kernel ``radius`` (world)."""
+def axis_stretch(positions: np.ndarray, quats: torch.Tensor, before: np.ndarray, displacement: np.ndarray,
+                 radius: float) -> np.ndarray:
+    """Factors (N,3) >= MIN_STRETCH by which the displacement field (M,3) at ``before`` (M,3) stretches
+    the axes of Gaussians at ``positions`` (N,3) with rotations ``quats`` (N,4): ``|(I + J) r_k|``."""
+    step = STRETCH_STEP * radius
+    gradient = np.zeros((len(positions), 3, 3))
+    for k in range(3):
+        offset = np.zeros(3)
+        offset[k] = step
+        ahead = visual_velocity(positions + offset, before, displacement, radius)
+        behind = visual_velocity(positions - offset, before, displacement, radius)
+        gradient[:, :, k] = (ahead - behind) / (2.0 * step)
+    axes = quat_to_rotmat(quats.detach().double()).numpy()  # columns r_k
+    stretched = axes + gradient @ axes
+    return np.maximum(np.linalg.norm(stretched, axis=1), MIN_STRETCH)
+
+
+def advect(gaussians: Gaussians, before: np.ndarray, after: np.ndarray, radius: float, stretch: bool = False) -> Gaussians:
+    """Move the Gaussians by the physical particles' displacement ``after - before`` (M,3), kernel ``radius`` (world);
+    ``stretch``: also stretch their axes with it (:func:`axis_stretch`)."""
     moved = gaussians.detached()
     positions = moved.positions.numpy()
-    shift = visual_velocity(positions, before, after - before, radius)
+    displacement = after - before
+    shift = visual_velocity(positions, before, displacement, radius)
+    if stretch:
+        factors = axis_stretch(positions, moved.quats, before, displacement, radius)
+        moved.log_scales = moved.log_scales + torch.as_tensor(np.log(factors), dtype=torch.float32)
     moved.positions = torch.as_tensor(positions + shift, dtype=torch.float32)
     return moved
 
@@ -167,7 +209,7 @@ def train_visual(
         if on_frame is not None:
             on_frame(t)
     for t in range(supervision.frames, total_frames):
-        gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius)
+        gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius, config.future_stretch)
         frames.append(gaussians.export())
         if on_frame is not None:
             on_frame(t)

@@ -67,9 +67,9 @@ def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
 
 def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
     sup, points = scene
-    result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
-    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False),
-                         Switches(), FRAMES)
+    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
+    result = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=True),
+                          Switches(), FRAMES)
     assert len(result.frames) == FRAMES
     frame0 = result.losses[result.frame_of_step == 0]
     assert frame0[-5:].mean() < 0.6 * frame0[:5].mean()

@@ -21,12 +21,16 @@ column of its rotation) is scaled by ``|(I + J) r_k|``, J the displacement's gra
 centre (central differences ``STRETCH_STEP`` kernel radii wide). That is the axis length of
 ``F Sigma F^T``, F = I + J, to first order in J; the shear that would turn the axes is dropped.
 The density is carried, not divided by the volume change, as semi-Lagrangian smoke advection
-carries it. On the asset bench's dev_light / dev_dense / toy assets at fd10179 (re-advected from
-their stored particles), the future at the input view scores 24.37 / 24.76 / 29.91 dB against
-23.63 / 23.95 / 29.70 rigid, at the novel view 23.88 / 19.11 / 24.35 against 23.10 / 19.27 /
-24.29. The full ``F Sigma F^T`` (axes turned too) scored 24.32 / 24.52 / 29.42 and
-23.75 / 18.90 / 24.30. Much of the gain is the plume's spread: every scale grown by 4% a frame
-scored 24.25 / 24.00 on dev_light.
+carries it. Off by default: on ScalarFlow, whose physical particles are sparse against their
+kernel (see the README), the gradient jumps where a particle enters or leaves a Gaussian's reach
+(a tenth of the Gaussians stretch by over 25% a frame), and the future at the input view against
+the extracted smoke fell from 30.03 to 21.29 dB, at train02 from 19.47 to 16.14. On the asset
+bench's dev_light / dev_dense / toy assets at fd10179 (visual stage rerun) it lifts the future
+at the input view to 24.37 / 24.76 / 29.91 dB from 23.63 / 23.95 / 29.70 rigid, at the novel
+view to 23.88 / 19.11 / 24.35 from 23.10 / 19.27 / 24.29, with SSIM down on dev_dense
+(0.862 / 0.712 -> 0.851 / 0.682) and toy. The full ``F Sigma F^T`` (axes turned too) scored
+24.32 / 24.52 / 29.42 and 23.75 / 18.90 / 24.30. Much of the gain is the plume's spread: every
+scale grown by 4% a frame scored 24.25 / 24.00 on dev_light.
 """
 
 from __future__ import annotations
@@ -82,7 +86,7 @@ class VisualConfig:
     perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
     perturb_dt_max: int = 4  # ... and at the last training frame
     perturb_start: float = 0.5  # fraction of a frame's steps before the perturbed targets join
-    future_stretch: bool = True  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
+    future_stretch: bool = False  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
     seed: int = 0
 
 

@@ -292,14 +292,21 @@ def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -
     return np.stack([x, y, -depth], axis=1) @ c2w[:3, :3].T + c2w[:3, 3]
 
 
+def pixel_centres(height: int, width: int) -> np.ndarray:
+    """Pixel coordinates uv (H*W, 2) of every pixel centre of an image, row by row."""
+    j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    return np.stack([j.ravel(), i.ravel()], axis=1)
+
+
+def view_rays(k: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Camera-space directions (N,3) of the rays through pixels uv (N,2), per unit depth (z_c = -1)."""
+    return np.stack([(uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX), (k[1, 2] - uv[:, 1]) / max(k[1, 1], MIN_FOCAL_PX),
+                     -np.ones(len(uv))], axis=1)
+
+
 def camera_rays_gl(c2w: np.ndarray, k: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """World directions (N,3), unit, of the rays through pixels uv (N,2) of one OpenGL camera."""
-    d = np.stack(
-        [(uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX), -(uv[:, 1] - k[1, 2]) / max(k[1, 1], MIN_FOCAL_PX),
-         -np.ones(len(uv))],
-        axis=1,
-    )
-    return _unit(d @ c2w[:3, :3].T)
+    return _unit(view_rays(k, uv) @ c2w[:3, :3].T)
 
 
 def closest_point_to_rays(origins: np.ndarray, dirs: np.ndarray, weights: np.ndarray | None = None):
@@ -527,9 +534,7 @@ def vertical_plane_depths(c2w: np.ndarray, k: np.ndarray, uv: np.ndarray, point:
     if length < NORM_FLOOR:
         return np.full(len(uv), point_depth)
     normal /= length
-    rays = np.stack([(uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX), (k[1, 2] - uv[:, 1]) / max(k[1, 1], MIN_FOCAL_PX),
-                     -np.ones(len(uv))], axis=1)
-    facing = (rays @ c2w[:3, :3].T) @ normal  # n . (world direction per unit depth)
+    facing = (view_rays(k, uv) @ c2w[:3, :3].T) @ normal  # n . (world direction per unit depth)
     ok = facing > FACING_FLOOR
     depth = float(normal @ (point - c2w[:3, 3])) / np.where(ok, facing, 1.0)
     return np.where(ok & (depth > MIN_DEPTH), depth, point_depth)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from wildsmoke.cameras import MIN_DEPTH, pixel_bins, project_gl, vertical_plane_depths
+from wildsmoke.cameras import MIN_DEPTH, camera_rays_gl, pixel_bins, pixel_centres, vertical_plane_depths, view_rays
 from wildsmoke.imaging import resize_stack, to_gray
 from wildsmoke.metrics import psnr, ssim
 from wildsmoke.preview import pick_frames
@@ -50,8 +50,6 @@ TAU_FLOOR = 1e-8
 # Total weight below which the point-depth interpolation is not normalised; the prior weight
 # (ViewsConfig.depth_prior) is always larger, so this only guards a zero prior.
 WEIGHT_FLOOR = 1e-12
-# Ray directions shorter than this are not normalised.
-NORM_FLOOR = 1e-9
 # Ray-direction components smaller than this are treated as parallel to a box face.
 DIRECTION_FLOOR = 1e-12
 # SV4D import: (1 - smoke colour) is floored here before dividing; a colour this close to the
@@ -194,15 +192,6 @@ def frame_weights(total: int, length: int = 21, decay: float = 0.02, min_weight:
 
 
 # ---------------------------------------------------------------------------------------------
-# Camera helpers
-# ---------------------------------------------------------------------------------------------
-def _pixel_rays(k: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Camera-space ray directions through pixel centres with z_c = -1, (H, W, 3)."""
-    j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
-    return np.stack([(j - k[0, 2]) / k[0, 0], (k[1, 2] - i) / k[1, 1], -np.ones_like(j)], axis=-1)
-
-
-# ---------------------------------------------------------------------------------------------
 # Builtin generator
 # ---------------------------------------------------------------------------------------------
 def _row_runs(inside: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -229,11 +218,9 @@ def _depth_proxy(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int
 
     Gaussian-weighted mean (radius ``radius`` x max(H, W)) of the depths of the points projected
     into the frame, pulled towards the vertical plane through ``centre``
-    (:func:`wildsmoke.cameras.vertical_plane_depths`)
-    with the weight ``config.depth_prior``.
+    (:func:`wildsmoke.cameras.vertical_plane_depths`) with the weight ``config.depth_prior``.
     """
-    j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
-    plane = vertical_plane_depths(c2w, k, np.stack([j.ravel(), i.ravel()], axis=1), centre).reshape(height, width)
+    plane = vertical_plane_depths(c2w, k, pixel_centres(height, width), centre).reshape(height, width)
     index, depth = pixel_bins(points, c2w, k, height, width)
     weight = np.bincount(index, minlength=height * width).reshape(height, width).astype(np.float32)
     summed = np.bincount(index, depth, minlength=height * width).reshape(height, width).astype(np.float32)
@@ -289,7 +276,7 @@ def _rows(smoke: np.ndarray, alpha: np.ndarray, c2w: np.ndarray, k: np.ndarray, 
         middle = (run_pixels - run_pixels % width + np.floor(centre_col[in_run]).astype(np.int64))
         depth[in_run] = depth_map[middle]
     row = flat // width + 0.5
-    centre_ray = np.stack([(centre_col - k[0, 2]) / k[0, 0], (k[1, 2] - row) / k[1, 1], -np.ones(flat.size)], axis=1)
+    centre_ray = view_rays(k, np.stack([centre_col, row], axis=1))
     a = alpha.ravel()[flat]
     return _Rows(
         centre_ray=centre_ray,
@@ -508,8 +495,7 @@ def render_density(density: np.ndarray, grid_lo: np.ndarray, voxel: float, sigma
     shape = np.array(density.shape, np.float64)
     lo = np.asarray(grid_lo, np.float64) + 0.5 * voxel
     hi = lo + (shape - 1.0) * voxel
-    dirs = _pixel_rays(np.asarray(k, np.float64), height, width).reshape(-1, 3) @ c2w[:3, :3].T
-    dirs /= np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), NORM_FLOOR)  # >= 1: z_c = -1
+    dirs = camera_rays_gl(c2w, np.asarray(k, np.float64), pixel_centres(height, width))
     origin = c2w[:3, 3]
     safe = np.where(np.abs(dirs) < DIRECTION_FLOOR, DIRECTION_FLOOR, dirs)
     t_lo, t_hi = (lo - origin) / safe, (hi - origin) / safe

@@ -285,13 +285,6 @@ def pixel_bins(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, 
     return index[inside], depth[inside]
 
 
-def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """World points (N,3) of pixels uv (N,2) at ``depth (N,)`` along one OpenGL camera's view axis: the inverse of :func:`project_gl`."""
-    x = (uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX) * depth
-    y = -(uv[:, 1] - k[1, 2]) / max(k[1, 1], MIN_FOCAL_PX) * depth
-    return np.stack([x, y, -depth], axis=1) @ c2w[:3, :3].T + c2w[:3, 3]
-
-
 def pixel_centres(height: int, width: int) -> np.ndarray:
     """Pixel coordinates uv (H*W, 2) of every pixel centre of an image, row by row."""
     j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
@@ -302,6 +295,11 @@ def view_rays(k: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Camera-space directions (N,3) of the rays through pixels uv (N,2), per unit depth (z_c = -1)."""
     return np.stack([(uv[:, 0] - k[0, 2]) / max(k[0, 0], MIN_FOCAL_PX), (k[1, 2] - uv[:, 1]) / max(k[1, 1], MIN_FOCAL_PX),
                      -np.ones(len(uv))], axis=1)
+
+
+def lift_gl(uv: np.ndarray, depth: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """World points (N,3) of pixels uv (N,2) at ``depth (N,)`` along one OpenGL camera's view axis: the inverse of :func:`project_gl`."""
+    return (view_rays(k, uv) * depth[:, None]) @ c2w[:3, :3].T + c2w[:3, 3]
 
 
 def camera_rays_gl(c2w: np.ndarray, k: np.ndarray, uv: np.ndarray) -> np.ndarray:

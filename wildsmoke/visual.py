@@ -117,13 +117,10 @@ def axis_stretch(positions: np.ndarray, quats: torch.Tensor, before: np.ndarray,
     """Factors (N,3) >= MIN_STRETCH by which the displacement field (M,3) at ``before`` (M,3) stretches
     the axes of Gaussians at ``positions`` (N,3) with rotations ``quats`` (N,4): ``|(I + J) r_k|``."""
     step = STRETCH_STEP * radius
-    gradient = np.zeros((len(positions), 3, 3))
-    for k in range(3):
-        offset = np.zeros(3)
-        offset[k] = step
-        ahead = visual_velocity(positions + offset, before, displacement, radius)
-        behind = visual_velocity(positions - offset, before, displacement, radius)
-        gradient[:, :, k] = (ahead - behind) / (2.0 * step)
+    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * step  # +x, +y, +z, -x, -y, -z
+    samples = (positions[None] + offsets[:, None]).reshape(-1, 3)  # one kernel pass for all six
+    field = visual_velocity(samples, before, displacement, radius).reshape(6, len(positions), 3)
+    gradient = np.transpose((field[:3] - field[3:]) / (2.0 * step), (1, 2, 0))  # (N, 3 components, 3 axes)
     axes = quat_to_rotmat(quats.detach().double()).numpy()  # columns r_k
     stretched = axes + gradient @ axes
     return np.maximum(np.linalg.norm(stretched, axis=1), MIN_STRETCH)

@@ -67,9 +67,10 @@ def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
 
 def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
     sup, points = scene
-    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
-    result = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=True),
-                          Switches(), FRAMES)
+    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False),
+                         Switches(), FRAMES)
+    result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
+    assert FAST_VISUAL.future_stretch  # the default
     assert len(result.frames) == FRAMES
     frame0 = result.losses[result.frame_of_step == 0]
     assert frame0[-5:].mean() < 0.6 * frame0[:5].mean()
@@ -112,6 +113,15 @@ def test_axis_stretch_follows_the_displacement_field():
     vertical = particles * np.array([0.0, 0.2, 0.0])
     identity = torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(30, 1)
     assert np.allclose(axis_stretch(inner, identity, particles, vertical, radius), [1.0, 1.2, 1.0], atol=0.01)
+
+
+def test_axis_stretch_ignores_the_jump_between_sparse_particles():
+    # Two particles 0.6 apart moving apart, kernel radius 0.25: the field at a Gaussian between
+    # them jumps from -0.1 to +0.1 across its x samples, and its y and z samples reach neither.
+    particles = np.array([[-0.3, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    displacement = np.array([[-0.1, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    identity = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    assert np.allclose(axis_stretch(np.zeros((1, 3)), identity, particles, displacement, 0.25), 1.0)
 
 
 def test_axis_stretch_hard_cases_are_finite_and_bounded():

@@ -181,6 +181,11 @@ def test_visual_velocity():
     want = (w @ vel) / np.maximum(w.sum(1), pbf.VELOCITY_WEIGHT_FLOOR)[:, None]
     np.testing.assert_allclose(got, want, atol=1e-5)
     assert pbf.visual_velocity(points, particles[:0], vel[:0], 1.0).shape == (50, 3)
+    # The weight sum beside it: the formula's sum W, zero far away and with no particles.
+    _, weight = pbf.kernel_interpolate(np.concatenate([points, far]), particles, vel, 1.0)
+    np.testing.assert_allclose(weight[:50], w.sum(1), rtol=1e-4)
+    assert weight[50] == 0
+    assert np.all(pbf.kernel_interpolate(points, particles[:0], vel[:0], 1.0)[1] == 0)
 
 
 @pytest.mark.parametrize("n, spread", [(120, "normal"), (1000, "uniform")])

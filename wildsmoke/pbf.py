@@ -286,6 +286,7 @@ def _interpolate_kernel(
     nx: ti.i64, ny: ti.i64, nz: ti.i64,
     h: ti.f32, c6: ti.f32,
     out: ti.types.ndarray(dtype=ti.f32, ndim=2),
+    weight_out: ti.types.ndarray(dtype=ti.f32, ndim=1),
 ):
     lo = ti.math.vec3(lox, loy, loz)
     dims = ti.math.ivec3(ti.cast(nx, ti.i32), ti.cast(ny, ti.i32), ti.cast(nz, ti.i32))
@@ -311,6 +312,7 @@ def _interpolate_kernel(
         v = acc / ti.max(wsum, VELOCITY_WEIGHT_FLOOR)  # no particle in reach: 0 / floor = 0
         for a in ti.static(range(3)):
             out[q, a] = v[a]
+        weight_out[q] = wsum
 
 
 class _Grid:
@@ -668,30 +670,37 @@ def world_scale(points: np.ndarray, config: PBFConfig, rtol: float = 1e-3, max_i
     return math.sqrt(lo * hi)
 
 
-def visual_velocity(points: np.ndarray, particles: np.ndarray, velocities: np.ndarray, radius: float) -> np.ndarray:
-    """Velocity at points from the physical particles, FluidNexus's ``update_visual_particles``:
+def kernel_interpolate(points: np.ndarray, particles: np.ndarray, values: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Values (M, 3) of the particles at points, FluidNexus's ``update_visual_particles``:
     ``u(p) = sum_j W(|p - x_j|) v_j / max(sum_j W, VELOCITY_WEIGHT_FLOOR)``, W = poly6 of the given
     radius (all particles within it, no ``max_neighbours`` cap; a cell grid). points (N, 3),
-    particles, velocities (M, 3), same length units. Returns (N, 3) float32; points with no
-    particle in reach get zero."""
+    particles, values (M, 3), same length units. Returns u (N, 3) float32, zero at points with no
+    particle in reach, and the weight sum ``sum_j W`` (N,) float32, in 1 / length^3 (one particle
+    at the point gives ``W(0)``)."""
     pts = _check_points("points", points)
     src = _check_points("particles", particles)
-    vel = _check_points("velocities", velocities)
-    if vel.shape != src.shape:
-        raise ValueError(f"velocities {vel.shape} must match particles {src.shape}")
+    vals = _check_points("values", values)
+    if vals.shape != src.shape:
+        raise ValueError(f"values {vals.shape} must match particles {src.shape}")
     if radius <= 0:
-        raise ValueError(f"visual_velocity: radius {radius} must be > 0")
+        raise ValueError(f"kernel_interpolate: radius {radius} must be > 0")
     taichi_runtime.init()
     n = pts.shape[0]
     if n == 0 or src.shape[0] == 0:
-        return np.zeros((n, 3), np.float32)
+        return np.zeros((n, 3), np.float32), np.zeros(n, np.float32)
     grid = _Grid(src, radius)
     out = ti.ndarray(dtype=ti.f32, shape=(n, 3))
+    weight = ti.ndarray(dtype=ti.f32, shape=(n,))
     _interpolate_kernel(
-        _to_ti(pts), grid.sources, _to_ti(vel), grid.sorted_idx, grid.sorted_keys, *grid._frame(),
-        float(radius), poly6_coefficient(radius), out,
+        _to_ti(pts), grid.sources, _to_ti(vals), grid.sorted_idx, grid.sorted_keys, *grid._frame(),
+        float(radius), poly6_coefficient(radius), out, weight,
     )
-    return out.to_numpy()
+    return out.to_numpy(), weight.to_numpy()
+
+
+def visual_velocity(points: np.ndarray, particles: np.ndarray, velocities: np.ndarray, radius: float) -> np.ndarray:
+    """The physical particles' velocities (M, 3) at points (N, 3): :func:`kernel_interpolate`'s u."""
+    return kernel_interpolate(points, particles, velocities, radius)[0]
 
 
 def buoyancy_from_alpha(alpha: float, config: PBFConfig) -> float:

@@ -15,22 +15,17 @@ pose perturbation, after ``perturb_start`` of a frame's steps, the cameras of fr
 ``perturb_dt_min`` to ``perturb_dt_max`` over the training frames.
 
 Future frames (after the training frames) are never fitted: the last fitted particles are
-advected by the physical displacement, their colour, opacity and rotation held. With
-``future_stretch`` each Gaussian's axes also stretch with the displacement field: axis r_k (a
-column of its rotation) is scaled by ``|(I + J) r_k|``, J the displacement's gradient at its
-centre (central differences ``STRETCH_STEP`` kernel radii wide). That is the axis length of
+advected by the physical displacement, their colour, opacity and rotation held, and with
+``future_stretch`` (the default) each Gaussian's axes stretch with the displacement field: axis
+r_k (a column of its rotation) is scaled by ``|(I + J) r_k|``, J the displacement's gradient at
+its centre (central differences ``STRETCH_STEP`` kernel radii wide). That is the axis length of
 ``F Sigma F^T``, F = I + J, to first order in J; the shear that would turn the axes is dropped.
 The density is carried, not divided by the volume change, as semi-Lagrangian smoke advection
-carries it. Off by default: on ScalarFlow, whose physical particles are sparse against their
-kernel (see the README), the gradient jumps where a particle enters or leaves a Gaussian's reach
-(a tenth of the Gaussians stretch by over 25% a frame), and the future at the input view against
-the extracted smoke fell from 30.03 to 21.29 dB, at train02 from 19.47 to 16.14. On the asset
-bench's dev_light / dev_dense / toy assets at fd10179 (visual stage rerun) it lifts the future
-at the input view to 24.37 / 24.76 / 29.91 dB from 23.63 / 23.95 / 29.70 rigid, at the novel
-view to 23.88 / 19.11 / 24.35 from 23.10 / 19.27 / 24.29, with SSIM down on dev_dense
-(0.862 / 0.712 -> 0.851 / 0.682) and toy. The full ``F Sigma F^T`` (axes turned too) scored
-24.32 / 24.52 / 29.42 and 23.75 / 18.90 / 24.30. Much of the gain is the plume's spread: every
-scale grown by 4% a frame scored 24.25 / 24.00 on dev_light.
+carries it. J is scaled down where any of its samples has under ``STRETCH_FULL_WEIGHT`` of
+kernel weight: where the physical particles are sparse against their kernel (ScalarFlow, see
+the README), the field jumps from one particle to the next, and unguarded, a tenth of the
+Gaussians stretched by over 25% a frame and the future at the input view against the extracted
+smoke fell from 30.03 to 21.29 dB; guarded, no Gaussian there stretches and it stays 30.03.
 """
 
 from __future__ import annotations
@@ -54,12 +49,18 @@ from wildsmoke.particles import (
     seed_gaussians,
 )
 from wildsmoke.losses import warmup
-from wildsmoke.pbf import visual_velocity
+from wildsmoke.pbf import kernel_interpolate, poly6_coefficient, visual_velocity
 from wildsmoke.splat import quat_to_rotmat
 
 # Central-difference step of the displacement gradient for future_stretch, in kernel radii:
 # half a radius averages the gradient over the kernel's core instead of one neighbour's jump.
 STRETCH_STEP = 0.5
+# The gradient is trusted in full where each of its six samples has at least this kernel weight,
+# in units of W(0) (one particle at the sample); below it, it is scaled down in proportion, to
+# zero where a sample has no particle in reach. Where particles are sparse against the kernel,
+# the interpolated field jumps from one particle's velocity to the next, and its differences are
+# that jump, not a stretch.
+STRETCH_FULL_WEIGHT = 1.0
 # A Gaussian's axis is never stretched by less than this factor (a displacement field that
 # folds an axis onto itself would otherwise give a zero scale and log(0)).
 MIN_STRETCH = 1e-3
@@ -86,7 +87,7 @@ class VisualConfig:
     perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
     perturb_dt_max: int = 4  # ... and at the last training frame
     perturb_start: float = 0.5  # fraction of a frame's steps before the perturbed targets join
-    future_stretch: bool = False  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
+    future_stretch: bool = True  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
     seed: int = 0
 
 
@@ -115,12 +116,17 @@ def perturbation_offset(t: int, frames: int, config: VisualConfig) -> int:
 def axis_stretch(positions: np.ndarray, quats: torch.Tensor, before: np.ndarray, displacement: np.ndarray,
                  radius: float) -> np.ndarray:
     """Factors (N,3) >= MIN_STRETCH by which the displacement field (M,3) at ``before`` (M,3) stretches
-    the axes of Gaussians at ``positions`` (N,3) with rotations ``quats`` (N,4): ``|(I + J) r_k|``."""
+    the axes of Gaussians at ``positions`` (N,3) with rotations ``quats`` (N,4): ``|(I + J) r_k|``,
+    J scaled down where the kernel has few particles in reach (STRETCH_FULL_WEIGHT)."""
     step = STRETCH_STEP * radius
     offsets = np.concatenate([np.eye(3), -np.eye(3)]) * step  # +x, +y, +z, -x, -y, -z
     samples = (positions[None] + offsets[:, None]).reshape(-1, 3)  # one kernel pass for all six
-    field = visual_velocity(samples, before, displacement, radius).reshape(6, len(positions), 3)
+    field, weight = kernel_interpolate(samples, before, displacement, radius)
+    field = field.reshape(6, len(positions), 3)
     gradient = np.transpose((field[:3] - field[3:]) / (2.0 * step), (1, 2, 0))  # (N, 3 components, 3 axes)
+    full_weight = STRETCH_FULL_WEIGHT * poly6_coefficient(radius) * radius**6  # W(0); radius > 0 (kernel_interpolate)
+    trust = np.clip(weight.reshape(6, len(positions)).min(axis=0) / full_weight, 0.0, 1.0)
+    gradient = gradient * trust[:, None, None]
     axes = quat_to_rotmat(quats.detach().double()).numpy()  # columns r_k
     stretched = axes + gradient @ axes
     return np.maximum(np.linalg.norm(stretched, axis=1), MIN_STRETCH)

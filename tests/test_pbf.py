@@ -162,6 +162,7 @@ def test_density_torch_gradcheck_and_known_answer():
     rho = pbf.density_torch(pos, nb, CFG).detach().numpy()
     np.testing.assert_allclose(rho[0], 2 * w(0) + w(1.0) + w(1.5), rtol=1e-12)
     np.testing.assert_allclose(rho[4], w(0), rtol=1e-12)  # alone: itself only
+    np.testing.assert_allclose(pbf.poly6_peak(h), w(0), rtol=1e-12)
 
 
 def test_visual_velocity():

@@ -151,6 +151,11 @@ def poly6_coefficient(h: float) -> float:
     return 315.0 / (64.0 * math.pi * h**9)
 
 
+def poly6_peak(h: float) -> float:
+    """``W(0) = 315 / (64 pi h^3)``: one particle's own weight, the least density a particle has."""
+    return poly6_coefficient(h) * h**6
+
+
 def spiky_coefficient(h: float) -> float:
     """``45 / (pi h^6)``: ``grad W(r) = -c (h - |r|)^2 r / |r|`` for ``0 < |r| < h``."""
     return 45.0 / (math.pi * h**6)
@@ -635,7 +640,7 @@ def world_scale(points: np.ndarray, config: PBFConfig, rtol: float = 1e-3, max_i
     """
     pts = _check_points("points", points, allow_empty=False).astype(np.float64)
     target = config.rest_density
-    w0 = poly6_coefficient(config.kernel_radius) * config.kernel_radius**6
+    w0 = poly6_peak(config.kernel_radius)
     most = min(len(pts), config.max_neighbours) * w0
     if not (w0 < target < most):
         raise ValueError(

@@ -49,7 +49,7 @@ from wildsmoke.particles import (
     seed_gaussians,
 )
 from wildsmoke.losses import warmup
-from wildsmoke.pbf import kernel_interpolate, poly6_coefficient, visual_velocity
+from wildsmoke.pbf import kernel_interpolate, poly6_peak, visual_velocity
 from wildsmoke.splat import quat_to_rotmat
 
 # Central-difference step of the displacement gradient for future_stretch, in kernel radii:
@@ -124,7 +124,7 @@ def axis_stretch(positions: np.ndarray, quats: torch.Tensor, before: np.ndarray,
     field, weight = kernel_interpolate(samples, before, displacement, radius)
     field = field.reshape(6, len(positions), 3)
     gradient = np.transpose((field[:3] - field[3:]) / (2.0 * step), (1, 2, 0))  # (N, 3 components, 3 axes)
-    full_weight = STRETCH_FULL_WEIGHT * poly6_coefficient(radius) * radius**6  # W(0); radius > 0 (kernel_interpolate)
+    full_weight = STRETCH_FULL_WEIGHT * poly6_peak(radius)  # > 0: radius > 0 (kernel_interpolate)
     trust = np.clip(weight.reshape(6, len(positions)).min(axis=0) / full_weight, 0.0, 1.0)
     gradient = gradient * trust[:, None, None]
     axes = quat_to_rotmat(quats.detach().double()).numpy()  # columns r_k

@@ -1,11 +1,11 @@
 rule ablation:
     """The paper's cumulative ablation on one scene (needs `gt`): baseline, then each component added."""
     input:
-        smoke="results/{scene}/smoke.h5",
-        frames="results/{scene}/frames.h5",
-        cameras="results/{scene}/cameras.h5",
-        points="results/{scene}/points.h5",
-        views="results/{scene}/views.h5",
+        smoke=result("smoke.h5"),
+        frames=result("frames.h5"),
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
+        views=result("views.h5"),
         gt=gt_input,
     output:
         table="results/{scene}/ablation.md",

@@ -2,7 +2,7 @@ rule annotate:
     """The reference mask of frame 0: the given PNG, or GrabCut from the scene's box."""
     input:
         unpack(reference_input),
-        frames="results/{scene}/frames.h5",
+        frames=result("frames.h5"),
     output:
         mask="results/{scene}/reference_mask.png",
         preview="results/{scene}/reference_overlay.png",

@@ -1,9 +1,9 @@
 rule asset:
     """The ready-to-use asset: cameras, visual and physical particles, density and velocity grids (docs/asset.md)."""
     input:
-        visual="results/{scene}/visual.h5",
-        physical="results/{scene}/physical.h5",
-        cameras="results/{scene}/cameras.h5",
+        visual=result("visual.h5"),
+        physical=result("physical.h5"),
+        cameras=result("cameras.h5"),
     output:
         asset="results/{scene}/asset.h5",
         preview="results/{scene}/asset.png",

@@ -2,8 +2,8 @@ rule cameras:
     """Cameras (DUSt3R import, calibrated transforms, or built-in SfM) and initial smoke points."""
     input:
         unpack(camera_inputs),
-        frames="results/{scene}/frames.h5",
-        masks="results/{scene}/masks.h5",
+        frames=result("frames.h5"),
+        masks=result("masks.h5"),
     output:
         cameras="results/{scene}/cameras.h5",
         points="results/{scene}/points.h5",
@@ -26,8 +26,8 @@ rule cameras:
 rule evaluate_cameras:
     """Cameras and points against ground truth, after a similarity fitted to the camera centres (the points also after one fitted to the whole poses)."""
     input:
-        cameras="results/{scene}/cameras.h5",
-        points="results/{scene}/points.h5",
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
         gt=gt_input,
     output:
         metrics="results/{scene}/camera_metrics.json",

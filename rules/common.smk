@@ -8,6 +8,7 @@ from snakemake.utils import validate
 
 from wildsmoke.config import ConfigError, check_scenes, schema_errors
 from wildsmoke.io.codehash import library_digest
+from wildsmoke.io.integrity import ReadCheck
 
 SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
 
@@ -41,6 +42,33 @@ wildcard_constraints:
 
 def scene(wildcards):
     return SCENES[wildcards.scene]
+
+
+# Earlier stages' outputs are read through once per version before a job that reads them is
+# planned (wildsmoke/io/integrity.py): a corrupt one stops the run before any job deletes outputs.
+READ_CHECK = ReadCheck(Path(".snakemake") / "wildsmoke" / "readable.json")
+
+
+def checked(path):
+    """``path``, an earlier stage's output, if it is missing or readable; else stop with one line naming it and its rule."""
+    problem = READ_CHECK.problem(path)
+    if problem is None:
+        return path
+    makers = [r.name for r in workflow.rules if r.is_producer(path)]
+    settings = workflow.dag_settings
+    if settings is not None and (settings.forceall or set(makers) & set(settings.forcerun)
+                                 or (settings.forcetargets and path in settings.targets)):
+        return path  # asked to be rebuilt: its rule runs before anything reads it
+    maker = makers[0] if makers else "?"
+    message = (f"wildsmoke: error: {path} is unreadable ({problem}); rule {maker} makes it: "
+               f"rebuild it with --forcerun {maker}, or delete it")
+    print(message, file=sys.stderr)
+    raise WorkflowError(message)
+
+
+def result(name):
+    """Input function for results/{scene}/NAME, an earlier stage's output, checked readable (:func:`checked`)."""
+    return lambda wildcards: checked(f"results/{wildcards.scene}/{name}")
 
 
 def script_digest(name):
@@ -101,20 +129,20 @@ def smoke_type(wildcards):
     declared = scene(wildcards)["smoke"]
     if declared != "auto":
         return declared
-    masks = checkpoints.masks.get(scene=wildcards.scene).output.masks
+    masks = checked(checkpoints.masks.get(scene=wildcards.scene).output.masks)
     with h5py.File(masks, "r") as f:
         return str(f.attrs["smoke_type"])
 
 
 def extract_input(wildcards):
     inputs = {
-        "frames": f"results/{wildcards.scene}/frames.h5",
-        "masks": f"results/{wildcards.scene}/masks.h5",
+        "frames": checked(f"results/{wildcards.scene}/frames.h5"),
+        "masks": checked(f"results/{wildcards.scene}/masks.h5"),
     }
     if smoke_type(wildcards) == "light":
-        inputs["background"] = f"results/{wildcards.scene}/background.h5"
+        inputs["background"] = checked(f"results/{wildcards.scene}/background.h5")
     else:
-        inputs["cameras"] = f"results/{wildcards.scene}/cameras.h5"  # their depth reveals the background
+        inputs["cameras"] = checked(f"results/{wildcards.scene}/cameras.h5")  # their depth reveals the background
     return inputs
 
 
@@ -127,7 +155,7 @@ def gt_input(wildcards):
 
 def views_input(wildcards):
     """The generated views, when multi-view supervision is on (ablation.multiview)."""
-    return {"views": f"results/{wildcards.scene}/views.h5"} if config["ablation"]["multiview"] else {}
+    return {"views": checked(f"results/{wildcards.scene}/views.h5")} if config["ablation"]["multiview"] else {}
 
 
 def evaluate_input(wildcards):
@@ -137,7 +165,7 @@ def evaluate_input(wildcards):
     if gt:
         inputs["gt"] = gt
     if smoke_type(wildcards) == "light":
-        inputs["background"] = f"results/{wildcards.scene}/background.h5"
+        inputs["background"] = checked(f"results/{wildcards.scene}/background.h5")
     return inputs
 
 
@@ -160,4 +188,4 @@ def scenario_settings(wildcards):
 
 
 def simulation_outputs(wildcards):
-    return {name: f"results/{wildcards.scene}/sim/{name}.h5" for name in scenarios(wildcards.scene)}
+    return {name: checked(f"results/{wildcards.scene}/sim/{name}.h5") for name in scenarios(wildcards.scene)}

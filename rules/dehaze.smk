@@ -2,9 +2,9 @@ rule dehaze:
     """Light smoke: atmospheric light, per-video DehazeFormer fine-tuning, clean background."""
     input:
         unpack(dehaze_weights_input),
-        frames="results/{scene}/frames.h5",
-        masks="results/{scene}/masks.h5",
-        cameras="results/{scene}/cameras.h5",
+        frames=result("frames.h5"),
+        masks=result("masks.h5"),
+        cameras=result("cameras.h5"),
     output:
         model="results/{scene}/dehaze/model.pt",
         background="results/{scene}/background.h5",

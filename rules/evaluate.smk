@@ -2,7 +2,7 @@ rule evaluate_extraction:
     """Extraction against ground truth: mask IoU, opacity, smoke and background PSNR."""
     input:
         unpack(extract_input),
-        smoke="results/{scene}/smoke.h5",
+        smoke=result("smoke.h5"),
         gt=gt_input,
     output:
         metrics="results/{scene}/extraction_metrics.json",
@@ -22,9 +22,9 @@ rule evaluate:
     """Renders along the input path and from frame 0's camera; reconstruction, novel-view and future scores."""
     input:
         unpack(evaluate_input),
-        asset="results/{scene}/asset.h5",
-        smoke="results/{scene}/smoke.h5",
-        frames="results/{scene}/frames.h5",
+        asset=result("asset.h5"),
+        smoke=result("smoke.h5"),
+        frames=result("frames.h5"),
     output:
         predictions="results/{scene}/predictions.h5",
         metrics="results/{scene}/metrics.json",

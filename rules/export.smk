@@ -2,7 +2,7 @@ rule export:
     """Files for DCC tools: OpenVDB sequences of the reconstruction and of every scenario, PLY splats per frame."""
     input:
         unpack(simulation_outputs),
-        asset="results/{scene}/asset.h5",
+        asset=result("asset.h5"),
     output:
         done="results/{scene}/export.done",
         vdb=directory("results/{scene}/vdb"),

@@ -5,8 +5,8 @@ checkpoint masks:
     """
     input:
         unpack(mask_inputs),
-        frames="results/{scene}/frames.h5",
-        reference="results/{scene}/reference_mask.png",
+        frames=result("frames.h5"),
+        reference=result("reference_mask.png"),
     output:
         masks="results/{scene}/masks.h5",
         preview="results/{scene}/masks.png",

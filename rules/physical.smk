@@ -2,10 +2,10 @@ rule physical:
     """Physical particles: PBF (taichi) fitted to the smoke per frame, learnable buoyancy, then the future."""
     input:
         unpack(views_input),
-        smoke="results/{scene}/smoke.h5",
-        frames="results/{scene}/frames.h5",
-        cameras="results/{scene}/cameras.h5",
-        points="results/{scene}/points.h5",
+        smoke=result("smoke.h5"),
+        frames=result("frames.h5"),
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
     output:
         physical="results/{scene}/physical.h5",
         preview="results/{scene}/physical.png",

@@ -1,7 +1,7 @@
 rule simulate:
     """Edit the asset by simulation: the scenario's effects on its density and velocity grids (wildsmoke/simulation.py)."""
     input:
-        asset="results/{scene}/asset.h5",
+        asset=result("asset.h5"),
     output:
         simulation="results/{scene}/sim/{scenario}.h5",
         camera_video="results/{scene}/sim/{scenario}.camera.mp4",

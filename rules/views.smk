@@ -2,9 +2,9 @@ rule views:
     """SV4D-style multi-view supervision at azimuth offsets about the point cloud's centre."""
     input:
         unpack(views_import_input),
-        smoke="results/{scene}/smoke.h5",
-        cameras="results/{scene}/cameras.h5",
-        points="results/{scene}/points.h5",
+        smoke=result("smoke.h5"),
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
     output:
         views="results/{scene}/views.h5",
         preview="results/{scene}/views.png",
@@ -24,9 +24,9 @@ rule views:
 rule evaluate_views:
     """Novel views against the GT density rendered at the same cameras, per offset."""
     input:
-        views="results/{scene}/views.h5",
-        cameras="results/{scene}/cameras.h5",
-        smoke="results/{scene}/smoke.h5",
+        views=result("views.h5"),
+        cameras=result("cameras.h5"),
+        smoke=result("smoke.h5"),
         gt=gt_input,
     output:
         metrics="results/{scene}/view_metrics.json",

@@ -2,11 +2,11 @@ rule visual:
     """Visual particles: grey Gaussians fitted per frame (input + generated views, FFT, pose perturbation), advected after."""
     input:
         unpack(views_input),
-        smoke="results/{scene}/smoke.h5",
-        frames="results/{scene}/frames.h5",
-        cameras="results/{scene}/cameras.h5",
-        points="results/{scene}/points.h5",
-        physical="results/{scene}/physical.h5",
+        smoke=result("smoke.h5"),
+        frames=result("frames.h5"),
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
+        physical=result("physical.h5"),
     output:
         visual="results/{scene}/visual.h5",
         preview="results/{scene}/visual.png",

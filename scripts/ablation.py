@@ -33,7 +33,7 @@ ROWS = [
 ]
 COLUMNS = [("novel_view", "novel view"), ("future_input_view", "future, input view"), ("future_novel_view", "future, novel view")]
 
-log = start(snakemake.log[0], "ablation")
+log = start(snakemake.log[0], "ablation", snakemake.output)
 set_threads(snakemake.threads)
 from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 

@@ -9,7 +9,7 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.preview import overlay
 
-log = start(snakemake.log[0], "annotate")
+log = start(snakemake.log[0], "annotate", snakemake.output)
 set_threads(snakemake.threads)
 
 (frames,) = read_h5(snakemake.input.frames, "frames")

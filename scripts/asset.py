@@ -12,7 +12,7 @@ from wildsmoke.preview import strip
 
 DISPLAY_FLOOR = 1e-6  # projections are shown divided by their maximum, floored here
 
-log = start(snakemake.log[0], "asset")
+log = start(snakemake.log[0], "asset", snakemake.output)
 set_threads(snakemake.threads)
 
 fields = ("positions", "colors", "scales", "opacities", "rotations")

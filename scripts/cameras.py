@@ -13,7 +13,7 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.dust3r import read_dust3r
 
-log = start(snakemake.log[0], "cameras")
+log = start(snakemake.log[0], "cameras", snakemake.output)
 set_threads(snakemake.threads)
 
 settings = dict(snakemake.params.settings)

@@ -19,7 +19,7 @@ from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import curve, overlay, strip
 from wildsmoke.reveal import align_to_frames, combine_backgrounds, reveal_hidden
 
-log = start(snakemake.log[0], "dehaze")
+log = start(snakemake.log[0], "dehaze", snakemake.output)
 set_threads(snakemake.threads)
 
 config = stage_config(DehazeConfig, snakemake.params.settings, "dehaze")

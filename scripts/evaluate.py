@@ -13,20 +13,18 @@ import numpy as np
 from wildsmoke.evaluation import composite, gt_scores, render_predictions, score, side_by_side
 from wildsmoke.io.asset import read_frames_of
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.h5 import read_h5, write_h5
+from wildsmoke.io.h5 import open_h5, read_h5, write_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.video import write_mp4
 
-log = start(snakemake.log[0], "evaluate")
+log = start(snakemake.log[0], "evaluate", snakemake.output)
 set_threads(snakemake.threads)
 from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)
 
-import h5py  # noqa: E402
-
-with h5py.File(snakemake.input.asset, "r") as f:
+with open_h5(snakemake.input.asset) as f:
     c2w, K = f["cameras"]["c2w"][()], f["cameras"]["K"][()]
     width, height, fps = int(f["cameras"].attrs["width"]), int(f["cameras"].attrs["height"]), float(f["cameras"].attrs["fps"])
     train = int(f.attrs["train_frames"])

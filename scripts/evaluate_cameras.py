@@ -10,7 +10,7 @@ from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 
-log = start(snakemake.log[0], "evaluate_cameras")
+log = start(snakemake.log[0], "evaluate_cameras", snakemake.output)
 set_threads(snakemake.threads)
 
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")

@@ -11,7 +11,7 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.metrics import extraction_metrics
 
-log = start(snakemake.log[0], "evaluate_extraction")
+log = start(snakemake.log[0], "evaluate_extraction", snakemake.output)
 set_threads(snakemake.threads)
 
 (frames,) = read_h5(snakemake.input.frames, "frames")

@@ -17,7 +17,7 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.views import fit_shading, render_density, view_scores
 
-log = start(snakemake.log[0], "evaluate_views")
+log = start(snakemake.log[0], "evaluate_views", snakemake.output)
 set_threads(snakemake.threads)
 
 images, alpha, view_c2w, offsets = read_h5(snakemake.input.views, "images", "alpha", "c2w", "azimuth_deg")

@@ -3,26 +3,26 @@
 import json
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from wildsmoke.io.asset import read_frames_of
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.h5 import open_h5
 from wildsmoke.io.ply import write_splat_ply
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.vdb import verify_vdb_file, write_vdb_sequence
 
-log = start(snakemake.log[0], "export")
+log = start(snakemake.log[0], "export", snakemake.output)
 vdb_root, ply_root = Path(snakemake.output.vdb), Path(snakemake.output.ply)
 simulations = {name: path for name, path in snakemake.input.items() if name != "asset"}
 
 sequences = {}
-with h5py.File(snakemake.input.asset, "r") as f:
+with open_h5(snakemake.input.asset) as f:
     sequences["reconstruction"] = (f["grid/density"][()], f["grid/velocity"][()], f["grid"].attrs["origin"],
                                    float(f["grid"].attrs["voxel_size"]))
 for name, path in simulations.items():
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         sequences[name] = (f["density"][()], f["velocity"][()], f.attrs["origin"], float(f.attrs["voxel_size"]))
 
 report = {"up_axis": "y", "vdb": {}, "ply": {}}

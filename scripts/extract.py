@@ -11,7 +11,7 @@ from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.preview import strip
 from wildsmoke.reveal import fill_unrevealed, reveal_hidden
 
-log = start(snakemake.log[0], "extract")
+log = start(snakemake.log[0], "extract", snakemake.output)
 set_threads(snakemake.threads)
 
 (frames,) = read_h5(snakemake.input.frames, "frames")

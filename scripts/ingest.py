@@ -10,7 +10,7 @@ from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.video import read_frames
 from wildsmoke.preview import strip
 
-log = start(snakemake.log[0], "ingest")
+log = start(snakemake.log[0], "ingest", snakemake.output)
 set_threads(snakemake.threads)
 
 settings = snakemake.params.settings

@@ -13,7 +13,7 @@ from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.masks import MaskConfig, classify_smoke_type, complete_masks, propagate_masks, smoke_visibility, smooth_boundary
 from wildsmoke.preview import overlay, strip
 
-log = start(snakemake.log[0], "masks")
+log = start(snakemake.log[0], "masks", snakemake.output)
 set_threads(snakemake.threads)
 
 config = stage_config(MaskConfig, snakemake.params.settings, "masks")

@@ -12,7 +12,7 @@ from wildsmoke.pbf import PBFConfig
 from wildsmoke.physical import PhysicalConfig, train_physical
 from wildsmoke.preview import curve
 
-log = start(snakemake.log[0], "physical")
+log = start(snakemake.log[0], "physical", snakemake.output)
 set_threads(snakemake.threads)
 from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 

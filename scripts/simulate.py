@@ -2,11 +2,10 @@
 
 import json
 
-import h5py
 import numpy as np
 
 from wildsmoke import taichi_runtime
-from wildsmoke.io.h5 import write_h5
+from wildsmoke.io.h5 import open_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -21,14 +20,14 @@ PREVIEW_PEAK_OPTICAL_DEPTH = 3.0  # the start state's densest column is this opa
 DEPTH_FLOOR = 1e-8  # an empty start state renders with this column depth instead of 0
 BRIGHTNESS_FLOOR = 1e-6  # camera renders are divided by their maximum, floored here (an empty render stays black)
 
-log = start(snakemake.log[0], "simulate")
+log = start(snakemake.log[0], "simulate", snakemake.output)
 set_threads(snakemake.threads)
 taichi_runtime.init(snakemake.threads)  # taichi ignores OMP_NUM_THREADS: the rule's threads are passed here
 name = snakemake.wildcards.scenario
 settings = dict(snakemake.params.scenario)
 scenario = Scenario.from_settings(settings)
 
-with h5py.File(snakemake.input.asset, "r") as f:
+with open_h5(snakemake.input.asset) as f:
     train = int(f.attrs["train_frames"])
     frame = train - 1 if scenario.frame is None else scenario.frame
     density = f["grid/density"][frame]

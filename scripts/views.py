@@ -16,7 +16,7 @@ from wildsmoke.views import ViewsConfig, builtin, clips, contact_sheet, frame_we
 SV4D_FRAMES = 21
 MASS_FLOOR = 1e-6  # total opacity below which a frame has no smoke colour to measure
 
-log = start(snakemake.log[0], "views")
+log = start(snakemake.log[0], "views", snakemake.output)
 set_threads(snakemake.threads)
 
 settings = dict(snakemake.params.settings)

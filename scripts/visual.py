@@ -13,7 +13,7 @@ from wildsmoke.particles import Switches
 from wildsmoke.preview import pick_frames, strip
 from wildsmoke.visual import VisualConfig, train_visual
 
-log = start(snakemake.log[0], "visual")
+log = start(snakemake.log[0], "visual", snakemake.output)
 set_threads(snakemake.threads)
 from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 

@@ -36,7 +36,7 @@ def test_h5_round_trip_with_provenance(tmp_path):
     assert attrs["provenance"]["inputs"]["video"]["sha256"] == file_sha256(source)
     with h5py.File(path) as f:
         assert f["x"].attrs["units"] == "m"
-    with pytest.raises(KeyError, match="missing dataset"):
+    with pytest.raises(ValueError, match="missing dataset"):
         read_h5(path, "y")
 
 

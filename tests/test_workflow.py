@@ -248,6 +248,26 @@ def test_bad_input_gives_one_clear_line_and_keeps_earlier_results(built, tmp_pat
     assert before == {p: p.stat().st_mtime_ns for p in (built / "results" / "toy").rglob("*") if p.is_file()}
 
 
+def test_a_corrupt_result_stops_the_run_with_one_line_and_loses_nothing(built, tmp_path):
+    from wildsmoke.io.integrity import h5_problem
+
+    root = tmp_path / "copy"
+    shutil.copytree(built, root, symlinks=True)
+    masks = root / "results" / "toy" / "masks.h5"
+    masks.write_bytes(masks.read_bytes()[: masks.stat().st_size // 2])  # a copy cut short
+    others = {p: p.stat().st_mtime_ns for p in (root / "results" / "toy").rglob("*") if p.is_file() and p != masks}
+    for attempt in range(2):  # the same clear stop every time, not a traceback in a log
+        code, output = run(root, TARGET)
+        assert code != 0
+        lines = [line for line in output.splitlines() if line.startswith("wildsmoke: error:")]
+        assert len(lines) == 1, output[-3000:]
+        assert "results/toy/masks.h5 is unreadable (not a readable HDF5 file" in lines[0]
+        assert "rule masks makes it: rebuild it with --forcerun masks, or delete it" in lines[0]
+        assert others == {p: p.stat().st_mtime_ns for p in others if p.exists()} and all(p.exists() for p in others)
+    snakemake(root, TARGET, "--forcerun", "masks")
+    assert h5_problem(masks) is None
+
+
 def test_a_typo_in_the_config_stops_before_any_job(built, tmp_path):
     override = tmp_path / "typo.yaml"
     override.write_text(_scene_yaml("typo", smoke="ligth"))

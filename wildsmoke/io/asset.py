@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.h5 import row_offsets, split_rows
+from wildsmoke.io.h5 import open_h5, row_offsets, split_rows
 from wildsmoke.io.provenance import dumps
 
 VISUAL_FIELDS = {  # name: (per-particle trailing shape, units)
@@ -77,7 +77,7 @@ def _dataset(group, name: str, data, units: str, shape: str) -> None:
 def read_frames_of(path: str | os.PathLike, group: str) -> list[dict[str, np.ndarray]]:
     """The per-frame particle arrays of ``/visual`` or ``/physical``."""
     fields = VISUAL_FIELDS if group == "visual" else PHYSICAL_FIELDS
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         offsets = f[group]["offsets"][()]
         arrays = {name: f[group][name][()] for name in fields}
     split = {name: split_rows(a, offsets) for name, a in arrays.items()}
@@ -87,7 +87,7 @@ def read_frames_of(path: str | os.PathLike, group: str) -> list[dict[str, np.nda
 def validate_asset(path: str | os.PathLike) -> list[str]:
     """Every way ``path`` departs from docs/asset.md (empty when it is a valid asset)."""
     problems = []
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         for group in ("cameras", "visual", "physical", "grid"):
             if group not in f:
                 problems.append(f"missing group /{group}")
@@ -147,7 +147,7 @@ def validate_asset(path: str | os.PathLike) -> list[str]:
 
 def summary(path: str | os.PathLike) -> list[str]:
     """A few lines describing an asset: frames, particles, grid, buoyancy, validity."""
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         train, future = int(f.attrs["train_frames"]), int(f.attrs["future_frames"])
         vis = np.diff(f["visual"]["offsets"][()])
         phy = np.diff(f["physical"]["offsets"][()])

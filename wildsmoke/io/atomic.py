@@ -14,7 +14,7 @@ def atomic_path(path: str | os.PathLike):
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -26,3 +26,17 @@ def atomic_path(path: str | os.PathLike):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def temporary_prefix(path: str | os.PathLike) -> str:
+    """The name every temporary file of ``path`` starts with (hidden, beside it): ``.NAME.``."""
+    return f".{Path(path).name}."
+
+
+def stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """The temporary files of ``path`` that exist now (left by a writer that was killed), in name order."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    prefix = temporary_prefix(path)
+    return sorted(p for p in path.parent.iterdir() if p.name.startswith(prefix) and p.is_file())

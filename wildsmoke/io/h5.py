@@ -1,5 +1,6 @@
 """HDF5 outputs: datasets with units and shapes in attributes, provenance at the root."""
 
+import contextlib
 import json
 import os
 
@@ -36,12 +37,23 @@ def write_h5(
             f.attrs["provenance"] = dumps(provenance)
 
 
+@contextlib.contextmanager
+def open_h5(path: str | os.PathLike):
+    """``h5py.File(path, "r")``; an unreadable file (missing, truncated, corrupt) raises ValueError naming it."""
+    try:
+        with h5py.File(path, "r") as f:
+            yield f
+    except OSError as error:
+        raise ValueError(f"{path}: not a readable HDF5 file ({str(error).strip()}); rebuild it: delete it, or rerun "
+                         "the rule that makes it with --forcerun RULE") from None
+
+
 def read_h5(path: str | os.PathLike, *names: str) -> tuple:
-    """Read the named datasets of ``path`` (a clear error names a missing one)."""
-    with h5py.File(path, "r") as f:
+    """Read the named datasets of ``path`` (a clear error names a missing one or an unreadable file)."""
+    with open_h5(path) as f:
         missing = [n for n in names if n not in f]
         if missing:
-            raise KeyError(f"{path}: missing dataset(s) {missing}; has {sorted(f.keys())}")
+            raise ValueError(f"{path}: missing dataset(s) {missing}; has {sorted(f.keys())}")
         return tuple(f[n][()] for n in names)
 
 
@@ -57,13 +69,13 @@ def split_rows(values: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
 
 def dataset_names(path: str | os.PathLike) -> set[str]:
     """Names of the root datasets of ``path`` (to read the optional ones that are there)."""
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         return set(f.keys())
 
 
 def read_attrs(path: str | os.PathLike) -> dict:
     """Root attributes of ``path``, with ``provenance`` decoded from JSON."""
-    with h5py.File(path, "r") as f:
+    with open_h5(path) as f:
         attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
     if "provenance" in attrs:
         attrs["provenance"] = json.loads(attrs["provenance"])

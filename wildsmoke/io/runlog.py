@@ -1,14 +1,30 @@
-"""Per-rule logging for the stage scripts: stderr, progress bars and messages go to the log."""
+"""Per-rule start-up for the stage scripts: the log, the rule's threads, and the script's end with its workflow.
+
+Every stage script calls :func:`start` first. It sends stderr (and so tqdm and tracebacks) to the
+rule's log, makes the script end when the snakemake that started it dies (a ``kill -9`` of
+snakemake would otherwise leave it running as an orphan that writes its outputs later), and
+sweeps the temporary files an interrupted earlier run of the rule left beside its outputs.
+"""
 
 import logging
 import os
+import select
+import signal
 import sys
+import threading
+from pathlib import Path
 
 import tqdm
 
+from wildsmoke.io.atomic import stale_temporaries
 
-def start(log_path: str | os.PathLike, stage: str) -> logging.Logger:
-    """Send stderr (and so tqdm and tracebacks) to ``log_path``; return the stage's logger.
+PARENT_POLL_S = 0.5  # where pidfd is missing: how often the script checks that its snakemake still runs
+EXIT_GRACE_S = 10.0  # after the workflow died: time for the main thread to unwind (temp files removed) before a hard exit
+SIGTERM_STATUS = 128 + signal.SIGTERM  # the shell's status for a process ended by SIGTERM
+
+
+def start(log_path: str | os.PathLike, stage: str, outputs=()) -> logging.Logger:
+    """Start a stage script: its log, its end with the workflow, a sweep of ``outputs``' stale temp files.
 
     A ValueError (bad input: the message names the file and what was expected) ends the
     script with that one line, on the terminal and in the log; other errors keep their traceback.
@@ -17,6 +33,7 @@ def start(log_path: str | os.PathLike, stage: str) -> logging.Logger:
     terminal = sys.stderr
     sys.stderr = open(log_path, "w", buffering=1)
     logging.basicConfig(stream=sys.stderr, level=logging.INFO, format="%(asctime)s %(name)s %(message)s", force=True)
+    log = logging.getLogger(f"wildsmoke.{stage}")
 
     def report(kind, error, trace):
         if issubclass(kind, ValueError):
@@ -27,7 +44,83 @@ def start(log_path: str | os.PathLike, stage: str) -> logging.Logger:
         sys.__excepthook__(kind, error, trace)
 
     sys.excepthook = report
-    return logging.getLogger(f"wildsmoke.{stage}")
+    end_with_parent(log)
+    for stale in sweep_stale_temporaries(outputs):
+        log.info("removed %s, left by an interrupted run", stale)
+    return log
+
+
+def end_with_parent(log: logging.Logger) -> None:
+    """End this process (as SIGTERM does, unwinding so atomic writes remove their temp files) when its parent dies.
+
+    The parent is the snakemake that runs the rule: Snakemake execs the script directly. A
+    daemon thread waits on the parent (a pidfd on Linux >= 5.3, else polling); when it is gone
+    the thread sends SIGTERM to this process, whose handler raises SystemExit in the main
+    thread, and exits hard if the main thread has not unwound within EXIT_GRACE_S (it may be
+    inside a long native call). prctl's PR_SET_PDEATHSIG is not used: it fires when the
+    parent *thread* that started the script ends, and Snakemake starts jobs from worker threads.
+    """
+    parent = os.getppid()
+
+    def stop(signum, frame):
+        raise SystemExit(SIGTERM_STATUS)
+
+    signal.signal(signal.SIGTERM, stop)
+    if parent == 1:  # already orphaned (re-parented to init) before we got here
+        log.error("the workflow that started this job has ended; stopping")
+        raise SystemExit(SIGTERM_STATUS)
+
+    def watch():
+        wait_for_exit(parent)
+        log.error("the workflow that started this job (pid %d) has ended; stopping", parent)
+        os.kill(os.getpid(), signal.SIGTERM)
+        threading.Event().wait(EXIT_GRACE_S)
+        os._exit(SIGTERM_STATUS)
+
+    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
+
+
+def wait_for_exit(pid: int) -> None:
+    """Block until process ``pid`` has exited (it is gone or a zombie)."""
+    try:
+        handle = os.pidfd_open(pid)
+    except (AttributeError, OSError):  # no pidfd (old kernel, not Linux): poll
+        while _running(pid):
+            threading.Event().wait(PARENT_POLL_S)
+        return
+    poller = select.poll()
+    poller.register(handle, select.POLLIN)
+    poller.poll()  # readable once the process has exited
+    os.close(handle)
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie (an exited process its own parent has not reaped yet)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True  # no /proc: kill(0) said it exists
+    return state != "Z"
+
+
+def sweep_stale_temporaries(outputs) -> list[Path]:
+    """Remove the temp files an interrupted write of ``outputs`` left behind (see wildsmoke.io.atomic); return them.
+
+    Snakemake runs one job per output at a time, so a temp file of one of this job's outputs
+    that exists now was left by an earlier run that was killed mid-write.
+    """
+    removed = []
+    for output in outputs:
+        for stale in stale_temporaries(output):
+            stale.unlink(missing_ok=True)
+            removed.append(stale)
+    return removed
 
 
 def progress(total: int, description: str) -> tqdm.tqdm:

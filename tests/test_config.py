@@ -89,3 +89,47 @@ def test_schema_lists_every_stage_setting_with_its_type():
         assert set(properties) - extra == {f.name for f in dataclasses.fields(cls)}, key
         for name, hint in hints.items():
             assert properties[name]["type"] == types.get(hint, "array"), f"{key}.{name}"
+
+
+def box_scene(box):
+    """Edit: the toy scene prompted by ``box`` instead of its reference mask."""
+    def edit(c):
+        del c["scenes"]["toy"]["reference_mask"]
+        c["scenes"]["toy"]["box"] = box
+    return edit
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]),
+         r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has both: box = \[0, 0, 5, 5\], "
+         r"reference_mask = 'data/toy/reference_mask\.png'\)$"),
+        (lambda c: c["scenes"]["toy"].pop("reference_mask"),
+         r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has neither: reference_mask is a png "
+         r"of frame 0 \(nonzero = smoke\), box is \[x0, y0, x1, y1\]"),
+        (box_scene([0, -1, 5, 5]), r"^config: scenes\.toy\.box = \[0, -1, 5, 5\]: item 1 = -1 is negative; expected "
+                                   r"\[x0, y0, x1, y1\], four numbers >= 0 in source pixels"),
+        (box_scene([0, "a", 5, 5]), r"^config: scenes\.toy\.box = \[0, 'a', 5, 5\]: item 1 = 'a' is not a number; expected"),
+        (box_scene([0, True, 5, 5]), r"^config: scenes\.toy\.box = \[0, True, 5, 5\]: item 1 = True is not a number"),
+        (box_scene([0, 1, 5]), r"^config: scenes\.toy\.box = \[0, 1, 5\]: 3 values, not 4; expected \[x0, y0, x1, y1\]"),
+        (box_scene(5), r"^config: scenes\.toy\.box = 5: not a list; expected \[x0, y0, x1, y1\]"),
+        (box_scene([0, 1, 5, float("nan")]), r"^config: scenes\.toy\.box = \[0, 1, 5, nan\]: item 3 = nan is not finite"),
+        (box_scene([5, 1, 5, 4]), r"^config: scenes\.toy\.box = \[5, 1, 5, 4\]: x1 = 5 is not greater than x0 = 5; "
+                                  r"expected .* with x1 > x0 and y1 > y0"),
+    ],
+)
+def test_scene_prompt_errors_name_the_scene_and_what_was_expected(config, edit, message):
+    bad = copy.deepcopy(config)
+    edit(bad)
+    for check in (lambda c: schema_errors(c, SCHEMA), check_scenes):
+        with pytest.raises(ConfigError, match=message) as error:
+            check(bad)
+        assert "\n" not in str(error.value) and "is not valid under any of the given schemas" not in str(error.value)
+        assert str(error.value).count("'video'") == 0  # the scene dict is not printed
+
+
+def test_a_box_scene_is_valid(config):
+    box_scene([560, 1640, 770, 1919.5])(config)
+    schema_errors(config, SCHEMA)
+    check_scenes(config)

@@ -5,6 +5,7 @@ typo stops the run before any job starts.
 """
 
 import dataclasses
+import math
 import os
 
 import jsonschema
@@ -19,8 +20,60 @@ def _key(path) -> str:
     return ".".join(str(p) for p in path) or "(top level)"
 
 
+PROMPTS = ("box", "reference_mask")  # a scene gives exactly one (DESIGN.md, Scene input)
+BOX_FORM = "[x0, y0, x1, y1], four numbers >= 0 in source pixels of frame 0 with x1 > x0 and y1 > y0"
+
+
+def _box_problem(box) -> str | None:
+    """What is wrong with a scene's ``box`` value, in words, or None."""
+    if not isinstance(box, (list, tuple)):
+        return "not a list"
+    if len(box) != 4:
+        return f"{len(box)} values, not 4"
+    for i, v in enumerate(box):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return f"item {i} = {v!r} is not a number"
+        if not math.isfinite(v):
+            return f"item {i} = {v!r} is not finite"
+        if v < 0:
+            return f"item {i} = {v!r} is negative"
+    if box[2] <= box[0]:
+        return f"x1 = {box[2]!r} is not greater than x0 = {box[0]!r}"
+    if box[3] <= box[1]:
+        return f"y1 = {box[3]!r} is not greater than y0 = {box[1]!r}"
+    return None
+
+
+def check_prompts(config: dict) -> None:
+    """Each scene's prompt: exactly one of ``box`` or ``reference_mask``, and a well-formed box.
+
+    Called by :func:`schema_errors` before the schema, whose ``oneOf`` would print the whole
+    scene twice and say only that it "is not valid under any of the given schemas", and by
+    :func:`check_scenes`. Anything that is not a dict of dicts is left to the schema.
+    """
+    scenes = config.get("scenes") if isinstance(config, dict) else None
+    if not isinstance(scenes, dict):
+        return
+    for name, scene in scenes.items():
+        if not isinstance(scene, dict):
+            continue
+        given = [k for k in PROMPTS if k in scene]
+        if len(given) != 1:
+            detail = ("has both: " + ", ".join(f"{k} = {scene[k]!r}" for k in PROMPTS) if given
+                      else "has neither: reference_mask is a png of frame 0 (nonzero = smoke), box is " + BOX_FORM)
+            raise ConfigError(f"config: scenes.{name}: give exactly one of `box` or `reference_mask` ({detail})")
+        if "box" in scene:
+            problem = _box_problem(scene["box"])
+            if problem:
+                raise ConfigError(f"config: scenes.{name}.box = {scene['box']!r}: {problem}; expected {BOX_FORM}")
+
+
 def schema_errors(config: dict, schema_path: str | os.PathLike) -> None:
-    """Raise ConfigError for the most relevant schema violation of ``config``, if any."""
+    """Raise ConfigError for the most relevant schema violation of ``config``, if any.
+
+    The scenes' prompts are checked first (:func:`check_prompts`).
+    """
+    check_prompts(config)
     with open(schema_path) as handle:
         schema = yaml.safe_load(handle)
     validator = jsonschema.Draft202012Validator(schema)
@@ -37,7 +90,8 @@ def schema_errors(config: dict, schema_path: str | os.PathLike) -> None:
 
 
 def check_scenes(config: dict) -> None:
-    """Cross-field checks the schema cannot express."""
+    """Cross-field checks the schema cannot express (and :func:`check_prompts`)."""
+    check_prompts(config)
     for name, scene in config["scenes"].items():
         frames = scene["frames"]
         if frames["train"] > frames["total"]:
@@ -50,9 +104,6 @@ def check_scenes(config: dict) -> None:
             if start is not None and start >= frames["total"]:
                 raise ConfigError(f"config: scenes.{name}.simulate.{scenario}.frame = {start}: expected a frame of the "
                                   f"asset, below frames.total = {frames['total']}")
-        box = scene.get("box")
-        if box is not None and (box[2] <= box[0] or box[3] <= box[1]):
-            raise ConfigError(f"config: scenes.{name}.box = {box}: expected [x0, y0, x1, y1] with x1 > x0 and y1 > y0")
 
 
 def stage_config(cls, section: dict, key: str):

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from wildsmoke.annotate import fit_reference_mask, grabcut_mask
+from wildsmoke.annotate import fit_reference_mask, grabcut_mask, working_box
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
@@ -22,8 +22,10 @@ if "mask" in snakemake.input.keys():
     mask = fit_reference_mask(read_mask_png(snakemake.input.mask), source_size, working, snakemake.input.mask)
     log.info("reference mask %s: %d smoke pixels", snakemake.input.mask, mask.sum())
 else:
-    scale = working[1] / source_size[1]
-    box = [v * scale for v in snakemake.params.box]
+    # checked in the user's numbers (source pixels) before scaling, so that an error quotes them
+    box, note = working_box(snakemake.params.box, source_size, working, f"config: scenes.{snakemake.wildcards.scene}.box")
+    if note:
+        log.warning("%s", note)
     mask = grabcut_mask(frames[0], box, snakemake.params.settings["grabcut_iterations"], f"box {snakemake.params.box}")
     log.info("GrabCut from box %s: %d smoke pixels", snakemake.params.box, mask.sum())
 

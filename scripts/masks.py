@@ -27,8 +27,9 @@ if "imported" in snakemake.input.keys():
     backend = "import"
     folder = snakemake.input.imported
     imported = read_mask_folder(folder, len(frames))
-    masks = np.stack([
-        fit_reference_mask(m, source_size, working, f"{folder} (mask {t})") if m.any() else np.zeros(working, bool)
+    masks = np.stack([  # imported masks may cover the whole frame (smoke filling the view)
+        fit_reference_mask(m, source_size, working, f"{folder} (mask {t})", max_fraction=None) if m.any()
+        else np.zeros(working, bool)
         for t, m in enumerate(imported)
     ])
     log.info("imported %d masks from %s", len(masks), folder)

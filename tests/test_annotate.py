@@ -33,3 +33,98 @@ def test_grabcut_finds_a_bright_blob_in_its_box():
 def test_grabcut_box_outside_the_frame_is_refused():
     with pytest.raises(ValueError, match=r"box \[100, 100, 120, 120\] leaves no area inside the 64x48 frame"):
         grabcut_mask(np.zeros((48, 64, 3), np.float32), (100, 100, 120, 120), 5, "box")
+
+
+def test_reference_mask_marking_the_whole_frame_is_refused():
+    with pytest.raises(ValueError, match=r"ref\.png: the reference mask marks the whole frame \(every pixel nonzero\) as "
+                                         r"smoke; expected smoke against background, at most 99% of the frame"):
+        fit_reference_mask(np.ones((64, 96), bool), (64, 96), (32, 48), "ref.png")
+    nearly = np.ones((32, 48), bool)
+    nearly[0, :5] = False  # 99.7%: a white image with a few dark pixels, or an inverted mask
+    with pytest.raises(ValueError, match=r"ref\.png: the reference mask marks 99\.7% of the frame as smoke; .*inverted"):
+        fit_reference_mask(nearly, (64, 96), (32, 48), "ref.png")
+
+
+def test_large_reference_masks_and_full_imported_masks_are_accepted():
+    from wildsmoke.annotate import MAX_REFERENCE_FRACTION
+
+    large = np.ones((32, 48), bool)
+    large[:, :1] = False  # 97.9%: dense smoke filling most of the view
+    assert large.mean() < MAX_REFERENCE_FRACTION
+    assert fit_reference_mask(large, (64, 96), (32, 48), "ref.png").sum() == large.sum()
+    full = fit_reference_mask(np.ones((64, 96), bool), (64, 96), (32, 48), "masks (mask 7)", max_fraction=None)
+    assert full.all()
+
+
+def test_box_outside_a_downscaled_video_is_reported_in_source_pixels():
+    from wildsmoke.annotate import working_box
+
+    # a 1920x1080 video worked at 480x270: the user's box and the source size, never working numbers
+    with pytest.raises(ValueError, match=r"config: scenes\.s\.box = \[2000, 100, 2100, 300\]: lies outside the "
+                                         r"video's 1920x1080 frame \(source pixels, WxH\); expected 0 <= x0 < x1 <= 1920 "
+                                         r"and 0 <= y0 < y1 <= 1080"):
+        working_box([2000, 100, 2100, 300], (1080, 1920), (270, 480), "config: scenes.s.box")
+    with pytest.raises(ValueError, match=r"config: scenes\.s\.box = \[100, 100, 105, 300\]: only 1x50 px at the working "
+                                         r"size 480x270 \(the video's 1920x1080 frame .* scaled by 0\.25\); expected a box "
+                                         r"at least 8 source pixels a side"):
+        working_box([100, 100, 105, 300], (1080, 1920), (270, 480), "config: scenes.s.box")
+    with pytest.raises(ValueError, match=r"box = \[0, 0, 1920, 1080\]: covers all of the video's 1920x1080 frame"):
+        working_box([0, 0, 1920, 1080], (1080, 1920), (270, 480), "config: scenes.s.box")
+
+
+def test_box_is_scaled_to_the_working_size_and_cut_to_the_frame():
+    from wildsmoke.annotate import working_box
+
+    assert working_box([560, 1640, 770, 1919], (1920, 1080), (192, 108), "b") == ((56, 164, 77, 192), None)
+    box, note = working_box([1800, 100, 2000, 300.5], (1080, 1920), (270, 480), "config: scenes.s.box")
+    assert box == (450, 25, 480, 75)
+    assert note == ("config: scenes.s.box = [1800, 100, 2000, 300.5] reaches outside the video's 1920x1080 frame "
+                    "(source pixels, WxH): cut to [1800, 100, 1920, 300.5]")
+
+
+def test_grabcut_box_covering_the_whole_frame_is_refused():
+    with pytest.raises(ValueError, match=r"box: box \[0, 0, 64, 48\] covers the whole 64x48 frame; expected background"):
+        grabcut_mask(np.zeros((48, 64, 3), np.float32), (0, 0, 64, 48), 5, "box")
+
+
+class Named(dict):
+    """Snakemake's named lists, as far as the stage scripts use them (attributes, keys, items, [0])."""
+
+    def __getattr__(self, name):
+        try:
+            return self[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __getitem__(self, key):
+        return list(self.values())[key] if isinstance(key, int) else dict.__getitem__(self, key)
+
+
+def run_stage_script(monkeypatch, name, **fields):
+    """Run scripts/{name}.py with a stand-in ``snakemake`` object; runlog's start and set_threads are
+    stubbed (they would redirect this process's stderr and set its threads)."""
+    import logging
+    import runpy
+
+    from tests.conftest import REPO
+    from wildsmoke.io import runlog
+
+    monkeypatch.setattr(runlog, "start", lambda path, stage: logging.getLogger(f"wildsmoke.{stage}"))
+    monkeypatch.setattr(runlog, "set_threads", lambda threads: None)
+    snakemake = Named(threads=1, **{k: Named(v) for k, v in fields.items()})
+    return runpy.run_path(str(REPO / "scripts" / f"{name}.py"), init_globals={"snakemake": snakemake})
+
+
+def test_annotate_script_reports_a_box_outside_a_downscaled_video_in_the_users_numbers(tmp_path, monkeypatch):
+    from wildsmoke.io.h5 import write_h5
+
+    frames = tmp_path / "frames.h5"
+    write_h5(frames, {"frames": np.zeros((2, 27, 48, 3), np.float32)}, {"stage": "test"},
+             attrs={"source_height": 1080, "source_width": 1920})
+    with pytest.raises(ValueError, match=r"config: scenes\.city\.box = \[1950, 0, 2100, 500\]: lies outside the "
+                                         r"video's 1920x1080 frame"):
+        run_stage_script(monkeypatch, "annotate", input={"frames": str(frames)},
+                         output={"mask": str(tmp_path / "m.png"), "preview": str(tmp_path / "p.png")},
+                         params={"box": [1950, 0, 2100, 500], "settings": {"grabcut_iterations": 1}},
+                         wildcards={"scene": "city"}, log={"log": str(tmp_path / "annotate.log")})
+    assert not (tmp_path / "m.png").exists()

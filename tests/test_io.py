@@ -97,3 +97,21 @@ def test_mask_folder_errors(tmp_path):
     (tmp_path / "m" / "1.png").write_bytes(b"garbage")
     with pytest.raises(ValueError, match="1.png: cannot read"):
         read_mask_folder(tmp_path / "m", 2)
+
+
+def test_mask_png_that_is_not_an_image_names_the_file(tmp_path):
+    text = tmp_path / "reference_mask.png"
+    text.write_text("this is not a png\n")
+    with pytest.raises(ValueError, match=r"reference_mask\.png: cannot read as an image \(not an image file.*expected a PNG mask"):
+        read_mask_png(text)
+    damaged = tmp_path / "damaged.png"
+    write_png(damaged, np.full((8, 8), 255, np.uint8))
+    damaged.write_bytes(damaged.read_bytes()[:20])
+    with pytest.raises(ValueError, match=r"damaged\.png: cannot read as an image \(a damaged or truncated PNG\)"):
+        read_mask_png(damaged)
+    (tmp_path / "empty.png").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"empty\.png: the file is empty \(0 bytes\); expected a PNG mask"):
+        read_mask_png(tmp_path / "empty.png")
+    with pytest.raises(ValueError, match=r"nope\.png: no such file; expected a PNG mask"):
+        read_mask_png(tmp_path / "nope.png")
+

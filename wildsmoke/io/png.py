@@ -60,9 +60,17 @@ def read_png_text(path: str | os.PathLike) -> dict[str, str]:
 
 def read_mask_png(path: str | os.PathLike) -> np.ndarray:
     """A mask PNG (any bit depth, grey, palette or colour) -> (H,W) bool, nonzero = True."""
+    expected = "expected a PNG mask, nonzero = smoke"
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such file; {expected}")
+    if os.path.getsize(path) == 0:
+        raise ValueError(f"{path}: the file is empty (0 bytes); {expected}")
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
-        raise ValueError(f"{path}: cannot read as an image (expected a PNG mask, nonzero = smoke)")
+        with open(path, "rb") as handle:
+            png = handle.read(len(PNG_SIGNATURE)) == PNG_SIGNATURE
+        what = "a damaged or truncated PNG" if png else "not an image file OpenCV can decode"
+        raise ValueError(f"{path}: cannot read as an image ({what}); {expected}")
     if image.ndim == 3:
         image = image[..., :3].max(axis=2)
     return image > 0

@@ -22,6 +22,10 @@ attrs = read_attrs(snakemake.input.frames)
 source_size = (attrs["source_height"], attrs["source_width"])
 working = frames.shape[1:3]
 reference = read_mask_png(snakemake.input.reference)
+# read and check dust3r.npz before the slow propagation: a broken file stops here, in seconds
+dust3r = None
+if "dust3r" in snakemake.input.keys() and "imported" not in snakemake.input.keys():
+    dust3r = read_dust3r(snakemake.input.dust3r, len(frames))
 
 if "imported" in snakemake.input.keys():
     backend = "import"
@@ -37,10 +41,10 @@ else:
     backend = "builtin"
     with progress(len(frames), "propagating masks") as bar:
         masks = propagate_masks(frames, reference, 0, config, progress=bar.update)
-    if "dust3r" in snakemake.input.keys():
+    if dust3r is not None:
         path = snakemake.input.dust3r
         try:
-            cameras = from_dust3r(**read_dust3r(path, len(frames)), masks=smooth_boundary(masks, config.smoothing_sigma),
+            cameras = from_dust3r(**dust3r, masks=smooth_boundary(masks, config.smoothing_sigma),
                                   working_size=(working[1], working[0]), conf_threshold=snakemake.params.conf_threshold)
         except ValueError as error:
             raise ValueError(f"{path}: {error}") from None

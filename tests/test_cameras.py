@@ -293,6 +293,59 @@ def test_mismatched_frames_raise_naming_the_array(scene):
         C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"][:-2], (64, 48))
 
 
+def test_dust3r_partly_invalid_file_is_used_for_its_valid_part(scene, tmp_path):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    d = {k: v.copy() for k, v in scene["npz"].items()}
+    rng = np.random.default_rng(3)
+    bad_pts = rng.random(d["conf"].shape) < 0.2
+    bad_conf = rng.random(d["conf"].shape) < 0.1
+    d["pts3d"][bad_pts] = np.nan
+    d["conf"][bad_conf] = np.nan
+    np.savez(tmp_path / "dust3r.npz", **d)
+    arrays = read_dust3r(tmp_path / "dust3r.npz", len(d["poses"]))
+    invalid = bad_pts | bad_conf
+    assert arrays.valid_fraction == pytest.approx(1 - invalid.mean())
+    cam = C.from_dust3r(**arrays, masks=scene["masks"], working_size=(scene["w"], scene["h"]))
+    assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
+    assert all(np.all(np.isfinite(p)) and len(p) > 0 for p in cam.frame_points)
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+    # depth: NaN exactly at the dropped pixels and the unconfident ones, finite elsewhere
+    confident = np.asarray(d["conf"], np.float64) > 2.0
+    assert np.isnan(cam.depth[invalid]).all()
+    assert np.isfinite(cam.depth[~invalid & confident]).all()
+    clean = run_dust3r(scene)
+    s, r, t = C.umeyama(cam.c2w[:, :3, 3], clean.c2w[:, :3, 3])
+    assert np.abs(s * r @ cam.c2w[:, :3, 3].T + t[:, None] - clean.c2w[:, :3, 3].T).max() < 1e-6
+
+
+def test_dust3r_never_keeps_a_pixel_whose_confidence_is_not_finite(scene):
+    # every smoke pixel below the threshold: the fallback keeps every masked pixel, but not one
+    # whose confidence is NaN (here the right half of each smoke region, its points pushed far away)
+    d = {k: v.copy() for k, v in scene["npz"].items()}
+    smoke = scene["masks"] > 0.5
+    d["conf"] = np.where(smoke, 1.0, 6.0).astype(np.float16)
+    cols = np.arange(scene["w"])[None, None, :]
+    centre = np.array([np.nonzero(m)[1].mean() for m in smoke])[:, None, None]
+    far = smoke & (cols > centre)
+    d["pts3d"][far] *= 4.0
+    d["conf"][far] = np.nan
+    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
+                        (scene["w"], scene["h"]), config=C.CameraConfig(consistency_vote=0.0))
+    assert any("kept every masked pixel" in n for n in cam.notes)
+    assert np.all(np.isfinite(cam.points))
+    assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
+
+
+def test_dust3r_note_says_when_the_masks_have_smoke_but_no_finite_point(scene):
+    d = {k: v.copy() for k, v in scene["npz"].items()}
+    d["pts3d"][scene["masks"] > 0.5] = np.nan
+    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
+                        (scene["w"], scene["h"]))
+    assert any("no finite pointmap pixel inside the smoke masks" in n for n in cam.notes)
+    assert not any("no smoke pixel in any mask" in n for n in cam.notes)
+
+
 def test_transforms_static_camera_and_orbit(scene):
     w, h = scene["w"], scene["h"]
     angle = 2 * np.arctan(0.5 * w / 60.0)

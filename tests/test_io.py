@@ -115,3 +115,157 @@ def test_mask_png_that_is_not_an_image_names_the_file(tmp_path):
     with pytest.raises(ValueError, match=r"nope\.png: no such file; expected a PNG mask"):
         read_mask_png(tmp_path / "nope.png")
 
+
+# ---------------------------------------------------------------------------------------------
+# dust3r.npz (DESIGN.md): read_dust3r checks the whole file where it is first read
+# ---------------------------------------------------------------------------------------------
+def dust3r_arrays(n=4, h=6, w=8):
+    """A small well-formed dust3r.npz's arrays: n frames, (h,w) pointmaps, conf >= 1."""
+    rng = np.random.default_rng(0)
+    poses = np.tile(np.eye(4, dtype=np.float32), (n, 1, 1))
+    poses[:, :3, 3] = rng.normal(size=(n, 3))
+    return {
+        "poses": poses,
+        "focals": np.full(n, 50.0, np.float32),
+        "pp": np.tile([w / 2, h / 2], (n, 1)).astype(np.float32),
+        "pts3d": rng.normal(size=(n, h, w, 3)).astype(np.float16),
+        "conf": (1.0 + rng.random((n, h, w)) * 5).astype(np.float16),
+    }
+
+
+def save_dust3r(path, **arrays):
+    np.savez(path, **arrays)
+    return path
+
+
+def test_read_dust3r_reads_a_good_file_cut_to_the_clip(tmp_path, caplog):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    good = dust3r_arrays()
+    with caplog.at_level("INFO"):
+        arrays = read_dust3r(save_dust3r(tmp_path / "dust3r.npz", **good), 3)
+    assert set(arrays) == set(good) and all(len(v) == 3 for v in arrays.values())
+    np.testing.assert_array_equal(arrays["pts3d"], good["pts3d"][:3])
+    assert arrays.valid_fraction == 1.0 and arrays.finite == {"pts3d": 1.0, "conf": 1.0}
+    assert "every pixel finite" in caplog.text
+
+
+def test_read_dust3r_refuses_files_that_are_not_npz_archives(tmp_path):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    text = tmp_path / "text" / "dust3r.npz"
+    text.parent.mkdir()
+    text.write_text("poses focals pp pts3d conf\n")
+    with pytest.raises(ValueError, match=r"text/dust3r\.npz: not an \.npz archive \(not a zip archive, or truncated; "
+                                         r"\d+ bytes\); expected DUSt3R's export, an \.npz archive of poses, focals"):
+        read_dust3r(text, 4)
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    with pytest.raises(ValueError, match=r"empty\.npz: not an \.npz archive \(the file is empty, 0 bytes\)"):
+        read_dust3r(empty, 4)
+    whole = save_dust3r(tmp_path / "whole.npz", **dust3r_arrays()).read_bytes()
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(whole[: len(whole) // 2])
+    with pytest.raises(ValueError, match=r"truncated\.npz: not an \.npz archive \(not a zip archive, or truncated"):
+        read_dust3r(truncated, 4)
+    npy = tmp_path / "poses.npz"
+    with open(npy, "wb") as handle:
+        np.save(handle, dust3r_arrays()["poses"])
+    with pytest.raises(ValueError, match=r"poses\.npz: not an \.npz archive \(an \.npy array, not an archive"):
+        read_dust3r(npy, 4)
+    with pytest.raises(ValueError, match=r"nope\.npz: no such file; expected DUSt3R's export"):
+        read_dust3r(tmp_path / "nope.npz", 4)
+
+
+def test_read_dust3r_refuses_pickles_and_non_numeric_arrays(tmp_path):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    arrays = dust3r_arrays()
+    pickled = dict(arrays, focals=np.array([50.0, "x", None, 1], dtype=object))
+    with pytest.raises(ValueError, match=r"pickled\.npz: array focals holds Python objects \(pickled data, not read\); "
+                                         r"expected a numeric array"):
+        read_dust3r(save_dust3r(tmp_path / "pickled.npz", **pickled), 4)
+    text = dict(arrays, pp=np.array([["a", "b"]] * 4))
+    with pytest.raises(ValueError, match=r"text\.npz: pp has dtype <U1; expected a real numeric array"):
+        read_dust3r(save_dust3r(tmp_path / "text.npz", **text), 4)
+    missing = {k: v for k, v in arrays.items() if k != "conf"}
+    with pytest.raises(ValueError, match=r"missing\.npz: missing arrays \['conf'\]; expected \['poses', 'focals', "
+                                         r"'pp', 'pts3d', 'conf'\].*has \['focals', 'poses', 'pp', 'pts3d'\]"):
+        read_dust3r(save_dust3r(tmp_path / "missing.npz", **missing), 4)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda a: a.update(poses=a["poses"][:, :3]), r"poses has shape \(4, 3, 4\); expected \(N,4,4\)"),
+        (lambda a: a.update(focals=np.full((4, 2), 50.0)), r"focals has shape \(4, 2\); expected \(4,\) or \(4,1\)"),
+        (lambda a: a.update(pp=a["pp"][:3]), r"pp has shape \(3, 2\); expected \(4,2\)"),
+        (lambda a: a.update(pts3d=a["pts3d"][..., 0]), r"pts3d has shape \(4, 6, 8\); expected \(N,H,W,3\) = \(4,H,W,3\)"),
+        (lambda a: a.update(conf=a["conf"][:, :, :5]), r"conf has shape \(4, 6, 5\); expected \(4,6,8\) like pts3d"),
+        (lambda a: a["poses"].__setitem__((2, 0, 3), np.nan), r"poses has 1 NaN or inf values \(first in frame 2\); "
+                                                               r"expected finite camera-to-world"),
+        (lambda a: a["focals"].__setitem__(1, 0.0), r"focals\[1\] = 0; expected focal lengths > 0 px"),
+        (lambda a: a["pp"].__setitem__((3, 1), np.inf), r"pp has 1 NaN or inf values \(first in frame 3\)"),
+        (lambda a: a["conf"].__setitem__((0, 0, 0), 0.5), r"conf has 1 values below 1 \(min 0\.5\); expected DUSt3R's raw "
+                                                 r"confidence scene\.im_conf \(>= 1\)"),
+    ],
+)
+def test_read_dust3r_checks_shapes_cameras_and_conf(tmp_path, edit, message):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    arrays = dust3r_arrays()
+    edit(arrays)
+    path = save_dust3r(tmp_path / "dust3r.npz", **arrays)
+    with pytest.raises(ValueError, match=r"dust3r\.npz: " + message):
+        read_dust3r(path, 4)
+
+
+def test_read_dust3r_needs_the_clips_frames(tmp_path):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    path = save_dust3r(tmp_path / "dust3r.npz", **dust3r_arrays())
+    with pytest.raises(ValueError, match=r"dust3r\.npz: poses has 4 frames, expected at least frames\.total = 5"):
+        read_dust3r(path, 5)
+    # a NaN beyond the clip's frames is not the clip's concern
+    arrays = dust3r_arrays()
+    arrays["poses"][3] = np.nan
+    assert read_dust3r(save_dust3r(tmp_path / "longer.npz", **arrays), 3).valid_fraction == 1.0
+
+
+@pytest.mark.parametrize("name", ["pts3d", "conf"])
+def test_read_dust3r_refuses_mostly_non_finite_pointmaps(tmp_path, name):
+    from wildsmoke.io.dust3r import DUST3R_MIN_FINITE_FRACTION, read_dust3r
+
+    arrays = dust3r_arrays()
+    arrays[name][:] = np.nan
+    path = save_dust3r(tmp_path / "dust3r.npz", **arrays)
+    with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels \(frames 0-3\); "
+                                         rf"expected at least 50% \(DUSt3R gives every pixel"):
+        read_dust3r(path, 4)
+    assert DUST3R_MIN_FINITE_FRACTION == 0.5
+    arrays = dust3r_arrays(n=5)
+    arrays[name][:3] = np.inf  # 3 of 5 frames: 40% finite
+    with pytest.raises(ValueError, match=rf"most\.npz: {name} is finite at 40\.0% of its pixels \(frames 0-4\)"):
+        read_dust3r(save_dust3r(tmp_path / "most.npz", **arrays), 5)
+
+
+def test_read_dust3r_drops_the_invalid_pixels_of_a_partly_invalid_file(tmp_path, caplog):
+    from wildsmoke.io.dust3r import read_dust3r
+
+    arrays = dust3r_arrays(n=4, h=10, w=10)
+    bad_pts = np.zeros((4, 10, 10), bool)
+    bad_pts[:, :2] = True  # 20% of the points
+    bad_conf = np.zeros((4, 10, 10), bool)
+    bad_conf[:, 1:3] = True  # 20% of the confidences, half of them where the point is bad too
+    arrays["pts3d"][bad_pts, 1] = np.nan
+    arrays["conf"][bad_conf] = np.inf
+    with caplog.at_level("INFO"):
+        out = read_dust3r(save_dust3r(tmp_path / "dust3r.npz", **arrays), 4)
+    assert out.finite == {"pts3d": pytest.approx(0.8), "conf": pytest.approx(0.8)}
+    assert out.valid_fraction == pytest.approx(0.7)
+    invalid = bad_pts | bad_conf
+    assert np.isnan(out["pts3d"][invalid]).all() and np.isfinite(out["pts3d"][~invalid]).all()
+    assert np.all(out["conf"][invalid] == 1.0) and np.isfinite(out["conf"]).all()
+    np.testing.assert_array_equal(out["conf"][~invalid], arrays["conf"][~invalid])
+    assert out["pts3d"].dtype == np.float16 and out["conf"].dtype == np.float16
+    assert "dust3r.npz: pts3d finite at 80.0%, conf at 80.0% of the pixels: using the 70.0%" in caplog.text

@@ -264,3 +264,31 @@ def test_toy_scene_acceptance():
     # Copying the reference scores 0.58 and optical-flow warping 0.27 on this scene.
     assert mean_iou(out, truth) >= 0.80
     assert masks.classify_smoke_type(frames, out, cfg) == "light"
+
+
+@pytest.mark.parametrize("name", ["pts3d", "conf"])
+def test_masks_script_refuses_a_broken_dust3r_file_before_propagating(tmp_path, monkeypatch, name):
+    from tests.test_annotate import run_stage_script
+    from tests.test_io import dust3r_arrays
+    from wildsmoke.io.h5 import write_h5
+    from wildsmoke.io.png import write_png
+
+    frames, alpha = synthetic_clip(n_frames=4, size=32)
+    write_h5(tmp_path / "frames.h5", {"frames": frames}, {"stage": "test"}, attrs={"source_height": 32, "source_width": 32})
+    write_png(tmp_path / "reference_mask.png", (alpha[0] > SMOKE_ALPHA).astype(np.uint8) * 255)
+    arrays = dust3r_arrays(n=4, h=8, w=8)
+    arrays[name][:] = np.nan
+    np.savez(tmp_path / "dust3r.npz", **arrays)
+
+    def propagate(*args, **kwargs):
+        raise AssertionError("the propagation ran before dust3r.npz was checked")
+
+    monkeypatch.setattr(masks, "propagate_masks", propagate)
+    with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels"):
+        run_stage_script(monkeypatch, "masks",
+                         input={"frames": str(tmp_path / "frames.h5"), "reference": str(tmp_path / "reference_mask.png"),
+                                "dust3r": str(tmp_path / "dust3r.npz")},
+                         output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
+                         params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0},
+                         log={"log": str(tmp_path / "masks.log")})
+    assert not (tmp_path / "masks.h5").exists()

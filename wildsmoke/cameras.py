@@ -701,7 +701,9 @@ def from_dust3r(
 
     Cameras: ``C_gl = F C_cv F`` with F = diag(1,-1,-1,1); intrinsics scaled by (W/w, H/h).
     Points: pointmap pixels of the first ``point_frames`` frames (all when 0) where the mask
-    (resized to h,w) > mask_threshold AND conf > threshold, flipped by diag(1,-1,-1), far
+    (resized to h,w) > mask_threshold AND conf > threshold (point and conf finite: a NaN pixel,
+    as :func:`wildsmoke.io.dust3r.read_dust3r` leaves a dropped one, is never kept, not even by
+    the fallbacks; its depth is NaN), flipped by diag(1,-1,-1), far
     outliers dropped, voxel-downsampled to min_points..max_points.
     Fallbacks (each adds a note): fewer than min_points pixels -> the threshold is lowered,
     halving (threshold - 1) up to ``conf_steps`` times, then every masked pixel is kept; still
@@ -754,7 +756,9 @@ def from_dust3r(
     smoke = _resize_masks(masks[frames], hp, wp) > config.mask_threshold
     pts = pts3d[frames].astype(np.float64) * POINT_FLIP
     cf = conf[frames].astype(np.float64)
-    base = smoke & np.all(np.isfinite(pts), axis=-1)
+    # a pixel counts only where its point and its confidence are both finite (read_dust3r drops the
+    # others; the fallback below keeps every masked pixel whatever its confidence, so say it here too)
+    base = smoke & np.all(np.isfinite(pts), axis=-1) & np.isfinite(cf)
     sel = base & (cf > thr)
     steps = 0
     while sel.sum() < config.min_points and steps < config.conf_steps and thr > DUST3R_MIN_CONF:
@@ -783,7 +787,10 @@ def from_dust3r(
             mid = pts3d[0, hp // 2, wp // 2].astype(np.float64) * POINT_FLIP
             point = mid if np.all(np.isfinite(mid)) else c2w[0, :3, 3] - c2w[0, :3, 2]
         depth = float(np.linalg.norm(point - c2w[0, :3, 3]))
-        notes.append("no smoke pixel in any mask: points are a ball at the scene centre")
+        if smoke.any() and not base.any():
+            notes.append("no finite pointmap pixel inside the smoke masks: points are a ball at the scene centre")
+        else:
+            notes.append("no smoke pixel in any mask: points are a ball at the scene centre")
         found = _blob(point, 0.05 * max(depth, MIN_DEPTH), config)
     points = _fill_points(found, config, notes, "dust3r")
     surface = dust3r_frame_points(pts3d, conf, all_smoke, c2w, thr, config)

@@ -109,7 +109,7 @@ def run_stage_script(monkeypatch, name, **fields):
     from tests.conftest import REPO
     from wildsmoke.io import runlog
 
-    monkeypatch.setattr(runlog, "start", lambda path, stage: logging.getLogger(f"wildsmoke.{stage}"))
+    monkeypatch.setattr(runlog, "start", lambda path, stage, outputs: logging.getLogger(f"wildsmoke.{stage}"))
     monkeypatch.setattr(runlog, "set_threads", lambda threads: None)
     snakemake = Named(threads=1, **{k: Named(v) for k, v in fields.items()})
     return runpy.run_path(str(REPO / "scripts" / f"{name}.py"), init_globals={"snakemake": snakemake})

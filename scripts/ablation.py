@@ -15,6 +15,7 @@ import numpy as np
 from wildsmoke.config import stage_config, stage_configs
 from wildsmoke.evaluation import gt_scores, render_predictions
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -44,8 +45,8 @@ visual_config = stage_config(VisualConfig, dict(snakemake.params.visual), "visua
 train, total = snakemake.params.train, snakemake.params.total
 (points,) = read_h5(snakemake.input.points, "points")
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
-with np.load(snakemake.input.gt) as gt:
-    truth_input, truth_novel = gt["smoke_input"][:total].astype(np.float32), gt["smoke_novel"][:total].astype(np.float32)
+gt = read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the ablation")
+truth_input, truth_novel = gt["smoke_input"].astype(np.float32), gt["smoke_novel"].astype(np.float32)
 
 rows = []
 with progress(len(ROWS) * 2 * total, "ablation") as bar:

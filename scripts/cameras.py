@@ -12,6 +12,7 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.dust3r import read_dust3r
+from wildsmoke.io.transforms import read_transforms
 
 log = start(snakemake.log[0], "cameras")
 set_threads(snakemake.threads)
@@ -32,16 +33,10 @@ if backend == "dust3r":
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from None
 elif backend == "transforms":
-    path = snakemake.input.transforms
-    info = json.loads(Path(path).read_text())
-    views = info.get("train_videos", []) + info.get("test_videos", [])
-    name = Path(snakemake.params.video).name
-    chosen = [v for v in views if v.get("file_name") == name]
-    if not chosen:
-        raise ValueError(f"{path}: no entry with file_name {name!r}; has {[v.get('file_name') for v in views]}")
-    view = chosen[0]
-    source_height, source_width = view.get("camera_hw", [attrs["source_height"], attrs["source_width"]])
-    cameras = from_transforms(np.asarray(view["transform_matrix"], np.float64), float(view["camera_angle_x"]),
+    source_hw = (int(attrs["source_height"]), int(attrs["source_width"]))
+    view = read_transforms(snakemake.input.transforms, Path(snakemake.params.video).name, len(frames), source_hw)
+    source_height, source_width = view.camera_hw or source_hw
+    cameras = from_transforms(view.transform_matrix, view.camera_angle_x,
                               (source_width, source_height), (width, height), masks, config)
 else:
     cameras = builtin(frames, masks, config)

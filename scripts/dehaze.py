@@ -8,10 +8,10 @@ from wildsmoke.dehaze import (
     atmospheric_light,
     dehazeformer_t,
     fine_tune,
-    load_official_weights,
     recover_background,
 )
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.checkpoint import load_dehaze_weights
 from wildsmoke.io.h5 import read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
@@ -24,23 +24,15 @@ set_threads(snakemake.threads)
 
 config = stage_config(DehazeConfig, snakemake.params.settings, "dehaze")
 device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+model = dehazeformer_t().to(device)
+if "weights" in snakemake.input.keys():  # checked and loaded before the frames are read
+    load_dehaze_weights(model, snakemake.input.weights)
+    log.info("starting from official weights %s", snakemake.input.weights)
 (frames,) = read_h5(snakemake.input.frames, "frames")
 (masks,) = read_h5(snakemake.input.masks, "masks")
 
 light = atmospheric_light(frames, masks, config)
 log.info("atmospheric light A = %s", light.round(4).tolist())
-model = dehazeformer_t().to(device)
-if "weights" in snakemake.input.keys():
-    checkpoint = snakemake.input.weights
-    try:
-        raw = torch.load(checkpoint, map_location="cpu", weights_only=True)
-    except Exception as error:
-        raise ValueError(f"{checkpoint}: cannot read as a torch checkpoint ({error})") from None
-    try:
-        load_official_weights(model, raw)
-    except ValueError as error:
-        raise ValueError(f"{checkpoint}: {error}") from None
-    log.info("starting from official weights %s", checkpoint)
 with progress(config.iterations, "fine-tuning DehazeFormer-T") as bar:
     losses = fine_tune(model, frames, masks, light, config, device, progress=bar.update)
 background = recover_background(model, frames, masks, config, device)

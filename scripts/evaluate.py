@@ -13,6 +13,7 @@ import numpy as np
 from wildsmoke.evaluation import composite, gt_scores, render_predictions, score, side_by_side
 from wildsmoke.io.asset import read_frames_of
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -32,6 +33,10 @@ with h5py.File(snakemake.input.asset, "r") as f:
     train = int(f.attrs["train_frames"])
 frames = read_frames_of(snakemake.input.asset, "visual")
 total = len(frames)
+truth = None  # the ground truth, checked before the renders
+if "gt" in snakemake.input.keys():
+    truth = {k: v.astype(np.float32) for k, v in
+             read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the evaluate stage").items()}
 
 with progress(total, "rendering") as bar:
     outputs = render_predictions(frames, c2w, K, width, height, on_frame=lambda t: bar.update(1))
@@ -42,9 +47,7 @@ past, future = slice(0, train), slice(train, total)
 metrics = {"train_frames": train, "future_frames": total - train,
            "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past])}
 movies = {}
-if "gt" in snakemake.input.keys():
-    with np.load(snakemake.input.gt) as gt:
-        truth = {k: gt[k][:total].astype(np.float32) for k in ("smoke_input", "smoke_novel")}
+if truth is not None:
     if truth["smoke_input"].shape[1:] != (height, width):
         truth = {k: np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in v]) for k, v in truth.items()}
     metrics.update(gt_scores(outputs, truth["smoke_input"], truth["smoke_novel"], train))

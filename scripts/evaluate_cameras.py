@@ -6,6 +6,7 @@ import numpy as np
 
 from wildsmoke.cameras import evaluate_cameras
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
@@ -16,14 +17,10 @@ set_threads(snakemake.threads)
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 (points,) = read_h5(snakemake.input.points, "points")
 attrs = read_attrs(snakemake.input.cameras)
-gt_path = snakemake.input.gt
-with np.load(gt_path) as gt:
-    missing = [k for k in ("c2w", "K", "density", "grid_lo", "voxel", "video") if k not in gt.files]
-    if missing:
-        raise ValueError(f"{gt_path}: missing arrays {missing} (format in DESIGN.md)")
-    gt_height, gt_width = gt["video"].shape[1:3]
-    gt_c2w, gt_K = gt["c2w"][: len(c2w)], gt["K"].astype(np.float64)
-    density, grid_lo, voxel = gt["density"].astype(np.float32), gt["grid_lo"], float(gt["voxel"])
+gt = read_gt(snakemake.input.gt, ("c2w", "K", "density", "grid_lo", "voxel", "video"), len(c2w), "the camera evaluation")
+gt_height, gt_width = gt["video"].shape[1:3]
+gt_c2w, gt_K = gt["c2w"], gt["K"].astype(np.float64)
+density, grid_lo, voxel = gt["density"].astype(np.float32), gt["grid_lo"], float(gt["voxel"])
 scale = np.diag([attrs["width"] / gt_width, attrs["height"] / gt_height, 1.0])
 metrics = evaluate_cameras(c2w, K, points, gt_c2w, scale @ gt_K, density, grid_lo, voxel)
 metrics = {k: (v if isinstance(v, str) else float(v) if np.ndim(v) == 0 else np.asarray(v).tolist()) for k, v in metrics.items()}

@@ -6,6 +6,7 @@ import numpy as np
 
 from wildsmoke.imaging import resize_stack
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
@@ -20,17 +21,11 @@ smoke, alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 smoke_type = read_attrs(snakemake.input.masks)["smoke_type"]
 background = read_h5(snakemake.input.background, "background")[0] if "background" in snakemake.input.keys() else None
 
-gt_path = snakemake.input.gt
-with np.load(gt_path) as gt:
-    missing = [k for k in ("alpha_input", "smoke_input", "background") if k not in gt.files]
-    if missing:
-        raise ValueError(f"{gt_path}: missing arrays {missing} (format in DESIGN.md)")
-    if len(gt["alpha_input"]) < len(frames):
-        raise ValueError(f"{gt_path}: alpha_input has {len(gt['alpha_input'])} frames, expected at least {len(frames)}")
-    count, size = len(frames), frames.shape[1:3]
-    gt_alpha = resize_stack(gt["alpha_input"][:count].astype(np.float32), size)
-    gt_smoke = resize_stack(gt["smoke_input"][:count].astype(np.float32), size)
-    gt_background = resize_stack(gt["background"][:count], size).astype(np.float32) / 255.0
+gt = read_gt(snakemake.input.gt, ("alpha_input", "smoke_input", "background"), len(frames), "the extraction evaluation")
+size = frames.shape[1:3]
+gt_alpha = resize_stack(gt["alpha_input"].astype(np.float32), size)
+gt_smoke = resize_stack(gt["smoke_input"].astype(np.float32), size)
+gt_background = resize_stack(gt["background"], size).astype(np.float32) / 255.0
 
 metrics = extraction_metrics(
     frames, masks, smoke, alpha, background, gt_alpha, gt_smoke, gt_background,

@@ -12,6 +12,7 @@ import numpy as np
 
 from wildsmoke.cameras import umeyama
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -26,12 +27,13 @@ smoke, smoke_alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 attrs = read_attrs(snakemake.input.cameras)
 total, count, height, width = images.shape
 frames = np.arange(0, total, snakemake.params.frame_stride)
-with np.load(snakemake.input.gt) as gt:
-    gt_c2w, density = gt["c2w"][:total], gt["density"][:total].astype(np.float32)
-    grid_lo, voxel, sigma_scale = gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"])
-    gt_height, gt_width = gt["video"].shape[1:3]
-    gt_K = np.diag([width / gt_width, height / gt_height, 1.0]) @ gt["K"].astype(np.float64)
-    gt_smoke = gt["smoke_input"][:total].astype(np.float32)
+gt = read_gt(snakemake.input.gt, ("c2w", "density", "grid_lo", "voxel", "sigma_scale", "video", "K", "smoke_input"),
+             total, "the view evaluation")
+gt_c2w, density = gt["c2w"], gt["density"].astype(np.float32)
+grid_lo, voxel, sigma_scale = gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"])
+gt_height, gt_width = gt["video"].shape[1:3]
+gt_K = np.diag([width / gt_width, height / gt_height, 1.0]) @ gt["K"].astype(np.float64)
+gt_smoke = gt["smoke_input"].astype(np.float32)
 
 scale, rotation, translation = umeyama(c2w[:, :3, 3], gt_c2w[:, :3, 3])
 

@@ -9,6 +9,7 @@ from wildsmoke.io.h5 import dataset_names, read_h5, split_rows, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.sv4d import sv4d_files
 from wildsmoke.io.video import read_frames
 from wildsmoke.views import ViewsConfig, builtin, clips, contact_sheet, frame_weights, import_sv4d, orbit_pose
 
@@ -37,14 +38,12 @@ if "imported" in snakemake.input.keys():
     centre = points.mean(axis=0)
     images = np.zeros((total, len(config.offsets), height, width), np.float32)
     opacity = np.zeros_like(images)
-    for first, last in clips(total, config.clip_length):
+    clip_list = clips(total, config.clip_length)
+    files = sv4d_files(folder, clip_list, config.offsets)  # every video checked before any is decoded
+    for first, last in clip_list:
         colour = float(smoke[first].sum() / max(alpha[first].sum(), MASS_FLOOR))
         videos = {}
-        for number, offset in enumerate(config.offsets, start=1):
-            path = folder / f"{first:06d}_v{number:03d}.mp4"
-            if not path.exists():
-                raise ValueError(f"{folder}: missing {path.name}, the view at {offset:+g} deg of the clip starting at frame {first} "
-                                 f"(views.offsets = {list(config.offsets)}: the azimuths the videos v001, v002, ... were generated at)")
+        for offset, path in zip(config.offsets, files[first]):
             frames, _ = read_frames(path, last - first + 1)
             videos[offset] = frames.astype(np.float32) / 255.0
         clip_images, clip_alpha = import_sv4d(videos, (height, width), config.offsets, smoke_colour=colour)

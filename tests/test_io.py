@@ -95,5 +95,5 @@ def test_mask_folder_errors(tmp_path):
     with pytest.raises(ValueError, match="holds 1 mask PNGs, expected one a frame, frames.total = 2"):
         read_mask_folder(tmp_path / "m", 2)
     (tmp_path / "m" / "1.png").write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="1.png: cannot read"):
+    with pytest.raises(ValueError, match="1.png: not a PNG file"):
         read_mask_folder(tmp_path / "m", 2)

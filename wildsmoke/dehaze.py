@@ -34,6 +34,7 @@ RLN_EPS = 1e-5
 PAD_MULTIPLE = 32
 # State-dict prefix that torch.nn.DataParallel adds to every key of the official checkpoints.
 DATAPARALLEL_PREFIX = "module."
+CHECKPOINT_SHOWN = 5  # keys listed in a checkpoint error (one line: DehazeFormer-T has hundreds)
 # Atmospheric light floor (per channel) in the dark channel of I / A: black frames give A = 0.
 ATMOSPHERIC_FLOOR = 1e-3
 # Floor of the loss normaliser (number of weighted pixel-channels); a batch without any
@@ -493,26 +494,43 @@ def adapt_official_state_dict(raw: Mapping) -> dict[str, torch.Tensor]:
     out = {}
     for key, value in state.items():
         if not isinstance(value, torch.Tensor):
-            raise ValueError(f"checkpoint entry {key!r} is a {type(value).__name__}, not a tensor")
+            raise ValueError(f"checkpoint entry {key!r} is a {type(value).__name__}, not a tensor: expected "
+                             "{'state_dict': {name: tensor}} (the official release) or a bare state dict")
         out[key[len(DATAPARALLEL_PREFIX):] if key.startswith(DATAPARALLEL_PREFIX) else key] = value
     return out
+
+
+def _listed(items: list[str], what: str) -> str:
+    """``'N what: a, b, c and M more'`` (at most ``CHECKPOINT_SHOWN`` items)."""
+    shown = "; ".join(items[:CHECKPOINT_SHOWN]) + (f" and {len(items) - CHECKPOINT_SHOWN} more" if len(items) > CHECKPOINT_SHOWN else "")
+    return f"{len(items)} {what}: {shown}"
 
 
 def load_official_weights(model: nn.Module, raw: Mapping) -> None:
     """Load an official DehazeFormer checkpoint into ``model`` with strict key and shape matching.
 
-    Raises ValueError naming every missing key, unexpected key and shape mismatch.
+    Raises ValueError (one line) naming the missing keys, unexpected keys and shape or dtype
+    mismatches (checkpoint's and model's), then any tensor holding NaN or inf. The model is
+    untouched when it raises.
     """
     state = adapt_official_state_dict(raw)
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
-    mismatched = [f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
+    mismatched = [f"{k}: checkpoint {tuple(state[k].shape)}, expected {tuple(own[k].shape)}"
                   for k in sorted(set(own) & set(state)) if state[k].shape != own[k].shape]
+    mismatched += [f"{k}: checkpoint {state[k].dtype}, expected a floating-point tensor like the model's {own[k].dtype}"
+                   for k in sorted(set(own) & set(state))
+                   if own[k].is_floating_point() and not state[k].is_floating_point()]
     if missing or unexpected or mismatched:
-        raise ValueError("checkpoint does not fit the model:"
-                         f"\n  missing keys: {missing}\n  unexpected keys: {unexpected}"
-                         f"\n  shape mismatches: {mismatched}")
+        parts = [_listed(mismatched, "shape/dtype mismatches")] if mismatched else []
+        parts += [_listed(missing, "missing keys")] if missing else []
+        parts += [_listed(unexpected, "unexpected keys")] if unexpected else []
+        raise ValueError(f"checkpoint does not fit DehazeFormer-T ({len(own)} tensors): " + "; ".join(parts))
+    bad = [f"{k} ({int((~torch.isfinite(v)).sum())} of {v.numel()} values)" for k, v in state.items()
+           if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise ValueError(f"checkpoint {_listed(bad, 'tensors hold NaN or inf')}: expected finite weights")
     model.load_state_dict(state, strict=True)
 
 

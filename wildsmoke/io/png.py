@@ -68,15 +68,52 @@ def read_mask_png(path: str | os.PathLike) -> np.ndarray:
     return image > 0
 
 
-def read_mask_folder(folder: str | os.PathLike, count: int) -> list[np.ndarray]:
+def png_size(path: str | os.PathLike) -> tuple[int, int]:
+    """(H, W) px of a PNG from its IHDR chunk, without decoding it.
+
+    Raises ValueError naming the file when it is empty, not a PNG or cut short before IHDR.
+    """
+    with open(path, "rb") as handle:
+        head = handle.read(IHDR_END)
+    if not head:
+        raise ValueError(f"{path}: empty file (0 bytes): expected a PNG")
+    if not head.startswith(PNG_SIGNATURE):
+        raise ValueError(f"{path}: not a PNG file (starts with {head[:8]!r}, expected {PNG_SIGNATURE!r})")
+    if len(head) < IHDR_END or head[12:16] != b"IHDR":
+        raise ValueError(f"{path}: truncated PNG ({len(head)} bytes, no IHDR chunk): expected a whole PNG file")
+    width, height = struct.unpack(">II", head[16:24])
+    return height, width
+
+
+def read_mask_folder(folder: str | os.PathLike, count: int,
+                     sizes: tuple[tuple[int, int], ...] | None = None) -> list[np.ndarray]:
     """The first ``count`` mask PNGs of ``folder`` in name order -> list of (h,w) bool.
 
-    Raises ValueError naming the folder when it is unreadable or holds fewer masks.
+    Before any is decoded, every one of them must be a PNG (by its first bytes), all of one
+    size, and, where ``sizes`` ((H, W) pairs, e.g. the source and working sizes) is given, of
+    one of those sizes. More masks than ``count`` are allowed (the video may be longer than
+    frames.total too): the first ``count`` are used. Raises ValueError naming the folder or
+    the file, what is wrong and what was expected.
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise ValueError(f"{folder}: not a folder (expected a folder of mask PNGs, one a frame)")
+        kind = "a file" if folder.exists() else "no such folder"
+        raise ValueError(f"{folder}: {kind}, not a folder (expected a folder of mask PNGs, one a frame)")
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".png")
     if len(files) < count:
-        raise ValueError(f"{folder}: holds {len(files)} mask PNGs, expected one a frame, frames.total = {count}")
-    return [read_mask_png(f) for f in files[:count]]
+        others = sorted(p.name for p in folder.iterdir() if p.suffix.lower() != ".png")
+        shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+        found = f" (other files, not read: {shown})" if others else ""
+        raise ValueError(f"{folder}: holds {len(files)} mask PNGs{found}, expected one a frame, frames.total = {count}")
+    files = files[:count]
+    first = png_size(files[0])
+    if sizes is not None and first not in [tuple(s) for s in sizes]:
+        expected = " or ".join(f"{w}x{h}" for h, w in sizes)
+        raise ValueError(f"{files[0]}: mask is {first[1]}x{first[0]} px (WxH), expected {expected} "
+                         "(the video's source or working size)")
+    for file in files[1:]:
+        size = png_size(file)
+        if size != first:
+            raise ValueError(f"{file}: mask is {size[1]}x{size[0]} px (WxH), expected {first[1]}x{first[0]} "
+                             f"like the first mask {files[0].name}")
+    return [read_mask_png(f) for f in files]

@@ -8,6 +8,14 @@ import numpy as np
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov")
 FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")
+# The first bytes of each frame type: a file whose suffix says image but whose bytes do not is
+# refused before any frame is decoded.
+FRAME_SIGNATURES = {".png": b"\x89PNG\r\n\x1a\n", ".jpg": b"\xff\xd8\xff", ".jpeg": b"\xff\xd8\xff"}
+# Smallest side (px) of a frame: the stages are tested down to the 32 px test clips, and
+# DehazeFormer's reflect padding to multiples of 32 (dehaze.PAD_MULTIPLE) fails at 16 px.
+MIN_FRAME_SIDE_PX = 32
+OPAQUE_8BIT, OPAQUE_16BIT = 255, 65535  # alpha of a fully opaque pixel
+UINT16_TO_UINT8 = 257.0  # 65535 / 255: 16-bit frames are scaled, not truncated, to 8 bits
 
 
 def frame_files(folder: str | os.PathLike) -> list[Path]:
@@ -16,32 +24,106 @@ def frame_files(folder: str | os.PathLike) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
 
 
+def _few(names: list[str], limit: int = 5) -> str:
+    """Up to ``limit`` names, and how many more."""
+    shown = ", ".join(names[:limit])
+    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def _check_count(source: Path, count: int) -> None:
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"{source}: asked for {count!r} frames: expected frames.total >= 1")
+
+
+def _check_size(where: Path, height: int, width: int) -> None:
+    if min(height, width) < MIN_FRAME_SIDE_PX:
+        raise ValueError(f"{where}: frames are {width}x{height} px (WxH): expected at least "
+                         f"{MIN_FRAME_SIDE_PX} px on each side (MIN_FRAME_SIDE_PX)")
+
+
+def _check_frame_file(file: Path) -> None:
+    """Refuse an empty frame file or one whose first bytes are not its suffix's type (no decoding)."""
+    with open(file, "rb") as handle:
+        head = handle.read(8)
+    if not head:
+        raise ValueError(f"{file}: empty file (0 bytes): expected a {file.suffix.lower()[1:].upper()} frame")
+    signature = FRAME_SIGNATURES[file.suffix.lower()]
+    if not head.startswith(signature):
+        kind = "PNG" if file.suffix.lower() == ".png" else "JPEG"
+        raise ValueError(f"{file}: not a {kind} file (starts with {head[:8]!r}, expected {signature!r})")
+
+
+def _decode_frame(file: Path) -> np.ndarray:
+    """One frame file -> (H,W,3) uint8 RGB.
+
+    Grey frames are repeated into RGB; 16-bit frames are scaled to 8 bits (/ 257); an alpha
+    channel is dropped where every pixel is opaque and refused otherwise (the colour under a
+    transparent pixel is undefined, so the frame would hold made-up pixels).
+    """
+    if file.suffix.lower() != ".png":  # JPEG: no alpha, 8 bit; IMREAD_COLOR applies EXIF orientation
+        image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+        if image is None:
+            raise ValueError(f"{file}: cannot decode as a JPEG image (truncated or corrupt)")
+        return image[..., ::-1]
+    image = cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ValueError(f"{file}: cannot decode as a PNG image (truncated or corrupt)")
+    if image.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"{file}: {image.dtype} pixels: expected an 8- or 16-bit PNG")
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    if image.shape[2] == 4:
+        opaque = OPAQUE_8BIT if image.dtype == np.uint8 else OPAQUE_16BIT
+        clear = float(np.mean(image[..., 3] < opaque))
+        if clear > 0.0:
+            raise ValueError(f"{file}: alpha channel with {100.0 * clear:.3g}% of the pixels not opaque: expected "
+                             "opaque frames (flatten the frames onto their background first)")
+        image = image[..., :3]
+    if image.dtype == np.uint16:
+        image = np.round(image / UINT16_TO_UINT8).astype(np.uint8)
+    return image[..., ::-1]
+
+
+def _read_folder(source: Path, count: int) -> np.ndarray:
+    files = frame_files(source)
+    if len(files) < count:
+        others = sorted(p.name for p in source.iterdir() if p.suffix.lower() not in FRAME_SUFFIXES)
+        found = f"; other files: {_few(others)}" if others else ""
+        raise ValueError(f"{source}: holds {len(files)} frames ({'/'.join(FRAME_SUFFIXES)}){found}; "
+                         f"expected at least frames.total = {count}")
+    files = files[:count]
+    for file in files:  # every file's type before decoding any
+        _check_frame_file(file)
+    frames = []
+    for file in files:
+        image = _decode_frame(file)
+        if frames and image.shape != frames[0].shape:
+            raise ValueError(f"{file}: size {image.shape[1]}x{image.shape[0]} px (WxH) differs from the first frame's "
+                             f"{frames[0].shape[1]}x{frames[0].shape[0]} ({files[0].name}): expected one size for all frames")
+        if not frames:
+            _check_size(file, *image.shape[:2])
+        frames.append(image)
+    return np.stack(frames)
+
+
 def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, float | None]:
     """Decode the first ``count`` frames of ``source`` -> ((count,H,W,3) uint8 RGB, fps or None).
 
+    A folder's frames are checked (type by their first bytes, then size) before they are
+    decoded; grey and 16-bit frames are converted, frames with transparent pixels refused.
+    Frames smaller than ``MIN_FRAME_SIDE_PX`` on a side are refused.
     Raises ValueError naming the file when it cannot be read or holds fewer frames.
     """
     source = Path(source)
+    _check_count(source, count)
     if not source.exists():
         raise ValueError(f"{source}: no such video file or frame folder")
     if source.is_dir():
-        files = frame_files(source)
-        if len(files) < count:
-            raise ValueError(
-                f"{source}: holds {len(files)} frames ({'/'.join(FRAME_SUFFIXES)}), "
-                f"expected at least frames.total = {count}"
-            )
-        frames = []
-        for file in files[:count]:
-            image = cv2.imread(str(file), cv2.IMREAD_COLOR)
-            if image is None:
-                raise ValueError(f"{file}: cannot decode as an image")
-            if frames and image.shape != frames[0].shape:
-                raise ValueError(f"{file}: size {image.shape[:2]} differs from the first frame's {frames[0].shape[:2]}")
-            frames.append(image[..., ::-1])
-        return np.stack(frames), None
+        return _read_folder(source, count), None
     if source.suffix.lower() not in VIDEO_SUFFIXES:
         raise ValueError(f"{source}: unsupported video type, expected one of {VIDEO_SUFFIXES} or a frame folder")
+    if source.stat().st_size == 0:
+        raise ValueError(f"{source}: empty file (0 bytes): expected a video ({'/'.join(VIDEO_SUFFIXES)})")
     capture = cv2.VideoCapture(str(source))
     try:
         if not capture.isOpened():
@@ -52,6 +134,8 @@ def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, floa
             ok, image = capture.read()
             if not ok:
                 break
+            if not frames:
+                _check_size(source, *image.shape[:2])
             frames.append(image[..., ::-1])
     finally:
         capture.release()

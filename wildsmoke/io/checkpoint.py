@@ -13,8 +13,9 @@ TORCH_SIGNATURES = (ZIP_SIGNATURE, PICKLE_PROTOCOL_2)
 
 
 def _first_line(error: Exception) -> str:
+    """The first sentence of an error's first line (torch's run on for a paragraph)."""
     text = str(error).strip()
-    return text.splitlines()[0] if text else type(error).__name__
+    return text.splitlines()[0].split(". ")[0].rstrip(".") if text else type(error).__name__
 
 
 def read_torch_checkpoint(path: str | os.PathLike) -> object:

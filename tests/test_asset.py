@@ -89,3 +89,12 @@ def test_validator_names_what_is_wrong(tmp_path, damage, message):
     with h5py.File(path, "r+") as f:
         damage(f)
     assert any(message in p for p in validate_asset(path)), validate_asset(path)
+
+
+def test_inspect_of_an_asset_missing_an_attribute_says_invalid(tmp_path):
+    path = tmp_path / "asset.h5"
+    _write(path)
+    with h5py.File(path, "r+") as f:
+        del f.attrs["buoyancy"]  # the description reads it: it used to end in a KeyError traceback
+    lines = inspect(path).splitlines()
+    assert "INVALID: missing root attribute buoyancy" in lines and not any(line.startswith("asset:") for line in lines)

@@ -146,7 +146,11 @@ def validate_asset(path: str | os.PathLike) -> list[str]:
 
 
 def summary(path: str | os.PathLike) -> list[str]:
-    """A few lines describing an asset: frames, particles, grid, buoyancy, validity."""
+    """A few lines describing an asset: frames, particles, grid, buoyancy, validity. An invalid asset gets only
+    the line ``INVALID: `` and :func:`validate_asset`'s problems: the description reads what they may concern."""
+    problems = validate_asset(path)
+    if problems:
+        return ["INVALID: " + "; ".join(problems)]
     with h5py.File(path, "r") as f:
         train, future = int(f.attrs["train_frames"]), int(f.attrs["future_frames"])
         vis = np.diff(f["visual"]["offsets"][()])
@@ -158,7 +162,6 @@ def summary(path: str | os.PathLike) -> list[str]:
             f"visual particles per frame: {vis.min()}-{vis.max()}; physical: {phy.min()}-{phy.max()}",
             f"grid: {shape[1:]} cells of {float(f['grid'].attrs['voxel_size']):.4g} world units, origin "
             f"{np.round(f['grid'].attrs['origin'], 4).tolist()}; buoyancy {float(f.attrs['buoyancy']):.4g}",
+            "valid asset (docs/asset.md)",
         ]
-    problems = validate_asset(path)
-    lines.append("valid asset (docs/asset.md)" if not problems else "INVALID: " + "; ".join(problems))
     return lines

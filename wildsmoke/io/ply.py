@@ -53,17 +53,24 @@ def read_splat_ply(path: str | os.PathLike) -> dict:
     the header's property names in order."""
     data = Path(path).read_bytes()
     end = data.find(HEADER_END)
-    if not data.startswith(b"ply\n") or end < 0:
-        raise ValueError(f"{path}: not a PLY file")
-    lines = data[:end].decode("ascii").splitlines()[1:]
+    if not data.startswith(b"ply\n"):
+        raise ValueError(f"{path}: not a PLY file (no 'ply' first line)")
+    if end < 0:
+        raise ValueError(f"{path}: PLY header without 'end_header' (truncated?)")
+    try:
+        lines = data[:end].decode("ascii").splitlines()[1:]
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: header byte {error.start} is not ASCII (corrupt PLY header)") from error
     if "format binary_little_endian 1.0" not in lines:
         raise ValueError(f"{path}: only binary little-endian PLY is read")
     vertex = [line.split() for line in lines if line.startswith("element vertex ")]
     properties = [line.split() for line in lines if line.startswith("property ")]
     if len(vertex) != 1 or sum(line.startswith("element ") for line in lines) != 1:
         raise ValueError(f"{path}: expected exactly one element, 'vertex'")
-    if any(p[1] != "float" for p in properties):
-        raise ValueError(f"{path}: only float vertex properties are read")
+    if len(vertex[0]) != 3 or not vertex[0][2].isdigit():
+        raise ValueError(f"{path}: header line {' '.join(vertex[0])!r} lacks a vertex count")
+    if any(len(p) != 3 or p[1] != "float" for p in properties):
+        raise ValueError(f"{path}: only float vertex properties ('property float NAME') are read")
     names = [p[2] for p in properties]
     if missing := [name for name in PROPERTIES if name not in names]:
         raise ValueError(f"{path}: no {', '.join(missing)} properties")

@@ -43,16 +43,28 @@ def write_png(path: str | os.PathLike, image: np.ndarray, provenance: dict | Non
 
 
 def read_png_text(path: str | os.PathLike) -> dict[str, str]:
-    """All ``tEXt`` chunks of a PNG file as {keyword: text}."""
+    """All ``tEXt`` chunks of a PNG file as {keyword: text}.
+
+    Walks every chunk to IEND, checking each one's CRC: a truncated or corrupt file is a ValueError
+    naming it, whichever chunk is damaged.
+    """
     data = Path(path).read_bytes()
     if not data.startswith(PNG_SIGNATURE):
-        raise ValueError(f"{path}: not a PNG file")
-    texts, pos = {}, len(PNG_SIGNATURE)
-    while pos + 8 <= len(data):
+        raise ValueError(f"{path}: not a PNG file (no PNG signature)")
+    texts, pos, kind = {}, len(PNG_SIGNATURE), b""
+    while kind != b"IEND":
+        if pos + 12 > len(data):
+            raise ValueError(f"{path}: truncated: ends at byte {len(data)} before the IEND chunk")
         (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind = data[pos + 4 : pos + 8]
+        kind, body = data[pos + 4 : pos + 8], data[pos + 8 : pos + 8 + length]
+        name = kind.decode("latin-1")
+        if pos + 12 + length > len(data):
+            raise ValueError(f"{path}: truncated: chunk {name!r} at byte {pos} runs past the end ({len(data)} bytes)")
+        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
+        if crc != zlib.crc32(kind + body):
+            raise ValueError(f"{path}: corrupt: chunk {name!r} at byte {pos} fails its CRC")
         if kind == b"tEXt":
-            key, _, value = data[pos + 8 : pos + 8 + length].partition(b"\x00")
+            key, _, value = body.partition(b"\x00")
             texts[key.decode("latin-1")] = value.decode("latin-1")
         pos += 12 + length
     return texts

@@ -7,6 +7,7 @@ OpenVDB 10 writes: file format 222-224, float and vec3s trees of the standard 5-
 """
 
 import json
+import math
 import os
 import struct
 import subprocess
@@ -144,7 +145,8 @@ class VdbGrid:
 
 
 class _Stream:
-    """A read position in the bytes of ``path``; running off the end is a ValueError naming the file."""
+    """A read position in the bytes of ``path``; running off either end, or text that is not UTF-8, is a
+    ValueError naming the file."""
 
     def __init__(self, path):
         self.path, self.data, self.pos = path, Path(path).read_bytes(), 0
@@ -153,7 +155,7 @@ class _Stream:
         return ValueError(f"{self.path}: {what}")
 
     def take(self, count: int) -> bytes:
-        if count < 0 or self.pos + count > len(self.data):
+        if count < 0 or self.pos < 0 or self.pos + count > len(self.data):
             raise self.error(f"truncated: {count} bytes wanted at offset {self.pos} of {len(self.data)}")
         self.pos += count
         return self.data[self.pos - count : self.pos]
@@ -163,7 +165,14 @@ class _Stream:
         return values[0] if len(values) == 1 else values
 
     def string(self) -> str:
-        return self.take(self.unpack("<I")).decode()
+        return self.text(self.take(self.unpack("<I")))
+
+    def text(self, raw: bytes) -> str:
+        """``raw``, the bytes just taken, decoded as UTF-8."""
+        try:
+            return raw.decode()
+        except UnicodeDecodeError as error:
+            raise self.error(f"the text at offset {self.pos - len(raw)} is not UTF-8 ({error.reason})") from error
 
     def array(self, dtype: np.dtype, count: int) -> np.ndarray:
         return np.frombuffer(self.take(dtype.itemsize * count), dtype, count)
@@ -178,7 +187,7 @@ class _Stream:
             key, kind = self.string(), self.string()
             raw = self.take(self.unpack("<I"))
             if kind == "string":
-                meta[key] = raw.decode()
+                meta[key] = self.text(raw)
             elif kind in META_FORMATS and len(raw) == struct.calcsize(META_FORMATS[kind]):
                 value = struct.unpack(META_FORMATS[kind], raw)
                 meta[key] = value[0] if len(value) == 1 else value
@@ -282,9 +291,16 @@ class _Tree:
             elif self.compression & COMPRESS_BLOSC:
                 import blosc  # only Blosc-compressed files need python-blosc
 
-                raw = blosc.decompress(stream.take(size))
+                block = stream.take(size)
+                try:
+                    raw = blosc.decompress(block)
+                except blosc.blosc_extension.error as error:
+                    raise stream.error(f"grid {self.grid!r}: the Blosc block at offset {stream.pos - size} is corrupt ({error})") from error
             else:
-                raw = zlib.decompress(stream.take(size))
+                try:
+                    raw = zlib.decompress(stream.take(size))
+                except zlib.error as error:
+                    raise stream.error(f"grid {self.grid!r}: the zip block at offset {stream.pos - size} is corrupt ({error})") from error
             if len(raw) != nbytes:
                 raise stream.error(f"grid {self.grid!r}: a value block holds {len(raw)} bytes, expected {nbytes}")
         return np.frombuffer(raw, self.stored, count).astype(np.float32)
@@ -348,7 +364,7 @@ def _densify(stream, name, value_type, voxel_size, translation, background, meta
             boxes.append((origin + ijk.min(0), origin + ijk.max(0)))
     lo = np.min([b[0] for b in boxes], 0) if boxes else np.zeros(3, np.int64)
     dims = (np.max([b[1] for b in boxes], 0) - lo + 1) if boxes else np.zeros(3, np.int64)
-    if np.prod(dims) > MAX_DENSE_VOXELS:
+    if math.prod(dims.tolist()) > MAX_DENSE_VOXELS:  # Python ints: a corrupt box's int64 product could wrap
         raise stream.error(f"grid {name!r}: active bounding box {dims.tolist()} is too large to make dense")
     values = np.empty((*dims, *background.shape), np.float32)
     values[:] = background

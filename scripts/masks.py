@@ -30,7 +30,7 @@ if "dust3r" in snakemake.input.keys() and "imported" not in snakemake.input.keys
 if "imported" in snakemake.input.keys():
     backend = "import"
     folder = snakemake.input.imported
-    imported = read_mask_folder(folder, len(frames))
+    imported = read_mask_folder(folder, len(frames), sizes=(tuple(source_size), tuple(working)))
     masks = np.stack([  # imported masks may cover the whole frame (smoke filling the view)
         fit_reference_mask(m, source_size, working, f"{folder} (mask {t})", max_fraction=None) if m.any()
         else np.zeros(working, bool)

@@ -269,3 +269,26 @@ def test_read_dust3r_drops_the_invalid_pixels_of_a_partly_invalid_file(tmp_path,
     np.testing.assert_array_equal(out["conf"][~invalid], arrays["conf"][~invalid])
     assert out["pts3d"].dtype == np.float16 and out["conf"].dtype == np.float16
     assert "dust3r.npz: pts3d finite at 80.0%, conf at 80.0% of the pixels: using the 70.0%" in caplog.text
+
+
+@pytest.mark.parametrize("name, dataset, data, message", [
+    ("smoke.h5", "alpha", np.full((2, 4, 4), 1.7, np.float32), "dataset alpha has values up to 1.7, expected at most 1"),
+    ("frames.h5", "frames", np.zeros((2, 4, 4), np.float32), r"dataset frames has shape \(2, 4, 4\), expected \(T,H,W,3\)"),
+    ("frames.h5", "frames", np.full((2, 4, 4, 3), np.nan, np.float32), "dataset frames holds 96 NaN or infinite values"),
+    ("cameras.h5", "c2w", np.zeros((2, 3, 4)), r"dataset c2w has shape \(2, 3, 4\), expected \(T,4,4\)"),
+    ("views.h5", "weights", -np.ones((2, 6), np.float32), "dataset weights has values down to -1, expected at least 0"),
+])
+def test_a_result_holding_the_wrong_thing_names_the_file_and_dataset(tmp_path, name, dataset, data, message):
+    path = tmp_path / name
+    write_h5(path, {dataset: data}, {"stage": "test"})
+    with pytest.raises(ValueError, match=f"{path}: {message}.*rebuild it"):
+        read_h5(path, dataset)
+
+
+def test_results_are_read_when_they_fit_their_format(tmp_path):
+    depth = np.ones((2, 4, 4), np.float32)
+    depth[0, 0, 0] = np.nan  # cameras.h5's depth is NaN where DUSt3R was not confident
+    write_h5(tmp_path / "cameras.h5", {"depth": depth}, {"stage": "test"})
+    write_h5(tmp_path / "other.h5", {"alpha": np.full((2, 4, 4), 5.0, np.float32)}, {"stage": "test"})
+    assert np.isnan(read_h5(tmp_path / "cameras.h5", "depth")[0]).sum() == 1
+    assert read_h5(tmp_path / "other.h5", "alpha")[0].max() == 5.0  # a file name without a format is read as it is

@@ -8,6 +8,7 @@ import h5py
 import numpy as np
 
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.formats import check_dataset
 from wildsmoke.io.provenance import dumps
 
 COMPRESSION = "gzip"
@@ -54,7 +55,7 @@ def read_h5(path: str | os.PathLike, *names: str) -> tuple:
         missing = [n for n in names if n not in f]
         if missing:
             raise ValueError(f"{path}: missing dataset(s) {missing}; has {sorted(f.keys())}")
-        return tuple(f[n][()] for n in names)
+        return tuple(check_dataset(path, n, f[n][()]) for n in names)
 
 
 def row_offsets(counts) -> np.ndarray:

@@ -23,10 +23,11 @@ if "mask" in snakemake.input.keys():
     log.info("reference mask %s: %d smoke pixels", snakemake.input.mask, mask.sum())
 else:
     # checked in the user's numbers (source pixels) before scaling, so that an error quotes them
-    box, note = working_box(snakemake.params.box, source_size, working, f"config: scenes.{snakemake.wildcards.scene}.box")
+    key = f"config: scenes.{snakemake.wildcards.scene}.box"
+    box, note = working_box(snakemake.params.box, source_size, working, key)
     if note:
         log.warning("%s", note)
-    mask = grabcut_mask(frames[0], box, snakemake.params.settings["grabcut_iterations"], f"box {snakemake.params.box}")
+    mask = grabcut_mask(frames[0], box, snakemake.params.settings["grabcut_iterations"], f"{key} = {snakemake.params.box}")
     log.info("GrabCut from box %s: %d smoke pixels", snakemake.params.box, mask.sum())
 
 provenance = make_provenance("annotate", dict(snakemake.params.items()), inputs)

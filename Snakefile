@@ -22,6 +22,7 @@ include: "rules/evaluate.smk"
 include: "rules/ablation.smk"
 include: "rules/simulate.smk"
 include: "rules/export.smk"
+include: "rules/suite.smk"
 
 
 # A --cache run takes results from the between-workflow cache, where Snakemake allows no

@@ -6,7 +6,7 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
-from wildsmoke.config import ConfigError, check_scenes, schema_errors
+from wildsmoke.config import SUITE_FILE, ConfigError, add_suite_scenes, check_scenes, schema_errors, train_frames
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
 
@@ -14,12 +14,14 @@ SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
 
 try:
     schema_errors(config, SCHEMA)
+    add_suite_scenes(config)
     check_scenes(config)
 except ConfigError as error:
     raise WorkflowError(str(error)) from None
 validate(config, SCHEMA, set_default=True)
 
 SCENES = config["scenes"]
+SUITE = config["suite"]
 
 # Stage results are shared between workflows (scenes, checkouts) through Snakemake's
 # between-workflow cache when a run asks for it with --cache. Snakemake refuses a benchmark
@@ -38,6 +40,7 @@ def drop_benchmarks(rules):
 wildcard_constraints:
     scene="|".join(SCENES) if SCENES else "^$",
     scenario="[A-Za-z][A-Za-z0-9_-]*",
+    name="|".join(SUITE) if SUITE else "^$",
 
 
 def scene(wildcards):

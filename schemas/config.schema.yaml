@@ -12,6 +12,12 @@ properties:
     propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
     minProperties: 1
     additionalProperties: {$ref: "#/$defs/scene"}
+  suite:
+    type: object
+    default: {}
+    description: "the scene suite (bench/suite.yaml): synthetic scenes by name, made by rule synthesize and added to `scenes`"
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    additionalProperties: {$ref: "#/$defs/synthetic"}
   ingest:
     type: object
     additionalProperties: false
@@ -281,6 +287,38 @@ properties:
       view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the GT costs)}
 $defs:
   path: {type: string, minLength: 1}
+  pair:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  synthetic:
+    type: object
+    additionalProperties: false
+    required: [frames, size, seed, smoke]
+    description: SceneSpec fields; defaults, units and ranges are documented there (wildsmoke/synthetic.py)
+    properties:
+      frames: {type: integer, minimum: 2}
+      size: {type: integer, minimum: 16, maximum: 4096, description: px, square frames}
+      seed: {type: integer, minimum: 0}
+      fps: {type: number, exclusiveMinimum: 0}
+      smoke: {enum: [light, dense]}
+      density_scale: {type: number, exclusiveMinimum: 0}
+      plumes: {enum: [1, 2]}
+      source_radius: {type: number, exclusiveMinimum: 0, description: cells}
+      source_start: {type: integer, description: "frame the source starts at (negative: before the clip)"}
+      source_stop: {type: [integer, "null"], description: "frame the source stops at (null: never)"}
+      wind: {type: number, minimum: 0, description: side force, cells / frame^2}
+      wind_angle_deg: {type: number}
+      wind_turn_deg: {type: number}
+      background: {enum: [photo, bright, sky, wall, grey, moving]}
+      camera: {enum: [orbit, rising, handheld, static, dolly]}
+      azimuth_deg: {$ref: "#/$defs/pair"}
+      pitch_deg: {$ref: "#/$defs/pair"}
+      radius: {$ref: "#/$defs/pair", description: world units, camera to the look-at point}
+      target_height: {type: number}
+      shake_deg: {type: number, minimum: 0}
+      shake_units: {type: number, minimum: 0}
   vector3:
     type: array
     items: {type: number}

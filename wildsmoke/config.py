@@ -124,3 +124,27 @@ def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:
     settings = dict(section)
     sub = stage_config(sub_cls, settings.pop(sub_key, {}), f"{key}.{sub_key}")
     return stage_config(cls, settings, key), sub
+
+
+# The scene suite (config ``suite``, bench/suite.yaml): each entry is a synthetic scene's
+# generator settings (wildsmoke/synthetic.py SceneSpec); rule synthesize writes its files here,
+# and the entry becomes a scene of ``scenes`` that reads them.
+SUITE_FILE = "results/synthetic/{name}/{file}"
+SUITE_INPUTS = {"video": "video.mp4", "reference_mask": "reference_mask.png", "dust3r": "dust3r.npz", "gt": "gt.npz"}
+TRAIN_FRACTION = 0.89  # training frames of a clip (DESIGN.md: train = round(0.89 * frames))
+
+
+def train_frames(total: int) -> int:
+    """round(TRAIN_FRACTION * total), kept within [1, total - 1] so there is a future frame."""
+    return max(1, min(total - 1, round(TRAIN_FRACTION * total)))
+
+
+def add_suite_scenes(config: dict) -> None:
+    """Add a ``scenes`` entry for each ``suite`` entry (after the schema check), reading the files rule synthesize writes."""
+    scenes = config.setdefault("scenes", {})
+    for name, settings in config.get("suite", {}).items():
+        if name in scenes:
+            raise ConfigError(f"config: suite.{name}: a scene of that name exists already in `scenes`; rename one")
+        entry = {key: SUITE_FILE.format(name=name, file=file) for key, file in SUITE_INPUTS.items()}
+        total = settings["frames"]
+        scenes[name] = {**entry, "smoke": settings["smoke"], "frames": {"total": total, "train": train_frames(total)}}

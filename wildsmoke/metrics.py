@@ -6,7 +6,7 @@ All images are float arrays in [0, 1]; shapes are broadcast-compatible.
 import cv2
 import numpy as np
 
-from wildsmoke.imaging import SMOKE_MASK_LEVEL
+from wildsmoke.imaging import SMOKE_MASK_LEVEL, to_gray
 
 # PSNR of identical images is infinite; report it capped at this mean squared error floor
 # (1e-10 -> 100 dB), so that JSON and tables stay finite.
@@ -18,6 +18,13 @@ SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
 SSIM_WINDOW = 11
 SSIM_SIGMA = 1.5
+# False smoke over a bright background: extracted opacity above FALSE_SMOKE_ALPHA where the
+# true opacity is below FALSE_SMOKE_TRUE_ALPHA (clearly no smoke) and the clean background's
+# luminance exceeds BRIGHT_LUMINANCE (white walls, sky: where a haze model confuses the
+# background with smoke).
+FALSE_SMOKE_ALPHA = 0.5
+FALSE_SMOKE_TRUE_ALPHA = 0.1
+BRIGHT_LUMINANCE = 0.8
 
 
 def psnr(prediction: np.ndarray, target: np.ndarray, where: np.ndarray | None = None) -> float:
@@ -67,9 +74,39 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.logical_and(a, b).sum() / max(union, UNION_FLOOR))
 
 
+def frame_ious(a: np.ndarray, b: np.ndarray) -> list[float]:
+    """IoU of each frame of boolean mask stacks (T, H, W)."""
+    return [iou(x, y) for x, y in zip(a, b)]
+
+
 def mean_iou(a: np.ndarray, b: np.ndarray) -> float:
     """Mean over frames of the IoU of boolean mask stacks (T, H, W)."""
-    return float(np.mean([iou(x, y) for x, y in zip(a, b)]))
+    return float(np.mean(frame_ious(a, b)))
+
+
+def false_smoke_over_bright(alpha: np.ndarray, gt_alpha: np.ndarray, gt_background: np.ndarray) -> dict[str, float]:
+    """Smoke extracted where there is none, over bright background.
+
+    alpha, gt_alpha (T,H,W) opacities; gt_background (T,H,W,3) the clean plate, in [0, 1].
+    Returns ``false_smoke_bright_frac``: of the pixels with a bright background
+    (luminance > BRIGHT_LUMINANCE) and no true smoke (opacity < FALSE_SMOKE_TRUE_ALPHA), the
+    fraction whose extracted opacity exceeds FALSE_SMOKE_ALPHA (0 when there are none);
+    ``false_smoke_bright_blob_px``: the largest 8-connected blob of such pixels in any frame;
+    ``bright_background_frac``: the fraction of all pixels with a bright, smoke-free background.
+    """
+    candidates = (to_gray(gt_background) > BRIGHT_LUMINANCE) & (gt_alpha < FALSE_SMOKE_TRUE_ALPHA)
+    false = candidates & (alpha > FALSE_SMOKE_ALPHA)
+    count = int(candidates.sum())
+    largest = 0
+    for frame in false:
+        if frame.any():
+            _, _, stats, _ = cv2.connectedComponentsWithStats(frame.astype(np.uint8), connectivity=8)
+            largest = max(largest, int(stats[1:, cv2.CC_STAT_AREA].max()))
+    return {
+        "false_smoke_bright_frac": float(false.sum() / count) if count else 0.0,
+        "false_smoke_bright_blob_px": float(largest),
+        "bright_background_frac": float(count / max(candidates.size, UNION_FLOOR)),
+    }
 
 
 def extraction_metrics(
@@ -82,21 +119,25 @@ def extraction_metrics(
     gt_smoke: np.ndarray,
     gt_background: np.ndarray,
     gt_threshold: float,
-) -> dict[str, float]:
-    """Extraction against ground truth, each figure beside a trivial baseline for scale.
+) -> dict:
+    """Extraction against ground truth, each figure beside a trivial baseline for scale
+    (``mask_iou_per_frame`` is the list the mean ``mask_iou`` is taken over).
 
     frames, background, gt_background (T,H,W,3); masks (soft f_g(M)), smoke, alpha, gt_* (T,H,W);
     all in [0,1]. ``background`` is None for dense smoke (no dehazing).
     """
     truth = gt_alpha > gt_threshold
     zeros = np.zeros_like(alpha)
+    per_frame = frame_ious(masks > SMOKE_MASK_LEVEL, truth)
     result = {
-        "mask_iou": mean_iou(masks > SMOKE_MASK_LEVEL, truth),
+        "mask_iou": float(np.mean(per_frame)),
+        "mask_iou_per_frame": per_frame,
         "mask_iou_copy_reference": mean_iou(np.broadcast_to(truth[:1], truth.shape), truth),
         "opacity_psnr": psnr(alpha, gt_alpha),
         "opacity_psnr_all_zero": psnr(zeros, gt_alpha),
         "smoke_psnr": psnr(smoke, gt_smoke),
         "smoke_psnr_all_black": psnr(zeros, gt_smoke),
+        **false_smoke_over_bright(alpha, gt_alpha, gt_background),
     }
     if background is not None:
         result["background_psnr_in_smoke"] = psnr(background, gt_background, truth)

@@ -1,0 +1,75 @@
+# The scene suite (bench/suite.yaml, config `suite`): synthetic scenes with full ground truth, and
+# the report of every stage's figures over them.
+SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
+                     "views": "view_metrics.json", "asset": "metrics.json"}
+
+
+rule synthesize:
+    """A synthetic scene from the suite's settings: video, ground truth, DUSt3R-like alignment, reference mask."""
+    output:
+        video=SUITE_FILE.format(name="{name}", file="video.mp4"),
+        gt=SUITE_FILE.format(name="{name}", file="gt.npz"),
+        dust3r=SUITE_FILE.format(name="{name}", file="dust3r.npz"),
+        reference_mask=SUITE_FILE.format(name="{name}", file="reference_mask.png"),
+        scene=SUITE_FILE.format(name="{name}", file="scene.yaml"),
+    params:
+        settings=lambda w: SUITE[w.name],
+        frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
+        code=script_digest("synthesize"),
+    log:
+        "logs/synthetic/{name}/synthesize.log",
+    benchmark:
+        "benchmarks/synthetic/{name}/synthesize.tsv"
+    threads: 1
+    script:
+        "../scripts/synthesize.py"
+
+
+def suite_inputs(stages):
+    return {stage: [f"results/{name}/{SUITE_STAGE_FILES[stage]}" for name in SUITE] for stage in stages}
+
+
+rule suite_report:
+    """Every stage's figures on each suite scene, with the mean and the worst (the whole pipeline: hours)."""
+    input:
+        **suite_inputs(SUITE_STAGE_FILES),
+    output:
+        table="results/suite/suite.md",
+        json="results/suite/suite.json",
+    params:
+        stages=list(SUITE_STAGE_FILES),
+        scenes=list(SUITE),
+        settings=SUITE,
+        title="Scene suite: every stage",
+        repo=workflow.basedir,
+        code=script_digest("suite_report"),
+    log:
+        "logs/suite/suite_report.log",
+    benchmark:
+        "benchmarks/suite/suite_report.tsv"
+    threads: 1
+    script:
+        "../scripts/suite_report.py"
+
+
+rule suite_extraction_report:
+    """The extraction stages' figures on each suite scene (masks, dehaze, extract only), mean and worst."""
+    input:
+        **suite_inputs(["extraction"]),
+    output:
+        table="results/suite/extraction.md",
+        json="results/suite/extraction.json",
+    params:
+        stages=["extraction"],
+        scenes=list(SUITE),
+        settings=SUITE,
+        title="Scene suite: extraction",
+        repo=workflow.basedir,
+        code=script_digest("suite_report"),
+    log:
+        "logs/suite/suite_extraction_report.log",
+    benchmark:
+        "benchmarks/suite/suite_extraction_report.tsv"
+    threads: 1
+    script:
+        "../scripts/suite_report.py"

@@ -9,7 +9,7 @@ from tests.conftest import REPO
 
 NUMERICS = ["imaging", "metrics", "masks", "dehaze", "extract", "annotate", "preview", "cameras", "views", "losses",
             "splat", "pbf", "particles", "physical", "visual", "asset", "evaluation",
-            "eulerian", "eulerian_reference", "simulation"]
+            "eulerian", "eulerian_reference", "simulation", "synthetic", "suite"]
 
 
 @pytest.mark.parametrize("module", NUMERICS)

@@ -44,3 +44,32 @@ def test_ssim_known_answers():
     assert ssim(np.full((16, 16), 0.2), np.full((16, 16), 0.4)) == pytest.approx((2 * 0.08 + c1) / (0.04 + 0.16 + c1))
     noisy = [ssim(image, np.clip(image + s * rng.standard_normal(image.shape), 0, 1)) for s in (0.01, 0.05, 0.2)]
     assert noisy[0] > noisy[1] > noisy[2]
+
+
+def test_false_smoke_over_bright_background_counts_only_bright_smoke_free_pixels():
+    from wildsmoke.metrics import false_smoke_over_bright
+
+    background = np.zeros((2, 20, 20, 3), np.float32)
+    background[:, :, 10:] = 0.95  # the right half is bright
+    truth = np.zeros((2, 20, 20), np.float32)
+    truth[:, :5] = 0.8  # true smoke in the top rows
+    alpha = np.zeros_like(truth)
+    alpha[0, 10:14, 12:15] = 0.9  # false smoke over bright: a 4x3 blob
+    alpha[1, 10:14, 2:5] = 0.9  # false smoke over dark: not counted
+    alpha[:, :5, 12:] = 0.9  # true smoke over bright: not counted
+    found = false_smoke_over_bright(alpha, truth, background)
+    bright_free = 2 * 15 * 10
+    assert found["false_smoke_bright_blob_px"] == 12
+    assert abs(found["false_smoke_bright_frac"] - 12 / bright_free) < 1e-9
+    assert abs(found["bright_background_frac"] - bright_free / truth.size) < 1e-9
+    none = false_smoke_over_bright(alpha, truth, background * 0.5)
+    assert none["false_smoke_bright_frac"] == 0.0 and none["false_smoke_bright_blob_px"] == 0.0
+
+
+def test_extraction_metrics_list_the_per_frame_iou_behind_the_mean():
+    rng = np.random.default_rng(0)
+    alpha = rng.random((5, 8, 8)).astype(np.float32)
+    frames = np.repeat(alpha[..., None], 3, axis=-1)
+    metrics = extraction_metrics(frames, alpha, alpha, alpha, None, alpha * 0.9, alpha, frames, 0.3)
+    assert len(metrics["mask_iou_per_frame"]) == 5
+    assert abs(np.mean(metrics["mask_iou_per_frame"]) - metrics["mask_iou"]) < 1e-12

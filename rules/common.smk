@@ -192,3 +192,13 @@ def scenario_settings(wildcards):
 
 def simulation_outputs(wildcards):
     return {name: checked(f"results/{wildcards.scene}/sim/{name}.h5") for name in scenarios(wildcards.scene)}
+
+
+# The suite report's inputs: each stage's metrics file, per suite scene (rules/suite.smk).
+SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
+                     "views": "view_metrics.json", "asset": "metrics.json"}
+
+
+def suite_inputs(stages):
+    """{stage: [results/{name}/<that stage's metrics file> for every suite scene]}."""
+    return {stage: [f"results/{name}/{SUITE_STAGE_FILES[stage]}" for name in SUITE] for stage in stages}

@@ -1,8 +1,5 @@
 # The scene suite (bench/suite.yaml, config `suite`): synthetic scenes with full ground truth, and
 # the report of every stage's figures over them.
-SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
-                     "views": "view_metrics.json", "asset": "metrics.json"}
-
 
 rule synthesize:
     """A synthetic scene from the suite's settings: video, ground truth, DUSt3R-like alignment, reference mask."""
@@ -23,10 +20,6 @@ rule synthesize:
     threads: 1
     script:
         "../scripts/synthesize.py"
-
-
-def suite_inputs(stages):
-    return {stage: [f"results/{name}/{SUITE_STAGE_FILES[stage]}" for name in SUITE] for stage in stages}
 
 
 rule suite_report:

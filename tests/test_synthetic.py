@@ -133,9 +133,9 @@ def test_smoke_absent_at_first_has_no_opacity_before_the_source_starts():
 
 
 def _blobs(density: np.ndarray) -> int:
-    """8-connected blobs of the density's front projection (sum over z) above a tenth of its maximum, in a band
-    above the sources (at the floor the two sources' spread joins them)."""
-    front = density.sum(axis=2)[:, S.GRID_SHAPE[1] // 6: S.GRID_SHAPE[1] // 2]
+    """8-connected blobs of the density's side projection (sum over x: as the default cameras see it) above a
+    tenth of its maximum, in a band above the sources (at the floor the two sources' spread joins them)."""
+    front = density.sum(axis=0)[S.GRID_SHAPE[1] // 6: S.GRID_SHAPE[1] // 2]
     _, labels = cv2.connectedComponents((front > 0.1 * front.max()).astype(np.uint8), connectivity=8)
     return int(labels.max())
 

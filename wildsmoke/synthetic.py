@@ -58,8 +58,9 @@ SIGMA_SCALE = {"light": 9.0, "dense": 80.0}
 FOCAL_FACTOR = 1.25  # focal length in px = 1.25 x width (data/README.md)
 REFERENCE_ALPHA = 0.03  # the reference mask: opacity of frame 0 above this (data/README.md)
 
-# Smoke source, in cells: its centre's height above the grid floor, the x offset of each of two
-# plumes from the grid's centre, and the jitter of the source centre per frame (the seed's
+# Smoke source, in cells: its centre's height above the grid floor, the z offset of each of two
+# plumes from the grid's centre (across the default azimuths' view, which looks along about +x,
+# so that the two stand side by side), and the jitter of the source centre per frame (the seed's
 # turbulence: the solver itself has no noise).
 SOURCE_HEIGHT = 4.0
 TWO_PLUME_OFFSET = 7.5
@@ -187,7 +188,7 @@ class Scene:
 def _source_centres(spec: SceneSpec) -> list[np.ndarray]:
     x, _, z = (0.5 * n for n in GRID_SHAPE)
     offsets = [0.0] if spec.plumes == 1 else [-TWO_PLUME_OFFSET, TWO_PLUME_OFFSET]
-    return [np.array([x + dx, SOURCE_HEIGHT, z]) for dx in offsets]
+    return [np.array([x, SOURCE_HEIGHT, z + dz]) for dz in offsets]
 
 
 def _blob(centre: np.ndarray, radius: float) -> np.ndarray:

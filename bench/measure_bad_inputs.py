@@ -12,7 +12,6 @@ import argparse
 import json
 import os
 import platform
-import shutil
 import signal
 import subprocess
 import sys
@@ -25,19 +24,10 @@ import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy", "tests/fast.yaml"]
 CONFIGS = ("config.yaml", "tests/fast.yaml")
 
-
-def checkout(root: Path) -> Path:
-    for name in SHIPPED:
-        source, target = REPO / name, root / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if source.is_dir():
-            shutil.copytree(source, target, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copy2(source, target)
-    return root
+sys.path.insert(0, str(REPO))
+from tests.test_workflow import checkout  # noqa: E402  (a copy of the workflow in a scratch folder)
 
 
 def snakemake(root: Path, *args: str, configs=CONFIGS, wait=True):
@@ -47,11 +37,6 @@ def snakemake(root: Path, *args: str, configs=CONFIGS, wait=True):
         return subprocess.Popen(command, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     result = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True)
     return result.returncode, result.stdout + result.stderr
-
-
-def error_lines(output: str) -> list[str]:
-    return [line for line in output.splitlines() if line.startswith(("wildsmoke", "config:")) and "error" in line
-            or line.startswith("WorkflowError") or line.startswith("    config:")]
 
 
 def scene_file(root: Path, name: str, **entry) -> str:
@@ -214,7 +199,7 @@ def main() -> None:
               "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bad_inputs.json").write_text(json.dumps({**header, "cases": cases, "inspect_memory": memory}, indent=1))
-    lines = [f"# Bad inputs and interruptions, rerun", "", *(f"- {k}: {v}" for k, v in header.items()), "",
+    lines = ["# Bad inputs and interruptions, rerun", "", *(f"- {k}: {v}" for k, v in header.items()), "",
              "| case | what the user sees now |", "|---|---|"]
     for case in cases:
         text = case["message"] + (f" ({case['detail']})" if case.get("detail") else "")

@@ -18,7 +18,7 @@ import pytest
 
 from tests.conftest import REPO
 from tests.test_workflow import checkout, run, snakemake
-from wildsmoke.io.atomic import atomic_path, stale_temporaries
+from wildsmoke.io.atomic import stale_temporaries
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.integrity import ReadCheck, h5_problem, png_problem
 from wildsmoke.io.runlog import sweep_stale_temporaries

@@ -40,9 +40,12 @@ def test_fft_loss_phase_is_wrapped_and_vanishes_on_identity():
 
 
 def test_fft_loss_decreases_under_gradient_descent():
-    target = torch.rand(1, 16, 16)
+    # Seeded: over 40 seeds the loss fell to 0.13-0.47 of its first value; unseeded draws left
+    # the wrapped phase term in a local minimum now and then (0.50 once in CI)
+    generator = torch.Generator().manual_seed(0)
+    target = torch.rand(1, 16, 16, generator=generator)
     # (from exactly zero the amplitude has no gradient direction: start from a faint image)
-    render = (0.01 * torch.rand(1, 16, 16)).requires_grad_(True)
+    render = (0.01 * torch.rand(1, 16, 16, generator=generator)).requires_grad_(True)
     opt = torch.optim.Adam([render], lr=0.02)
     first = None
     for _ in range(100):
@@ -50,8 +53,8 @@ def test_fft_loss_decreases_under_gradient_descent():
         loss = fft_loss(render, target)
         loss.backward()
         opt.step()
-        first = first if first is not None else float(loss)
-    assert float(loss) < 0.5 * first
+        first = first if first is not None else float(loss.detach())
+    assert float(loss.detach()) < 0.5 * first
 
 
 def test_warmup_is_linear_then_one():

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.listing import few
 from wildsmoke.io.provenance import dumps
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -122,8 +123,7 @@ def read_mask_folder(folder: str | os.PathLike, count: int,
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".png")
     if len(files) < count:
         others = sorted(p.name for p in folder.iterdir() if p.suffix.lower() != ".png")
-        shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
-        found = f" (other files, not read: {shown})" if others else ""
+        found = f" (other files, not read: {few(others)})" if others else ""
         raise ValueError(f"{folder}: holds {len(files)} mask PNGs{found}, expected one a frame, frames.total = {count}")
     files = files[:count]
     first = png_size(files[0])

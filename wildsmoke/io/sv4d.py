@@ -12,20 +12,16 @@ from pathlib import Path
 
 import cv2
 
+from wildsmoke.io.listing import LISTED, few
 from wildsmoke.io.video import MIN_FRAME_SIDE_PX
 
 SV4D_NAME = re.compile(r"^(\d{6})_v(\d{3})\.mp4$")
 INPUT_VIEW = 0  # v000: the conditioning (input) view, not one of the generated offsets
-SHOWN = 5  # names listed in an error
 
 
 def sv4d_name(first: int, view: int) -> str:
     """The file name SV4D gives view ``view`` (1-based) of the clip starting at frame ``first``."""
     return f"{first:06d}_v{view:03d}.mp4"
-
-
-def _few(names: list[str]) -> str:
-    return ", ".join(names[:SHOWN]) + (f" and {len(names) - SHOWN} more" if len(names) > SHOWN else "")
 
 
 def _probe(path: Path, frames: int) -> None:
@@ -73,16 +69,16 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
     expected = {sv4d_name(first, v) for first in starts for v in range(1, views + 1)}
     found = {p.name: SV4D_NAME.match(p.name) for p in folder.iterdir()}
     found = {name: match for name, match in found.items() if match}
-    grid = ", ".join(str(s) for s in starts[:SHOWN]) + (", ..." if len(starts) > SHOWN else "")
+    grid = ", ".join(str(s) for s in starts[:LISTED]) + (", ..." if len(starts) > LISTED else "")
     step = starts[1] if len(starts) > 1 else 0  # clip length - 1: the starts' spacing
     missing = sorted(expected - set(found))
     if missing:
         first, view = int(missing[0][:6]), int(missing[0][8:11])
         what = f"{missing[0]} is the view at {offsets[view - 1]:+g} deg of the clip starting at frame {first}"
         have = sorted({int(m.group(1)) for m in found.values()})
-        seen = f"; the folder has clips starting at {_few([str(s) for s in have])}" if have else "; the folder has no SV4D video"
+        seen = f"; the folder has clips starting at {few([str(s) for s in have])}" if have else "; the folder has no SV4D video"
         raise ValueError(
-            f"{folder}: missing {len(missing)} of {len(expected)} SV4D videos, first {_few(missing)}: expected "
+            f"{folder}: missing {len(missing)} of {len(expected)} SV4D videos, first {few(missing)}: expected "
             f"v001..v{views:03d} (one per views.offsets = {list(offsets)}) for each clip starting at frame {grid} "
             f"(clips overlap by one frame); {what}{seen}")
     extra = []
@@ -95,7 +91,7 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
         elif step and first % step:
             extra.append(f"{name} (no clip starts at frame {first}; clips start at {grid})")
     if extra:
-        raise ValueError(f"{folder}: unexpected SV4D videos: {_few(extra)}: expected one video per offset of "
+        raise ValueError(f"{folder}: unexpected SV4D videos: {few(extra)}: expected one video per offset of "
                          f"views.offsets, v001..v{views:03d}, for each clip (generate the views with the same offsets)")
     out = {}
     for first, last in clips:

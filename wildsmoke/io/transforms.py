@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wildsmoke.io.listing import few
+
 ENTRY_LISTS = ("train_videos", "test_videos")
 REQUIRED_KEYS = ("transform_matrix", "camera_angle_x")
 # A camera-to-world matrix is a rigid transform: its rotation part R has det(R) = 1 and
@@ -23,7 +25,6 @@ REQUIRED_KEYS = ("transform_matrix", "camera_angle_x")
 # mirrored matrix.
 RIGID_TOLERANCE = 1e-3
 ASPECT_TOLERANCE = 0.01  # relative: camera_hw's W/H against the video's
-SHOWN_NAMES = 5  # file names listed when none matches
 
 
 @dataclass(frozen=True)
@@ -110,8 +111,7 @@ def parse_transforms(text: str, name: str, video_name: str, frames: int,
     chosen = [(label, e) for label, e in entries if e["file_name"] == video_name]
     if not chosen:
         names = [e["file_name"] for _, e in entries]
-        shown = ", ".join(repr(n) for n in names[:SHOWN_NAMES]) + (
-            f" and {len(names) - SHOWN_NAMES} more" if len(names) > SHOWN_NAMES else "")
+        shown = few([repr(n) for n in names])
         raise ValueError(f"{name}: no entry with file_name {video_name!r} (the scene's video); "
                          f"found {len(names)}: {shown or 'none'}")
     if len(chosen) > 1:

@@ -6,6 +6,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from wildsmoke.io.listing import few
+
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov")
 FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")
 # The first bytes of each frame type: a file whose suffix says image but whose bytes do not is
@@ -22,12 +24,6 @@ def frame_files(folder: str | os.PathLike) -> list[Path]:
     """The frame images of a folder, in name order."""
     folder = Path(folder)
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
-
-
-def _few(names: list[str], limit: int = 5) -> str:
-    """Up to ``limit`` names, and how many more."""
-    shown = ", ".join(names[:limit])
-    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
 
 
 def _check_count(source: Path, count: int) -> None:
@@ -88,7 +84,7 @@ def _read_folder(source: Path, count: int) -> np.ndarray:
     files = frame_files(source)
     if len(files) < count:
         others = sorted(p.name for p in source.iterdir() if p.suffix.lower() not in FRAME_SUFFIXES)
-        found = f"; other files: {_few(others)}" if others else ""
+        found = f"; other files: {few(others)}" if others else ""
         raise ValueError(f"{source}: holds {len(files)} frames ({'/'.join(FRAME_SUFFIXES)}){found}; "
                          f"expected at least frames.total = {count}")
     files = files[:count]

@@ -11,7 +11,6 @@ naming the commit, the command and the machine.
 import argparse
 import json
 import os
-import platform
 import signal
 import subprocess
 import sys
@@ -28,6 +27,7 @@ CONFIGS = ("config.yaml", "tests/fast.yaml")
 
 sys.path.insert(0, str(REPO))
 from tests.test_workflow import checkout  # noqa: E402  (a copy of the workflow in a scratch folder)
+from wildsmoke.io.provenance import measurement_origin  # noqa: E402
 
 
 def snakemake(root: Path, *args: str, configs=CONFIGS, wait=True):
@@ -190,13 +190,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     args = parser.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory() as scratch:
         cases = run_cases(Path(scratch))
         memory = inspect_memory(Path(scratch))
-    cpu = next((l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines() if l.startswith("model name")), "?")
-    header = {"commit": commit, "command": "python bench/measure_bad_inputs.py", "machine": f"{cpu}, {os.cpu_count()} cores, {platform.platform()}",
-              "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    origin = measurement_origin(REPO)
+    header = {"commit": origin["commit"], "command": "python bench/measure_bad_inputs.py", "machine": origin["machine"],
+              "date": origin["date"]}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bad_inputs.json").write_text(json.dumps({**header, "cases": cases, "inspect_memory": memory}, indent=1))
     lines = ["# Bad inputs and interruptions, rerun", "", *(f"- {k}: {v}" for k, v in header.items()), "",

@@ -10,10 +10,7 @@ long ones included.
 """
 
 import argparse
-import datetime
 import json
-import os
-import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +19,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from wildsmoke.io.provenance import measurement_origin  # noqa: E402
 from wildsmoke.suite import QUARTER_MIN_FRAMES, markdown, table  # noqa: E402
 
 
@@ -47,11 +45,9 @@ def main() -> None:
                   if line.startswith("wildsmoke ") and ": error:" in line]
         failed[name] = errors[0] if errors else "no extraction metrics"
     report = table(scenes, ("extraction",))
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
-    cpu = next((l.split(":", 1)[1].strip() for l in Path("/proc/cpuinfo").read_text().splitlines()
-                if l.startswith("model name")), platform.processor())
-    header = {"commit": commit or "unknown", "command": "python bench/measure_suite.py (" + " ".join(command[2:]) + ")",
-              "machine": f"{cpu}, {os.cpu_count()} cores", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="minutes"),
+    origin = measurement_origin(REPO)
+    header = {"commit": origin["commit"], "command": "python bench/measure_suite.py (" + " ".join(command[2:]) + ")",
+              "machine": origin["machine"], "date": origin["date"],
               "scenes": f"{len(scenes)} of {len(short)} short scenes measured"}
     text = markdown("Scene suite: extraction (short scenes)", report, short, {}, header)
     if failed:

@@ -1,12 +1,9 @@
 """suite_report: the suite's per-scene figures, mean and worst -> results/suite/{report}.md and .json."""
 
-import datetime
 import json
-import os
-import platform
-import subprocess
 
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.provenance import measurement_origin
 from wildsmoke.io.runlog import start
 from wildsmoke.suite import QUARTER_MIN_FRAMES, markdown, quarter_ious, table
 
@@ -25,27 +22,7 @@ quarters = {name: quarter_ious(scenes[name]["extraction"]["mask_iou_per_frame"])
             if settings[name]["frames"] >= QUARTER_MIN_FRAMES and "mask_iou_per_frame" in scenes[name]["extraction"]}
 
 
-def commit() -> str:
-    try:
-        done = subprocess.run(["git", "rev-parse", "HEAD"], cwd=snakemake.params.repo, capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return "unknown"
-    return done.stdout.strip() if done.returncode == 0 and done.stdout.strip() else "unknown"
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-header = {"commit": commit(), "machine": f"{cpu_model()}, {os.cpu_count()} cores ({platform.node()})",
-          "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"), "scenes": str(len(names))}
+header = {**measurement_origin(snakemake.params.repo), "scenes": str(len(names))}
 log.info("%s", header)
 with atomic_path(snakemake.output.table) as tmp:
     tmp.write_text(markdown(snakemake.params.title, report, settings, quarters, header))

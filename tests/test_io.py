@@ -292,3 +292,15 @@ def test_results_are_read_when_they_fit_their_format(tmp_path):
     write_h5(tmp_path / "other.h5", {"alpha": np.full((2, 4, 4), 5.0, np.float32)}, {"stage": "test"})
     assert np.isnan(read_h5(tmp_path / "cameras.h5", "depth")[0]).sum() == 1
     assert read_h5(tmp_path / "other.h5", "alpha")[0].max() == 5.0  # a file name without a format is read as it is
+
+
+def test_measurement_origin_names_the_commit_or_says_unknown(tmp_path):
+    import subprocess
+
+    from tests.conftest import REPO
+    from wildsmoke.io.provenance import measurement_origin
+
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    origin = measurement_origin(REPO)
+    assert origin["commit"] == (head or "unknown") and "cores" in origin["machine"] and origin["date"].endswith("UTC")
+    assert measurement_origin(tmp_path)["commit"] == "unknown"  # not a git checkout

@@ -1,13 +1,17 @@
 """Provenance carried by every stage output: stage, parameters, input hashes, versions."""
 
+import datetime
 import hashlib
 import json
 import os
+import platform
+import subprocess
 from pathlib import Path
 
 import wildsmoke
 
 HASH_CHUNK_BYTES = 1 << 20
+GIT_TIMEOUT_S = 10  # a report's commit comes from git; a hung git leaves it "unknown"
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -37,3 +41,25 @@ def make_provenance(stage: str, params: dict, inputs: dict[str, str | os.PathLik
 def dumps(provenance: dict) -> str:
     """Provenance as canonical JSON text."""
     return json.dumps(provenance, sort_keys=True, default=str)
+
+
+def measurement_origin(repo: str | os.PathLike) -> dict[str, str]:
+    """Where a measurement was made, for the head of a report: the checkout's commit, the machine, the date.
+
+    ``{"commit": short hash of HEAD in ``repo`` (``"unknown"`` without git), "machine": CPU model,
+    cores and platform, "date": UTC, to the minute}``.
+    """
+    try:
+        done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True,
+                              timeout=GIT_TIMEOUT_S)
+        commit = done.stdout.strip() if done.returncode == 0 else ""
+    except (OSError, subprocess.TimeoutExpired):
+        commit = ""
+    try:
+        cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                    if line.startswith("model name")), "")
+    except OSError:  # no /proc (not Linux)
+        cpu = ""
+    return {"commit": commit or "unknown",
+            "machine": f"{cpu or platform.processor() or 'unknown CPU'}, {os.cpu_count()} cores, {platform.platform()}",
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}

@@ -10,6 +10,7 @@ import pytest
 
 from tests.conftest import REPO
 from wildsmoke import synthetic as S
+from wildsmoke.cameras import F_FLIP
 from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.gt import GT_SHAPES, read_gt
 
@@ -66,7 +67,7 @@ def test_composite_is_the_video_frame_within_rounding(scene):
 
 def test_pointmaps_project_back_to_their_own_pixel(scene):
     gt, d = scene.gt, scene.dust3r
-    first_cv = gt["c2w"][0] @ S.CV_FLIP
+    first_cv = gt["c2w"][0] @ F_FLIP
     world = d["pts3d"].astype(np.float64) / S.DUST3R_SCALE @ first_cv[:3, :3].T + first_cv[:3, 3]
     j, i = np.meshgrid(np.arange(SIZE) + 0.5, np.arange(SIZE) + 0.5)
     k = gt["K"]
@@ -80,7 +81,7 @@ def test_pointmaps_project_back_to_their_own_pixel(scene):
         # DUSt3R's pose of frame t, back in our world, is frame t's camera
         pose = d["poses"][t].astype(np.float64)
         pose[:3, 3] /= S.DUST3R_SCALE
-        np.testing.assert_allclose(first_cv @ pose @ S.CV_FLIP, gt["c2w"][t], atol=1e-5)
+        np.testing.assert_allclose(first_cv @ pose @ F_FLIP, gt["c2w"][t], atol=1e-5)
     smoke = gt["alpha_input"] > S.SURFACE_ALPHA
     assert smoke.any()
     hi = S.GRID_LO + np.array(S.GRID_SHAPE) * S.VOXEL

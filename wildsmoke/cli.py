@@ -4,7 +4,6 @@ import argparse
 import itertools
 import json
 import math
-import pickle
 import sys
 import zipfile
 import zlib
@@ -184,6 +183,8 @@ def _ply_lines(path: Path) -> tuple[list[str], dict | None]:
 def _pt_lines(path: Path) -> tuple[list[str], dict | None]:
     import torch
 
+    from wildsmoke.io.checkpoint import read_torch_checkpoint
+
     with path.open("rb") as file:  # torch.save writes zip archives (since torch 1.6); torch.load checks no CRC
         try:
             with zipfile.ZipFile(file) as archive:
@@ -192,14 +193,7 @@ def _pt_lines(path: Path) -> tuple[list[str], dict | None]:
             raise ValueError(f"{path}: not a readable zip archive, as torch.save writes ({error or type(error).__name__})") from error
     if damaged is not None:
         raise ValueError(f"{path}: corrupt: archive member {damaged!r} fails its CRC")
-    try:
-        content = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:  # weights_only refuses objects other than tensors and containers
-        refusal = next((line.strip() for line in str(error).splitlines() if "WeightsUnpickler error" in line), "")
-        raise ValueError(f"{path}: torch.load(weights_only=True) refuses it: {refusal or type(error).__name__}") from error
-    except RuntimeError as error:  # PytorchStreamReader's error for an archive laid out unlike torch.save's
-        raise ValueError(f"{path}: not a torch.save archive: {str(error).partition(chr(10))[0]}") from error
-    content = _object(content, "the checkpoint")
+    content = _object(read_torch_checkpoint(path), "the checkpoint")
     state = _object(content.get("state_dict", {}), "state_dict")
     if not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise ValueError(f"{path}: state_dict holds values other than tensors")

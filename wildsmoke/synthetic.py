@@ -41,8 +41,8 @@ import torch
 import torch.nn.functional as F
 
 from wildsmoke import eulerian as E
-from wildsmoke.cameras import camera_rays_gl, pixel_centres
-from wildsmoke.views import render_density
+from wildsmoke.cameras import F_FLIP, camera_rays_gl, pixel_centres
+from wildsmoke.views import ray_box, render_density, sample_volume
 
 SMOKE_KINDS = ("light", "dense")
 BACKGROUNDS = ("photo", "bright", "sky", "wall", "grey", "moving")
@@ -107,7 +107,6 @@ DUST3R_BACKGROUND_CONF = 6.0
 DUST3R_SMOKE_CONF = 1.5
 DUST3R_SMOKE_CONF_GAIN = 2.0
 DUST3R_FAINT_CONF = 1.2
-CV_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL camera axes <-> OpenCV's
 
 # Guards.
 DIRECTION_FLOOR = 1e-9  # ray direction components below this are treated as parallel
@@ -415,7 +414,7 @@ class Disc:
 
 def moving_disc(c2w0: np.ndarray, target_height: float, frames: int, rng: np.random.Generator) -> Disc:
     """A textured disc behind the look-at point as camera 0 sees it, crossing its view left to right."""
-    forward, right = -c2w0[:3, 2], c2w0[:3, 0]
+    forward = -c2w0[:3, 2]
     forward_flat = forward * np.array([1.0, 0.0, 1.0])
     forward_flat = forward_flat / max(np.linalg.norm(forward_flat), NORM_FLOOR)
     right_flat = np.cross(forward_flat, [0.0, 1.0, 0.0])
@@ -504,18 +503,13 @@ def surface_points(density: np.ndarray, sigma_scale: float, c2w: np.ndarray, k: 
     hi = lo + (shape - 1.0) * VOXEL
     dirs = camera_rays_gl(c2w, k, pixel_centres(size, size)[rays])
     origin = c2w[:3, 3]
-    safe = np.where(np.abs(dirs) < DIRECTION_FLOOR, DIRECTION_FLOOR, dirs)
-    t_lo, t_hi = (lo - origin) / safe, (hi - origin) / safe
-    near = np.maximum(np.minimum(t_lo, t_hi).max(axis=1), 0.0)
-    far = np.maximum(np.maximum(t_lo, t_hi).min(axis=1), near)
+    near, far = ray_box(origin, dirs, lo, hi)
+    far = np.maximum(far, near)
     dt = step * VOXEL
     samples = max(1, int(np.ceil((far - near).max() / dt)))
     t = near[:, None] + (np.arange(samples) + 0.5) * dt
-    index = (origin + dirs[:, None, :] * t[..., None] - lo) / VOXEL
-    grid = torch.from_numpy((2.0 * index / (shape - 1.0) - 1.0)[..., ::-1].astype(np.float32).copy())
     volume = torch.from_numpy(np.ascontiguousarray(density, np.float32))[None, None]
-    values = F.grid_sample(volume, grid.reshape(1, -1, 1, 1, 3), mode="bilinear", padding_mode="zeros",
-                           align_corners=True).numpy().reshape(len(rays), samples)
+    values = sample_volume(volume, origin, dirs, t, lo, VOXEL, shape - 1.0)[0]
     tau = np.where(t < far[:, None], values, 0.0) * (sigma_scale * dt)
     opacity = -np.expm1(-np.cumsum(tau, axis=1))
     half = 0.5 * np.maximum(opacity[:, -1:], ALPHA_FLOOR)
@@ -527,7 +521,7 @@ def surface_points(density: np.ndarray, sigma_scale: float, c2w: np.ndarray, k: 
 
 def dust3r_arrays(c2w: np.ndarray, k: np.ndarray, points: np.ndarray, alpha: np.ndarray) -> dict:
     """dust3r.npz's arrays from GT cameras (T,4,4) OpenGL, K, world points (T,H,W,3), opacity (T,H,W)."""
-    cv = c2w @ CV_FLIP
+    cv = c2w @ F_FLIP  # OpenGL camera axes -> OpenCV's
     poses = np.linalg.inv(cv[0]) @ cv
     poses[:, :3, 3] *= DUST3R_SCALE
     world_to_first = np.linalg.inv(cv[0])

@@ -476,6 +476,30 @@ def light_transmittance(density: np.ndarray, voxel: float, sigma_scale: float) -
     return np.exp(-above)[:, ::-1, :]
 
 
+def ray_box(origin: np.ndarray, dirs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the rays ``origin + t dirs`` (dirs (N,3)) enter and leave the box [lo, hi]: (near, far) (N,), near >= 0.
+
+    A ray misses the box where ``far <= near``. Direction components below DIRECTION_FLOOR count as
+    parallel to that slab.
+    """
+    safe = np.where(np.abs(dirs) < DIRECTION_FLOOR, DIRECTION_FLOOR, dirs)
+    t_lo, t_hi = (lo - origin) / safe, (hi - origin) / safe
+    return np.maximum(np.minimum(t_lo, t_hi).max(axis=1), 0.0), np.maximum(t_lo, t_hi).min(axis=1)
+
+
+def sample_volume(volume: torch.Tensor, origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, lo: np.ndarray,
+                  voxel: float, span: np.ndarray) -> np.ndarray:
+    """Trilinear samples (C,N,S) of ``volume`` (1,C,X,Y,Z) at ``origin + t dirs``, dirs (N,3), t (N,S) world units.
+
+    Cell (i,j,k) of the volume sits at ``lo + (i,j,k) voxel`` (``lo``: the first cell's centre);
+    ``span`` is the shape minus 1; zero outside the hull of the cell centres.
+    """
+    index = (origin + dirs[:, None, :] * t[..., None] - lo) / voxel
+    grid = torch.from_numpy((2.0 * index / span - 1.0)[..., ::-1].astype(np.float32).copy())
+    return F.grid_sample(volume, grid.reshape(1, -1, 1, 1, 3), mode="bilinear", padding_mode="zeros",
+                         align_corners=True)[0, :, :, 0, 0].numpy().reshape(-1, *t.shape)
+
+
 def render_density(density: np.ndarray, grid_lo: np.ndarray, voxel: float, sigma_scale: float,
                    c2w: np.ndarray, k: np.ndarray, height: int, width: int, step: float = 0.5,
                    light: float = SHADING_LIGHT, ambient: float = SHADING_AMBIENT) -> tuple[np.ndarray, np.ndarray]:
@@ -497,10 +521,7 @@ def render_density(density: np.ndarray, grid_lo: np.ndarray, voxel: float, sigma
     hi = lo + (shape - 1.0) * voxel
     dirs = camera_rays_gl(c2w, np.asarray(k, np.float64), pixel_centres(height, width))
     origin = c2w[:3, 3]
-    safe = np.where(np.abs(dirs) < DIRECTION_FLOOR, DIRECTION_FLOOR, dirs)
-    t_lo, t_hi = (lo - origin) / safe, (hi - origin) / safe
-    near = np.maximum(np.minimum(t_lo, t_hi).max(axis=1), 0.0)
-    far = np.maximum(t_lo, t_hi).min(axis=1)
+    near, far = ray_box(origin, dirs, lo, hi)
     hit = np.flatnonzero(far > near)
     smoke = np.zeros(height * width, np.float32)
     alpha = np.zeros(height * width, np.float32)
@@ -516,10 +537,7 @@ def render_density(density: np.ndarray, grid_lo: np.ndarray, voxel: float, sigma
         rays = hit[start: start + chunk]
         t = near[rays, None] + (np.arange(samples) + 0.5) * dt
         inside = t < far[rays, None]
-        index = (origin + dirs[rays, None, :] * t[..., None] - lo) / voxel
-        grid = torch.from_numpy((2.0 * index / span - 1.0)[..., ::-1].astype(np.float32).copy())
-        values = F.grid_sample(volume, grid.reshape(1, -1, 1, 1, 3), mode="bilinear", padding_mode="zeros",
-                               align_corners=True)[0, :, :, 0, 0].numpy().reshape(2, len(rays), samples)
+        values = sample_volume(volume, origin, dirs[rays], t, lo, voxel, span)
         tau = np.where(inside, values[0], 0.0) * (sigma_scale * dt)
         before = np.cumsum(tau, axis=1) - tau
         emission = ambient + light * values[1]

@@ -47,6 +47,7 @@ def read_torch_checkpoint(path: str | os.PathLike) -> object:
         raise ValueError(f"{path}: cannot read as a torch checkpoint (truncated or not a torch file: "
                          f"{type(error).__name__}: {_first_line(error)}): expected a file written by torch.save") from None
 
+
 def load_dehaze_weights(model: torch.nn.Module, path: str | os.PathLike) -> None:
     """Read the official DehazeFormer checkpoint at ``path`` into ``model``, checked first.
 

@@ -247,3 +247,21 @@ def test_reveal_hidden_by_depth_when_given_cameras():
     hidden = reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames))
     assert hidden.method == "depth" and hidden.summary().endswith("by depth")
     assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 50.0
+
+
+def test_sample_at_takes_more_points_than_remap_takes_rows():
+    from wildsmoke.reveal import sample_at
+
+    rng = np.random.default_rng(3)
+    image = rng.uniform(0, 1, (40, 50, 3)).astype(np.float32)
+    n = 40_000  # over SHRT_MAX: one column of n rows is what cv2.remap refuses
+    x = rng.uniform(0, 49, n).astype(np.float32)
+    y = rng.uniform(0, 39, n).astype(np.float32)
+    colour = sample_at(image, x, y, cv2.INTER_LINEAR)
+    assert colour.shape == (n, 3)
+    chunks = [cv2.remap(image, x[i:i + 20_000, None], y[i:i + 20_000, None], cv2.INTER_LINEAR)[:, 0]
+              for i in range(0, n, 20_000)]  # one column each, as reveal_by_depth sampled before
+    np.testing.assert_array_equal(colour, np.concatenate(chunks))
+    nearest = sample_at(image[..., 0], np.array([1.2, 48.7], np.float32), np.array([0.4, 38.6], np.float32),
+                        cv2.INTER_NEAREST)
+    np.testing.assert_array_equal(nearest, [image[0, 1, 0], image[39, 49, 0]])

@@ -54,6 +54,8 @@ REVEAL_METHODS = ("depth", "flow")
 # depth there is within this fraction of the source's own depth at the pixel it lands on;
 # otherwise something else (the smoke, a nearer object) is in front of it, or a depth is wrong.
 DEPTH_TOLERANCE = 0.05
+# Points per row of the maps that ``sample_at`` hands cv2.remap (which refuses SHRT_MAX rows or more).
+SAMPLE_COLUMNS = 1024
 # Floor of an inverse depth (1 / world units) before inverting it back: the z-buffer's holes are
 # filled by push-pull of 1 / depth, which is 0 only where no depth at all is known.
 INVERSE_DEPTH_FLOOR = 1e-6
@@ -214,6 +216,22 @@ def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, 
     return 1.0 / np.maximum(inverse, INVERSE_DEPTH_FLOOR)
 
 
+def sample_at(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int) -> np.ndarray:
+    """``image (H,W[,C])`` sampled at the points ``(x, y)`` (N,) float32 pixel coordinates: (N[,C]).
+
+    cv2.remap takes maps of fewer than SHRT_MAX rows and columns, so the N points are laid out
+    as rows of SAMPLE_COLUMNS (the last one padded) rather than one column: a 256 px frame has
+    65,536 pixels to look up.
+    """
+    n = len(x)
+    rows = max(1, -(-n // SAMPLE_COLUMNS))
+    grid_x = np.zeros(rows * SAMPLE_COLUMNS, np.float32)
+    grid_y = np.zeros(rows * SAMPLE_COLUMNS, np.float32)
+    grid_x[:n], grid_y[:n] = x, y
+    sampled = cv2.remap(image, grid_x.reshape(rows, SAMPLE_COLUMNS), grid_y.reshape(rows, SAMPLE_COLUMNS), interpolation)
+    return sampled.reshape((rows * SAMPLE_COLUMNS,) + image.shape[2:])[:n]
+
+
 def reveal_by_depth(frames: np.ndarray, clean: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray,
                     window: int, progress: Callable[[int], object] | None = None,
                     targets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -253,16 +271,16 @@ def reveal_by_depth(frames: np.ndarray, clean: np.ndarray, c2w: np.ndarray, k: n
                     if not 0 <= source < n_frames or not todo.any():
                         continue
                     uv, seen_depth = project_gl(points, c2w[source], k[source])
-                    map_x = (uv[:, 0] - 0.5).astype(np.float32)[:, None]  # remap samples at pixel centres
-                    map_y = (uv[:, 1] - 0.5).astype(np.float32)[:, None]
-                    hit = todo & (seen_depth > MIN_DEPTH) & (map_x[:, 0] >= 0) & (map_x[:, 0] <= width - 1)
-                    hit &= (map_y[:, 0] >= 0) & (map_y[:, 0] <= height - 1)
-                    hit &= cv2.remap(clean_f[source], map_x, map_y, cv2.INTER_LINEAR)[:, 0] > SOURCE_CLEAN_LEVEL
-                    own = cv2.remap(depth[source], map_x, map_y, cv2.INTER_NEAREST)[:, 0]
+                    map_x = (uv[:, 0] - 0.5).astype(np.float32)  # remap samples at pixel centres
+                    map_y = (uv[:, 1] - 0.5).astype(np.float32)
+                    hit = todo & (seen_depth > MIN_DEPTH) & (map_x >= 0) & (map_x <= width - 1)
+                    hit &= (map_y >= 0) & (map_y <= height - 1)
+                    hit &= sample_at(clean_f[source], map_x, map_y, cv2.INTER_LINEAR) > SOURCE_CLEAN_LEVEL
+                    own = sample_at(depth[source], map_x, map_y, cv2.INTER_NEAREST)
                     with np.errstate(invalid="ignore"):  # NaN (unmeasured) compares False: not seen
                         hit &= np.abs(own - seen_depth) < DEPTH_TOLERANCE * seen_depth
                     if hit.any():
-                        colour = cv2.remap(frames[source], map_x, map_y, cv2.INTER_LINEAR)[:, 0]
+                        colour = sample_at(frames[source], map_x, map_y, cv2.INTER_LINEAR)
                         revealed[t][rows[hit], cols[hit]] = colour[hit]
                         found[t][rows[hit], cols[hit]] = True
                         todo &= ~hit

@@ -25,7 +25,8 @@ suite:
   suite_photo_dolly_leaving:  # close and low: the plume rises out of the top of the frame, the wind pushes it sideways
     {frames: 64, size: 128, seed: 113, smoke: light, background: photo, camera: dolly, radius: [1.5, 1.2],
      target_height: 0.45, wind: 0.012, wind_turn_deg: 30}
-  suite_photo_orbit_late:  # smoke absent at first: the source starts at frame 12 (an empty reference mask)
-    {frames: 64, size: 128, seed: 114, smoke: light, background: photo, camera: orbit, source_start: 12}
+  suite_photo_orbit_late:  # smoke absent at first: the source starts at frame 12, annotated at frame 24
+    {frames: 64, size: 128, seed: 114, smoke: light, background: photo, camera: orbit, source_start: 12,
+     reference_frame: 24}
   suite_long_photo_orbit_light: {frames: 270, size: 256, seed: 115, smoke: light, background: photo, camera: orbit}
   suite_long_photo_handheld_light: {frames: 270, size: 256, seed: 116, smoke: light, background: photo, camera: handheld}

@@ -1,5 +1,5 @@
 rule annotate:
-    """The reference mask of frame 0: the given PNG, or GrabCut from the scene's box."""
+    """The reference mask of the reference frame: the given PNG, or GrabCut from the scene's box."""
     input:
         unpack(reference_input),
         frames=result("frames.h5"),
@@ -8,6 +8,7 @@ rule annotate:
         preview="results/{scene}/reference_overlay.png",
     params:
         box=lambda w: scene(w).get("box"),
+        reference_frame=reference_frame,
         settings=config["annotate"],
         code=script_digest("annotate"),
     log:

@@ -6,7 +6,7 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
-from wildsmoke.config import SUITE_FILE, ConfigError, add_suite_scenes, check_scenes, schema_errors, train_frames
+from wildsmoke.config import SUITE_FILE, SUITE_STAGE_FILES, ConfigError, add_suite_scenes, check_scenes, schema_errors, train_frames
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
 
@@ -85,6 +85,11 @@ def video_input(wildcards):
 
     video = scene(wildcards)["video"]
     return [str(p) for p in frame_files(video)] if os.path.isdir(video) else video
+
+
+def reference_frame(wildcards):
+    """The frame the scene's reference mask or box annotates (config scenes.NAME.reference_frame, default 0)."""
+    return scene(wildcards).get("reference_frame", 0)
 
 
 def reference_input(wildcards):
@@ -192,11 +197,6 @@ def scenario_settings(wildcards):
 
 def simulation_outputs(wildcards):
     return {name: checked(f"results/{wildcards.scene}/sim/{name}.h5") for name in scenarios(wildcards.scene)}
-
-
-# The suite report's inputs: each stage's metrics file, per suite scene (rules/suite.smk).
-SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
-                     "views": "view_metrics.json", "asset": "metrics.json"}
 
 
 def suite_inputs(stages):

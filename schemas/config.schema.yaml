@@ -72,6 +72,9 @@ properties:
       complete_opacity: {maximum: 1.0, minimum: 0.0, type: number}
       complete_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
       complete_window: {maximum: 10000, minimum: 1, type: integer}
+      change_gain: {maximum: 20.0, minimum: 0.0, type: number}
+      change_ratio: {maximum: 100.0, minimum: 1.0, type: number}
+      change_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
   cameras:
     type: object
     additionalProperties: false
@@ -307,6 +310,7 @@ $defs:
       plumes: {enum: [1, 2]}
       source_radius: {type: number, exclusiveMinimum: 0, description: cells}
       source_start: {type: integer, description: "frame the source starts at (negative: before the clip)"}
+      reference_frame: {type: integer, minimum: 0, description: "frame whose opacity gives the reference mask (smoke absent at first: a later one)"}
       source_stop: {type: [integer, "null"], description: "frame the source stops at (null: never)"}
       wind: {type: number, minimum: 0, description: side force, cells / frame^2}
       wind_angle_deg: {type: number}
@@ -385,9 +389,10 @@ $defs:
         not: {required: [reference_mask]}
     properties:
       video: {$ref: "#/$defs/path", description: "mp4/avi/mov file or a folder of png/jpg frames"}
-      reference_mask: {$ref: "#/$defs/path", description: "png of frame 0, nonzero = smoke"}
+      reference_mask: {$ref: "#/$defs/path", description: "png of the reference frame, nonzero = smoke"}
+      reference_frame: {type: integer, minimum: 0, description: "frame (from 0) that reference_mask or box annotates, below frames.total; default 0"}
       box:
-        description: "[x0, y0, x1, y1] around the smoke in frame 0, source pixels (the SAM click)"
+        description: "[x0, y0, x1, y1] around the smoke in the reference frame, source pixels (the SAM click)"
         type: array
         items: {type: number, minimum: 0}
         minItems: 4

@@ -1,4 +1,4 @@
-"""annotate: the reference mask of frame 0 -> results/{scene}/reference_mask.png (255 = smoke)."""
+"""annotate: the reference mask of the reference frame -> results/{scene}/reference_mask.png (255 = smoke)."""
 
 import numpy as np
 
@@ -16,6 +16,10 @@ set_threads(snakemake.threads)
 attrs = read_attrs(snakemake.input.frames)
 source_size = (attrs["source_height"], attrs["source_width"])
 working = frames.shape[1:3]
+index = snakemake.params.reference_frame
+if index >= len(frames):
+    raise ValueError(f"config: scenes.{snakemake.wildcards.scene}.reference_frame = {index}: {snakemake.input.frames} "
+                     f"holds frames 0..{len(frames) - 1}; expected the frame the reference annotates")
 inputs = {"frames": snakemake.input.frames}
 if "mask" in snakemake.input.keys():
     inputs["mask"] = snakemake.input.mask
@@ -27,9 +31,9 @@ else:
     box, note = working_box(snakemake.params.box, source_size, working, key)
     if note:
         log.warning("%s", note)
-    mask = grabcut_mask(frames[0], box, snakemake.params.settings["grabcut_iterations"], f"{key} = {snakemake.params.box}")
+    mask = grabcut_mask(frames[index], box, snakemake.params.settings["grabcut_iterations"], f"{key} = {snakemake.params.box}")
     log.info("GrabCut from box %s: %d smoke pixels", snakemake.params.box, mask.sum())
 
 provenance = make_provenance("annotate", dict(snakemake.params.items()), inputs)
 write_png(snakemake.output.mask, mask.astype(np.uint8) * 255, provenance)
-write_png(snakemake.output.preview, overlay(frames[:1], mask[None].astype(np.float32))[0], provenance)
+write_png(snakemake.output.preview, overlay(frames[index:index + 1], mask[None].astype(np.float32))[0], provenance)

@@ -125,6 +125,33 @@ def test_annotate_script_reports_a_box_outside_a_downscaled_video_in_the_users_n
                                          r"video's 1920x1080 frame"):
         run_stage_script(monkeypatch, "annotate", input={"frames": str(frames)},
                          output={"mask": str(tmp_path / "m.png"), "preview": str(tmp_path / "p.png")},
-                         params={"box": [1950, 0, 2100, 500], "settings": {"grabcut_iterations": 1}},
+                         params={"box": [1950, 0, 2100, 500], "settings": {"grabcut_iterations": 1}, "reference_frame": 0},
                          wildcards={"scene": "city"}, log={"log": str(tmp_path / "annotate.log")})
     assert not (tmp_path / "m.png").exists()
+
+
+def _annotate(tmp_path, monkeypatch, frames, box, reference_frame):
+    from wildsmoke.io.h5 import write_h5
+
+    path = tmp_path / "frames.h5"
+    write_h5(path, {"frames": frames}, {"stage": "test"},
+             attrs={"source_height": frames.shape[1], "source_width": frames.shape[2]})
+    run_stage_script(monkeypatch, "annotate", input={"frames": str(path)},
+                     output={"mask": str(tmp_path / "m.png"), "preview": str(tmp_path / "p.png")},
+                     params={"box": box, "settings": {"grabcut_iterations": 3}, "reference_frame": reference_frame},
+                     wildcards={"scene": "late"}, log={"log": str(tmp_path / "annotate.log")})
+    from wildsmoke.io.png import read_mask_png
+
+    return read_mask_png(tmp_path / "m.png")
+
+
+def test_annotate_segments_the_reference_frame_it_is_given(tmp_path, monkeypatch):
+    rng = np.random.default_rng(0)
+    frames = np.repeat(rng.uniform(0.0, 0.3, (1, 48, 64, 3)).astype(np.float32), 3, axis=0)
+    frames[2, 16:32, 24:40] = 0.9  # the smoke shows only in frame 2
+    mask = _annotate(tmp_path, monkeypatch, frames, [16, 8, 48, 40], 2)
+    assert mask[18:30, 26:38].all() and not mask[:, :20].any()
+    with pytest.raises(ValueError, match=r"GrabCut found no smoke inside it \(the reference frame"):
+        _annotate(tmp_path, monkeypatch, frames * 0.0, [16, 8, 48, 40], 2)  # a black frame: nothing to segment
+    with pytest.raises(ValueError, match=r"config: scenes\.late\.reference_frame = 3: .*frames\.h5 holds frames 0\.\.2"):
+        _annotate(tmp_path, monkeypatch, frames, [16, 8, 48, 40], 3)

@@ -107,7 +107,7 @@ def box_scene(box):
          r"reference_mask = 'data/toy/reference_mask\.png'\)$"),
         (lambda c: c["scenes"]["toy"].pop("reference_mask"),
          r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has neither: reference_mask is a png "
-         r"of frame 0 \(nonzero = smoke\), box is \[x0, y0, x1, y1\]"),
+         r"of the reference frame \(nonzero = smoke\), box is \[x0, y0, x1, y1\]"),
         (box_scene([0, -1, 5, 5]), r"^config: scenes\.toy\.box = \[0, -1, 5, 5\]: item 1 = -1 is negative; expected "
                                    r"\[x0, y0, x1, y1\], four numbers >= 0 in source pixels"),
         (box_scene([0, "a", 5, 5]), r"^config: scenes\.toy\.box = \[0, 'a', 5, 5\]: item 1 = 'a' is not a number; expected"),
@@ -117,6 +117,9 @@ def box_scene(box):
         (box_scene([0, 1, 5, float("nan")]), r"^config: scenes\.toy\.box = \[0, 1, 5, nan\]: item 3 = nan is not finite"),
         (box_scene([5, 1, 5, 4]), r"^config: scenes\.toy\.box = \[5, 1, 5, 4\]: x1 = 5 is not greater than x0 = 5; "
                                   r"expected .* with x1 > x0 and y1 > y0"),
+        (lambda c: c["scenes"]["toy"].update(reference_frame=c["scenes"]["toy"]["frames"]["total"]),
+         r"^config: scenes\.toy\.reference_frame = (\d+): the clip keeps frames 0\.\.\d+ \(frames\.total = \1\); "
+         r"expected the frame that reference_mask annotates$"),
     ],
 )
 def test_scene_prompt_errors_name_the_scene_and_what_was_expected(config, edit, message):

@@ -254,6 +254,44 @@ def test_completion_without_a_background_or_a_depth_changes_nothing():
         assert np.array_equal(completed, edge_case)
 
 
+def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
+    frames, band, rim, cameras = faint_rim_clip()
+    config = masks.MaskConfig(change_gain=2.0)
+    evidence, summary = masks.change_evidence(frames, band, *cameras, config)
+    assert evidence.shape == band.shape and evidence.dtype == np.float32 and np.isfinite(evidence).all()
+    later = slice(1, None)
+    # the rim changes the background by 0.15 |0.9 - B|: mostly well above two grey levels
+    assert np.median(evidence[later][rim[later]]) > 1.0
+    away = np.zeros_like(rim)
+    away[:, :, :14] = away[:, :, 46:] = True  # more than CHANGE_NOISE_GAP_PX from the band and its rim
+    assert np.median(evidence[away]) < 0.0  # the background seen elsewhere matches: evidence against smoke
+    assert summary.startswith("change evidence on ")
+
+
+def test_change_evidence_is_zero_without_a_background_and_finite_on_flat_frames():
+    frames, band, _, cameras = faint_rim_clip()
+    unmeasured = np.full_like(cameras.depth, np.nan)
+    evidence, summary = masks.change_evidence(frames, band, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig())
+    assert not evidence.any() and "off" in summary
+    for flat in (np.zeros_like(frames), np.ones_like(frames)):  # black and saturated: every change is 0
+        evidence, _ = masks.change_evidence(flat, band, *cameras, masks.MaskConfig(change_gain=20.0))
+        assert np.isfinite(evidence).all() and (evidence <= 0.0).all()
+
+
+def test_change_evidence_grows_the_mask_where_it_is_positive_and_is_checked():
+    frames, alpha = synthetic_clip()
+    truth = alpha > SMOKE_ALPHA
+    plain = masks.propagate_masks(frames, truth[0], 0, FAST)
+    change = np.zeros(truth.shape, np.float32)
+    grown = np.stack([cv2.dilate(m.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) for m in plain])
+    change[grown] = 8.0  # strong evidence of smoke on a 2 px ring around each mask
+    pushed = masks.propagate_masks(frames, truth[0], 0, FAST, change=change)
+    assert np.array_equal(pushed[0], truth[0])
+    assert pushed[1:].sum() > plain[1:].sum()
+    with pytest.raises(ValueError, match="change evidence"):
+        masks.propagate_masks(frames, truth[0], 0, FAST, change=change[:, :-1])
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not (SHARED_DATA / "toy").is_dir(), reason="shared test data not found")
 def test_toy_scene_acceptance():
@@ -289,6 +327,6 @@ def test_masks_script_refuses_a_broken_dust3r_file_before_propagating(tmp_path, 
                          input={"frames": str(tmp_path / "frames.h5"), "reference": str(tmp_path / "reference_mask.png"),
                                 "dust3r": str(tmp_path / "dust3r.npz")},
                          output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
-                         params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0},
+                         params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0, "reference_frame": 0},
                          log={"log": str(tmp_path / "masks.log")})
     assert not (tmp_path / "masks.h5").exists()

@@ -130,7 +130,12 @@ def test_smoke_absent_at_first_has_no_opacity_before_the_source_starts():
     alpha = late.gt["alpha_input"].astype(np.float32)
     assert alpha[:start].max() == 0.0 and late.gt["density"][:start].max() == 0.0
     assert alpha[-1].max() > 0.05
-    assert not late.reference_mask.any()
+    assert not late.reference_mask.any()  # frame 0 shows no smoke: a later reference frame is needed
+    annotated = S.synthesize(tiny(source_start=start, size=32, reference_frame=FRAMES - 1))
+    np.testing.assert_array_equal(annotated.reference_mask, alpha[-1] > S.REFERENCE_ALPHA)
+    assert annotated.reference_mask.any()
+    with pytest.raises(ValueError, match=r"SceneSpec\.reference_frame = 8 is out of range"):
+        tiny(reference_frame=FRAMES)
 
 
 def _blobs(density: np.ndarray) -> int:

@@ -103,6 +103,6 @@ def grabcut_mask(frame: np.ndarray, box: tuple[float, float, float, float], iter
                 iterations, cv2.GC_INIT_WITH_RECT)
     mask = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
     if not mask.any():
-        raise ValueError(f"{name}: GrabCut found no smoke inside it (frame 0 at the working size {width}x{height}); "
-                         "expected a box around smoke that frame 0 shows, or a reference_mask")
+        raise ValueError(f"{name}: GrabCut found no smoke inside it (the reference frame at the working size "
+                         f"{width}x{height}); expected a box around smoke that the reference frame shows, or a reference_mask")
     return mask

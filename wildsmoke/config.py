@@ -21,7 +21,7 @@ def _key(path) -> str:
 
 
 PROMPTS = ("box", "reference_mask")  # a scene gives exactly one (DESIGN.md, Scene input)
-BOX_FORM = "[x0, y0, x1, y1], four numbers >= 0 in source pixels of frame 0 with x1 > x0 and y1 > y0"
+BOX_FORM = "[x0, y0, x1, y1], four numbers >= 0 in source pixels of the reference frame with x1 > x0 and y1 > y0"
 
 
 def _box_problem(box) -> str | None:
@@ -45,7 +45,8 @@ def _box_problem(box) -> str | None:
 
 
 def check_prompts(config: dict) -> None:
-    """Each scene's prompt: exactly one of ``box`` or ``reference_mask``, and a well-formed box.
+    """Each scene's prompt: exactly one of ``box`` or ``reference_mask``, a well-formed box, and a
+    ``reference_frame`` (the frame it annotates) inside the clip.
 
     Called by :func:`schema_errors` before the schema, whose ``oneOf`` would print the whole
     scene twice and say only that it "is not valid under any of the given schemas", and by
@@ -60,12 +61,17 @@ def check_prompts(config: dict) -> None:
         given = [k for k in PROMPTS if k in scene]
         if len(given) != 1:
             detail = ("has both: " + ", ".join(f"{k} = {scene[k]!r}" for k in PROMPTS) if given
-                      else "has neither: reference_mask is a png of frame 0 (nonzero = smoke), box is " + BOX_FORM)
+                      else "has neither: reference_mask is a png of the reference frame (nonzero = smoke), box is " + BOX_FORM)
             raise ConfigError(f"config: scenes.{name}: give exactly one of `box` or `reference_mask` ({detail})")
         if "box" in scene:
             problem = _box_problem(scene["box"])
             if problem:
                 raise ConfigError(f"config: scenes.{name}.box = {scene['box']!r}: {problem}; expected {BOX_FORM}")
+        reference, frames = scene.get("reference_frame", 0), scene.get("frames")
+        total = frames.get("total") if isinstance(frames, dict) else None
+        if isinstance(reference, int) and isinstance(total, int) and reference >= total > 0:  # total < 1: the schema says
+            raise ConfigError(f"config: scenes.{name}.reference_frame = {reference}: the clip keeps frames 0..{total - 1} "
+                              f"(frames.total = {total}); expected the frame that {given[0]} annotates")
 
 
 def schema_errors(config: dict, schema_path: str | os.PathLike) -> None:
@@ -130,6 +136,9 @@ def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:
 # generator settings (wildsmoke/synthetic.py SceneSpec); rule synthesize writes its files here,
 # and the entry becomes a scene of ``scenes`` that reads them.
 SUITE_FILE = "results/synthetic/{name}/{file}"
+# Each stage's metrics file in results/{scene}/ that the suite's report reads.
+SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
+                     "views": "view_metrics.json", "asset": "metrics.json"}
 SUITE_INPUTS = {"video": "video.mp4", "reference_mask": "reference_mask.png", "dust3r": "dust3r.npz", "gt": "gt.npz"}
 TRAIN_FRACTION = 0.89  # training frames of a clip (DESIGN.md: train = round(0.89 * frames))
 
@@ -147,4 +156,5 @@ def add_suite_scenes(config: dict) -> None:
             raise ConfigError(f"config: suite.{name}: a scene of that name exists already in `scenes`; rename one")
         entry = {key: SUITE_FILE.format(name=name, file=file) for key, file in SUITE_INPUTS.items()}
         total = settings["frames"]
-        scenes[name] = {**entry, "smoke": settings["smoke"], "frames": {"total": total, "train": train_frames(total)}}
+        scenes[name] = {**entry, "smoke": settings["smoke"], "frames": {"total": total, "train": train_frames(total)},
+                        "reference_frame": settings.get("reference_frame", 0)}

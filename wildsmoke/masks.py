@@ -28,6 +28,14 @@ of a mask whose smoothed opacity exceeds ``complete_opacity`` join it (bench/mea
 mean IoU toy / dev_light / dev_dense 0.819 / 0.791 / 0.853 -> 0.827 / 0.809 / 0.902; the settings
 were chosen on the same three scenes, and gain on each over reach 2-6 px and opacity 0.08-0.12).
 
+Change evidence (``change_evidence``, with the same depth): smoke whose colour is close to the
+background's (light smoke over a pale wall or a grey sky) gives the classifier little to see,
+and the masks shrink over the clip as the filter's state decays. The same 3D point seen
+smoke-free in another frame shows the change the smoke makes; the colour distance to it, over
+the background's own level of change away from the masks, is added to the evidence of a second
+propagation (``change_gain``; bench/sweep_masks_change.py, on the scene suite's 13 short
+scenes: mean mask IoU 0.813 -> 0.879, worst 0.598 -> 0.702 at gain 6, chosen there over 2-6).
+
 Frames later than the reference are processed forwards from it, earlier ones backwards.
 """
 
@@ -98,6 +106,13 @@ FLOW_CACHE_PAIRS = 8
 COMPLETE_CLEAN_MARGIN_PX = 3
 COMPLETE_COLOUR_PRIOR = 1.0
 COMPLETE_WINDOW_SIGMA_PX = 1.0
+# Change evidence: the background's own change level is measured this far (px) from the masks,
+# and colour distances are floored here (about 1/4 grey level): log stays finite on exact matches.
+# A change below CHANGE_MIN_NEUTRAL (two grey levels of an 8-bit video) is never evidence of smoke,
+# however still the background (a static camera over a lossless clip measures a level of 0).
+CHANGE_NOISE_GAP_PX = 8
+CHANGE_FLOOR = 1e-3
+CHANGE_MIN_NEUTRAL = 2.0 / 255.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,6 +158,9 @@ class MaskConfig:
     complete_opacity: float = 0.08  # completion: least smoothed opacity against the revealed background (0..1)
     complete_sigma_px: float = 1.0  # completion: Gaussian smoothing of that opacity, px (0..8)
     complete_window: int = 32  # completion: frames each way searched for the background (1..10000)
+    change_gain: float = 6.0  # change evidence: log-odds per unit log of change over the background's own (0 = off; 0..20)
+    change_ratio: float = 3.0  # change evidence: change over the background's own level that counts as neutral (1..100)
+    change_sigma_px: float = 1.0  # change evidence: Gaussian smoothing of the colour difference, px (0..8)
 
     def __post_init__(self):
         for name, (lo, hi) in MASK_CONFIG_RANGES.items():
@@ -188,6 +206,9 @@ MASK_CONFIG_RANGES: dict[str, tuple[float, float]] = {
     "complete_opacity": (0.0, 1.0),
     "complete_sigma_px": (0.0, 8.0),
     "complete_window": (1, 10000),
+    "change_gain": (0.0, 20.0),
+    "change_ratio": (1.0, 100.0),
+    "change_sigma_px": (0.0, 8.0),
 }
 
 
@@ -366,9 +387,10 @@ def _filter_step(state: np.ndarray, evidence: np.ndarray, prev: np.ndarray, cfg:
 
 
 def _run_filter(clip: _Clip, ref_mask: np.ndarray, order: list[int], clf: _MLP, anchor, cfg: MaskConfig,
-                rng: np.random.Generator, learn: bool, out: np.ndarray, progress) -> None:
+                rng: np.random.Generator, learn: bool, out: np.ndarray, progress, extra: np.ndarray | None) -> None:
     """Propagate from the reference along ``order`` (frame indices moving away from it),
-    writing masks into ``out``. With ``learn`` the classifier keeps learning (first pass)."""
+    writing masks into ``out``. With ``learn`` the classifier keeps learning (first pass);
+    ``extra (T,h,w)`` log-likelihood ratios, if given, add to the classifier's evidence."""
     h, w = ref_mask.shape
     c = cfg.state_clip
     state = np.where(ref_mask, c, -c).astype(np.float32)
@@ -396,6 +418,8 @@ def _run_filter(clip: _Clip, ref_mask: np.ndarray, order: list[int], clf: _MLP, 
                 ys.append(mem_y[im])
             clf.fit(np.concatenate(xs), np.concatenate(ys), cfg.update_steps)
         evidence = clf.logits(feats).reshape(h, w)
+        if extra is not None:
+            evidence = evidence + extra[t]
         state, mask = _filter_step(state, evidence, prev, cfg)
         out[t] = mask
         prev = mask
@@ -421,7 +445,7 @@ def _torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-def _check_inputs(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int) -> None:
+def _check_inputs(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, change: np.ndarray | None) -> None:
     if frames.ndim != 4 or frames.shape[-1] != 3 or min(frames.shape[:3]) == 0:
         raise ValueError(f"frames must be (T,H,W,3) with T, H, W >= 1, got {frames.shape}")
     if reference_mask.shape != frames.shape[1:3]:
@@ -430,26 +454,30 @@ def _check_inputs(frames: np.ndarray, reference_mask: np.ndarray, reference_inde
         raise ValueError(f"reference_index {reference_index} outside 0..{len(frames) - 1}")
     if not reference_mask.any():
         raise ValueError("reference_mask is empty")
+    if change is not None and change.shape != frames.shape[:3]:
+        raise ValueError(f"change evidence {change.shape} does not match frames {frames.shape[:3]}")
 
 
 def propagate_masks(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, config: MaskConfig,
-                    progress: Callable[[int], object] | None = None) -> np.ndarray:
+                    progress: Callable[[int], object] | None = None, change: np.ndarray | None = None) -> np.ndarray:
     """One-shot propagation of a reference smoke mask to every frame.
 
     frames (T,H,W,3) float32 RGB in [0,1]; reference_mask (H,W) bool, not empty (the annotation
     of frame ``reference_index``). Returns hard masks (T,H,W) bool; the reference frame's mask
     is ``reference_mask`` unchanged. ``progress(n)`` (e.g. ``tqdm.update``) is called as frames
     of the final pass are done; the calls add up to T. torch runs on ``TORCH_THREADS``
-    intra-op threads meanwhile.
+    intra-op threads meanwhile. ``change (T,H,W)``, if given, is evidence of smoke from the
+    background seen in other frames (``change_evidence``), added to the classifier's.
     """
     with _torch_threads(TORCH_THREADS):
-        return _propagate(np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config, progress)
+        return _propagate(np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config,
+                          progress, change)
 
 
 def _propagate(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, cfg: MaskConfig,
-               progress: Callable[[int], object] | None) -> np.ndarray:
+               progress: Callable[[int], object] | None, change: np.ndarray | None) -> np.ndarray:
     """propagate_masks without the thread setting; frames float32, reference_mask bool."""
-    _check_inputs(frames, reference_mask, reference_index)
+    _check_inputs(frames, reference_mask, reference_index, change)
     n, h, w = frames.shape[:3]
     out_full = np.zeros((n, h, w), bool)
     out_full[reference_index] = reference_mask
@@ -461,6 +489,8 @@ def _propagate(frames: np.ndarray, reference_mask: np.ndarray, reference_index: 
     if scale < 1.0:
         size = (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1))
         work = np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames])
+        if change is not None:
+            change = np.stack([cv2.resize(np.asarray(c, np.float32), size, interpolation=cv2.INTER_AREA) for c in change])
         ref = cv2.resize(reference_mask.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.5
         if not ref.any():  # a tiny annotation: keep its brightest downscaled pixel
             small = cv2.resize(reference_mask.astype(np.float32), size, interpolation=cv2.INTER_AREA)
@@ -484,7 +514,7 @@ def _propagate(frames: np.ndarray, reference_mask: np.ndarray, reference_index: 
     for order in (forward, backward):
         if order:
             _run_filter(clip, ref, order, base.copy(), anchor, cfg, rng, True, masks,
-                        progress if last else None)
+                        progress if last else None, change)
     for p in range(cfg.refine_passes):
         last = p == cfg.refine_passes - 1
         xs, ys = [], []
@@ -507,7 +537,7 @@ def _propagate(frames: np.ndarray, reference_mask: np.ndarray, reference_index: 
         for order in (forward, backward):
             if order:
                 _run_filter(clip, ref, order, clf, anchor, cfg, rng, False, refined,
-                            progress if last else None)
+                            progress if last else None, change)
         masks = refined
 
     if scale < 1.0:
@@ -610,3 +640,44 @@ def complete_masks(frames: np.ndarray, masks: np.ndarray, reference_index: int, 
         completed[t] |= near & found[t] & (smoothed > config.complete_opacity)
     added = int((completed & ~masks).sum())
     return completed, f"completion added {added} px ({100.0 * added / max(int(masks.sum()), 1):.1f}% of the masks' area; smoke grey {grey:.3f})"
+
+
+def change_evidence(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray,
+                    config: MaskConfig) -> tuple[np.ndarray, str]:
+    """Evidence of smoke from how far each pixel strays from the background other frames show there.
+
+    Smoke over a background of its own grey (a pale wall) hardly changes a pixel's colour, so the
+    classifier loses it; but the same 3D point seen smoke-free in another frame (found by DUSt3R's
+    depth, ``reveal.reveal_by_depth``, with ``masks`` saying where the smoke is) shows the change.
+    Per frame, the colour distance ``d = |blur(I - B)|`` (RGB, Gaussian ``change_sigma_px``) is
+    compared with its level ``n`` on the found pixels away from the masks (misregistration and
+    noise): the evidence is ``change_gain * log(d / (change_ratio * n))``, positive where the change
+    exceeds ``change_ratio`` times the background's own, and 0 where no other frame shows the
+    background. frames (T,H,W,3); masks (T,H,W) bool; cameras as ``complete_masks``. Returns
+    (evidence (T,H,W) float32, a line for the log).
+    """
+    masks = np.asarray(masks, bool)
+    soft = smooth_boundary(masks, config.smoothing_sigma)
+    clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
+    revealed, found = reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window,
+                                      targets=np.ones(masks.shape, bool))
+    far = disk(CHANGE_NOISE_GAP_PX)
+    distance = np.zeros(masks.shape, np.float32)
+    levels = np.full(len(frames), np.nan)
+    for t in range(len(frames)):
+        residual = np.ascontiguousarray(frames[t] - revealed[t], np.float32)
+        if config.change_sigma_px > 0:
+            residual = _blur(residual, config.change_sigma_px)
+        distance[t] = np.sqrt(np.maximum((residual**2).sum(axis=-1), 0.0))
+        away = found[t] & ~cv2.dilate(masks[t].astype(np.uint8), far).astype(bool)
+        if away.sum() >= VISIBILITY_MIN_PIXELS:
+            levels[t] = np.median(distance[t][away])
+    known = np.isfinite(levels)
+    if not known.any():
+        return np.zeros(masks.shape, np.float32), "change evidence off: no frame shows background away from the smoke"
+    levels[~known] = np.median(levels[known])  # frames without such pixels take the clip's level
+    neutral = np.maximum(config.change_ratio * levels, CHANGE_MIN_NEUTRAL)[:, None, None]
+    evidence = config.change_gain * np.log((distance + CHANGE_FLOOR) / neutral)
+    evidence = np.where(found, evidence, 0.0).astype(np.float32)
+    return evidence, (f"change evidence on {100.0 * found.mean():.1f}% of the pixels; background level "
+                      f"median {np.median(levels):.4f}")

@@ -56,7 +56,7 @@ GRID_LO = np.array([-0.5, 0.0, -0.5])
 # Extinction per unit density and world unit: the provided scenes' (light: 9, dense: 80).
 SIGMA_SCALE = {"light": 9.0, "dense": 80.0}
 FOCAL_FACTOR = 1.25  # focal length in px = 1.25 x width (data/README.md)
-REFERENCE_ALPHA = 0.03  # the reference mask: opacity of frame 0 above this (data/README.md)
+REFERENCE_ALPHA = 0.03  # the reference mask: opacity of the reference frame above this (data/README.md)
 
 # Smoke source, in cells: its centre's height above the grid floor, the z offset of each of two
 # plumes from the grid's centre (across the default azimuths' view, which looks along about +x,
@@ -127,6 +127,8 @@ class SceneSpec:
     background: one of BACKGROUNDS. camera: one of CAMERAS; azimuth_deg, pitch_deg, radius
     (world units): (start, end) of the path (which ones move depends on ``camera``);
     target_height: the look-at point's y; shake_deg, shake_units: handheld shake amplitudes.
+    reference_frame: the frame whose opacity gives the reference mask (a later one when the
+    smoke is absent at first).
     """
 
     frames: int = 64
@@ -150,13 +152,15 @@ class SceneSpec:
     target_height: float = 0.8
     shake_deg: float = 0.6
     shake_units: float = 0.015
+    reference_frame: int = 0
 
     def __post_init__(self):
         for name, value, allowed in (("smoke", self.smoke, SMOKE_KINDS), ("background", self.background, BACKGROUNDS),
                                      ("camera", self.camera, CAMERAS)):
             if value not in allowed:
                 raise ValueError(f"SceneSpec.{name} = {value!r}; expected one of {list(allowed)}")
-        checks = {"frames": self.frames >= 2, "size": self.size >= 16, "fps": self.fps > 0,
+        checks = {"frames": self.frames >= 2, "reference_frame": 0 <= self.reference_frame < self.frames,
+                  "size": self.size >= 16, "fps": self.fps > 0,
                   "density_scale": self.density_scale > 0, "plumes": self.plumes in (1, 2),
                   "source_radius": self.source_radius > 0,
                   "radius": min(self.radius) > 0 and max(self.radius) < CYLINDER_RADIUS}
@@ -572,4 +576,4 @@ def synthesize(spec: SceneSpec, progress=None) -> Scene:
     gt = {"video": video, **stored, "background": background, "K": k, "c2w": c2w,
           "density": density.astype(np.float16), "grid_lo": GRID_LO.copy(), "voxel": np.float64(VOXEL),
           "sigma_scale": np.float64(sigma)}
-    return Scene(gt=gt, dust3r=dust3r_arrays(c2w, k, points, a), video=video, reference_mask=a[0] > REFERENCE_ALPHA)
+    return Scene(gt=gt, dust3r=dust3r_arrays(c2w, k, points, a), video=video, reference_mask=a[spec.reference_frame] > REFERENCE_ALPHA)

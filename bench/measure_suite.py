@@ -5,8 +5,9 @@
 Runs the workflow's stages and their evaluation for every suite scene of fewer than
 QUARTER_MIN_FRAMES frames (`--keep-going`: a scene whose stage fails is listed with the error
 it gave), then writes ``suite_extraction.md`` / ``.json`` (``suite_asset.md`` with the asset:
-the reconstruction and its views) naming the commit, the command and the machine. ``results/suite/extraction.md`` is the workflow's own target over every scene, the
-long ones included.
+the reconstruction and its views) naming the commit, the command and the machine.
+``results/suite/extraction.md`` is the workflow's own target over every scene, the long ones
+included.
 """
 
 import argparse
@@ -59,7 +60,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"{stem}.md").write_text(text)
     (args.out / f"{stem}.json").write_text(json.dumps({"header": header, "report": report, "failed": failed,
-                                                                  "metrics": scenes}, indent=1, sort_keys=True))
+                                                       "metrics": scenes}, indent=1, sort_keys=True))
     print(text)
 
 

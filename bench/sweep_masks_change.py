@@ -1,13 +1,14 @@
 """Mask IoU on the scene suite's short scenes with and without the change evidence, over its gain.
 
-    python bench/sweep_masks_change.py [--gains 0 2 3 4 6] [--jobs 2] [--out bench/results]
+    python bench/sweep_masks_change.py [--gains 0 2 3 4 6] [--long] [--jobs 2] [--out bench/results]
 
 Needs each scene's ``results/{scene}/frames.h5`` and ``reference_mask.png`` and the synthetic
-``dust3r.npz`` / ``gt.npz`` (``snakemake --cores 2 results/{scene}/reference_mask.png --configfile
-config.yaml bench/suite.yaml``). Per scene and gain, as ``scripts/masks.py`` runs: propagation and
-completion, then (gain > 0) the change evidence from those masks, a second propagation with it
-and its completion. Mask IoU against ``gt alpha_input > 0.03``, mean over frames and per quarter of the
-clip. Writes ``suite_masks_change_sweep.md`` naming the commit, the command and the machine.
+``dust3r.npz`` / ``gt.npz`` (``snakemake --cores 2 results/{scene}/reference_mask.png
+--configfile config.yaml bench/suite.yaml``). Per scene and gain, ``masks.masks_from_reference``
+as the masks stage runs it: propagation and completion, then (gain > 0) the change evidence from
+those masks, a second propagation with it and its completion. Mask IoU against
+``gt alpha_input > 0.03``, mean over frames and per quarter of the clip. Writes
+``suite_masks_change_sweep[_long].md`` naming the commit, the command and the machine.
 """
 
 import argparse
@@ -28,7 +29,7 @@ from wildsmoke.suite import QUARTER_MIN_FRAMES  # noqa: E402
 GT_ALPHA = 0.03  # evaluate_extraction's gt_alpha_threshold
 
 
-def scene_ious(name: str, gains: list[float]) -> dict[str, dict]:
+def scene_ious(name: str, reference_frame: int, gains: list[float]) -> dict[str, dict]:
     """{gain: {"mean": IoU, "quarters": [4 IoUs]}} for one scene, one torch thread."""
     import torch
 
@@ -37,32 +38,22 @@ def scene_ious(name: str, gains: list[float]) -> dict[str, dict]:
     from wildsmoke.io.dust3r import read_dust3r
     from wildsmoke.io.h5 import read_h5
     from wildsmoke.io.png import read_mask_png
-    from wildsmoke.masks import MaskConfig, change_evidence, complete_masks, propagate_masks, smooth_boundary
+    from wildsmoke.masks import MaskConfig, masks_from_reference, smooth_boundary
     from wildsmoke.metrics import frame_ious
 
     (frames,) = read_h5(REPO / "results" / name / "frames.h5", "frames")
     reference = read_mask_png(REPO / "results" / name / "reference_mask.png")
     dust3r = read_dust3r(REPO / "results" / "synthetic" / name / "dust3r.npz", len(frames))
     truth = np.load(REPO / "results" / "synthetic" / name / "gt.npz")["alpha_input"].astype(np.float32) > GT_ALPHA
-    base = MaskConfig()
-
-    def cameras(masks):
-        return from_dust3r(**dust3r, masks=smooth_boundary(masks, base.smoothing_sigma),
-                           working_size=(frames.shape[2], frames.shape[1]))
-
-    first = propagate_masks(frames, reference, 0, dataclasses.replace(base, change_gain=0.0))
-    first_cameras = cameras(first)
-    first, _ = complete_masks(frames, first, 0, first_cameras.c2w, first_cameras.K, first_cameras.depth, base)
-    first_cameras = cameras(first)
     scores = {}
     for gain in gains:
-        config = dataclasses.replace(base, change_gain=gain)
-        masks = first
-        if gain > 0:
-            change, _ = change_evidence(frames, first, first_cameras.c2w, first_cameras.K, first_cameras.depth, config)
-            masks = propagate_masks(frames, reference, 0, config, change=change)
-            view = cameras(masks)
-            masks, _ = complete_masks(frames, masks, 0, view.c2w, view.K, view.depth, config)
+        config = dataclasses.replace(MaskConfig(), change_gain=gain)
+
+        def cameras(masks):
+            return from_dust3r(**dust3r, masks=smooth_boundary(masks, config.smoothing_sigma),
+                               working_size=(frames.shape[2], frames.shape[1]))
+
+        masks, _ = masks_from_reference(frames, reference, reference_frame, config, cameras)
         per_frame = frame_ious(masks, truth)
         n = len(per_frame)
         scores[str(gain)] = {"mean": float(np.mean(per_frame)),
@@ -81,7 +72,8 @@ def main() -> None:
     names = [n for n, spec in suite.items() if (spec["frames"] >= QUARTER_MIN_FRAMES) == args.long
              and (REPO / "results" / n / "reference_mask.png").exists()]
     with ProcessPoolExecutor(args.jobs) as pool:
-        results = dict(zip(names, pool.map(scene_ious, names, [args.gains] * len(names))))
+        frames = [suite[n].get("reference_frame", 0) for n in names]
+        results = dict(zip(names, pool.map(scene_ious, names, frames, [args.gains] * len(names))))
     origin = measurement_origin(REPO)
     keys = [str(g) for g in args.gains]
     lines = [f"# Mask IoU with the change evidence, over its gain ({'long' if args.long else 'short'} scenes)", "",

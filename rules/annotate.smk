@@ -8,7 +8,7 @@ rule annotate:
         preview="results/{scene}/reference_overlay.png",
     params:
         box=lambda w: scene(w).get("box"),
-        reference_frame=reference_frame,
+        reference_frame=annotated_frame,
         settings=config["annotate"],
         code=script_digest("annotate"),
     log:

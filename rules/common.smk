@@ -6,7 +6,8 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
-from wildsmoke.config import SUITE_FILE, SUITE_STAGE_FILES, ConfigError, add_suite_scenes, check_scenes, schema_errors, train_frames
+from wildsmoke.config import (SUITE_FILE, SUITE_STAGE_FILES, ConfigError, add_suite_scenes, check_scenes, reference_frame,
+                              schema_errors, train_frames)
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
 
@@ -87,9 +88,9 @@ def video_input(wildcards):
     return [str(p) for p in frame_files(video)] if os.path.isdir(video) else video
 
 
-def reference_frame(wildcards):
-    """The frame the scene's reference mask or box annotates (config scenes.NAME.reference_frame, default 0)."""
-    return scene(wildcards).get("reference_frame", 0)
+def annotated_frame(wildcards):
+    """The frame the scene's reference mask or box annotates (config scenes.NAME.reference_frame)."""
+    return reference_frame(scene(wildcards))
 
 
 def reference_input(wildcards):

@@ -12,7 +12,7 @@ checkpoint masks:
         preview="results/{scene}/masks.png",
     params:
         smoke=lambda w: scene(w)["smoke"],
-        reference_frame=reference_frame,
+        reference_frame=annotated_frame,
         settings=config["masks"],
         conf_threshold=config["cameras"].get("conf_threshold"),  # of the DUSt3R depth that completes the masks
         code=script_digest("masks"),

@@ -17,9 +17,9 @@ attrs = read_attrs(snakemake.input.frames)
 source_size = (attrs["source_height"], attrs["source_width"])
 working = frames.shape[1:3]
 index = snakemake.params.reference_frame
-if index >= len(frames):
+if index >= len(frames):  # config.check_prompts checks it against frames.total; this guards a run by hand
     raise ValueError(f"config: scenes.{snakemake.wildcards.scene}.reference_frame = {index}: {snakemake.input.frames} "
-                     f"holds frames 0..{len(frames) - 1}; expected the frame the reference annotates")
+                     f"holds frames 0..{len(frames) - 1}; expected 0 <= reference_frame <= {len(frames) - 1}")
 inputs = {"frames": snakemake.input.frames}
 if "mask" in snakemake.input.keys():
     inputs["mask"] = snakemake.input.mask

@@ -1,5 +1,7 @@
 """masks: one-shot propagation (or import) -> results/{scene}/masks.h5 (masks (T,H,W) f_g-smoothed)."""
 
+import contextlib
+
 import numpy as np
 
 from wildsmoke.annotate import fit_reference_mask
@@ -10,8 +12,7 @@ from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.dust3r import read_dust3r
-from wildsmoke.masks import (MaskConfig, change_evidence, classify_smoke_type, complete_masks, propagate_masks,
-                             smoke_visibility, smooth_boundary)
+from wildsmoke.masks import MaskConfig, classify_smoke_type, masks_from_reference, smoke_visibility, smooth_boundary
 from wildsmoke.preview import overlay, strip
 
 log = start(snakemake.log[0], "masks", snakemake.output)
@@ -23,7 +24,7 @@ attrs = read_attrs(snakemake.input.frames)
 source_size = (attrs["source_height"], attrs["source_width"])
 working = frames.shape[1:3]
 reference = read_mask_png(snakemake.input.reference)
-index = snakemake.params.reference_frame  # the frame the reference annotates (annotate checked it is in the clip)
+index = snakemake.params.reference_frame  # the frame the reference annotates (config.check_prompts: inside the clip)
 # read and check dust3r.npz before the slow propagation: a broken file stops here, in seconds
 dust3r = None
 if "dust3r" in snakemake.input.keys() and "imported" not in snakemake.input.keys():
@@ -41,30 +42,23 @@ if "imported" in snakemake.input.keys():
     log.info("imported %d masks from %s", len(masks), folder)
 else:
     backend = "builtin"
-    with progress(len(frames), "propagating masks") as bar:
-        masks = propagate_masks(frames, reference, index, config, progress=bar.update)
+    cameras_for = None
     if dust3r is not None:
-        path = snakemake.input.dust3r
-
         def cameras_for(masks):
             try:
                 return from_dust3r(**dust3r, masks=smooth_boundary(masks, config.smoothing_sigma),
                                    working_size=(working[1], working[0]), conf_threshold=snakemake.params.conf_threshold)
             except ValueError as error:
-                raise ValueError(f"{path}: {error}") from None
+                raise ValueError(f"{snakemake.input.dust3r}: {error}") from None
 
-        cameras = cameras_for(masks)
-        masks, summary = complete_masks(frames, masks, index, cameras.c2w, cameras.K, cameras.depth, config)
-        log.info("%s", summary)
-        if config.change_gain > 0:  # propagate again, with the change from the background those masks reveal
-            cameras = cameras_for(masks)
-            change, summary = change_evidence(frames, masks, cameras.c2w, cameras.K, cameras.depth, config)
-            log.info("%s", summary)
-            with progress(len(frames), "propagating masks with the change from the background") as bar:
-                masks = propagate_masks(frames, reference, index, config, progress=bar.update, change=change)
-            cameras = cameras_for(masks)
-            masks, summary = complete_masks(frames, masks, index, cameras.c2w, cameras.K, cameras.depth, config)
-            log.info("%s", summary)
+    @contextlib.contextmanager
+    def bar(description):
+        with progress(len(frames), description) as shown:
+            yield shown.update
+
+    masks, lines = masks_from_reference(frames, reference, index, config, cameras_for, bar)
+    for line in lines:
+        log.info("%s", line)
 
 soft = smooth_boundary(masks, config.smoothing_sigma)
 visibility = smoke_visibility(frames, masks)

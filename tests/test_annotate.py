@@ -153,5 +153,5 @@ def test_annotate_segments_the_reference_frame_it_is_given(tmp_path, monkeypatch
     assert mask[18:30, 26:38].all() and not mask[:, :20].any()
     with pytest.raises(ValueError, match=r"GrabCut found no smoke inside it \(the reference frame"):
         _annotate(tmp_path, monkeypatch, frames * 0.0, [16, 8, 48, 40], 2)  # a black frame: nothing to segment
-    with pytest.raises(ValueError, match=r"config: scenes\.late\.reference_frame = 3: .*frames\.h5 holds frames 0\.\.2"):
+    with pytest.raises(ValueError, match=r"config: scenes\.late\.reference_frame = 3: .*frames\.h5 holds frames 0\.\.2; expected 0 <= reference_frame <= 2"):
         _annotate(tmp_path, monkeypatch, frames, [16, 8, 48, 40], 3)

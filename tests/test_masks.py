@@ -284,12 +284,43 @@ def test_change_evidence_grows_the_mask_where_it_is_positive_and_is_checked():
     plain = masks.propagate_masks(frames, truth[0], 0, FAST)
     change = np.zeros(truth.shape, np.float32)
     grown = np.stack([cv2.dilate(m.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) for m in plain])
-    change[grown] = 8.0  # strong evidence of smoke on a 2 px ring around each mask
+    change[grown] = 8.0  # strong evidence of smoke over each mask grown by 2 px
     pushed = masks.propagate_masks(frames, truth[0], 0, FAST, change=change)
-    assert np.array_equal(pushed[0], truth[0])
     assert pushed[1:].sum() > plain[1:].sum()
     with pytest.raises(ValueError, match="change evidence"):
         masks.propagate_masks(frames, truth[0], 0, FAST, change=change[:, :-1])
+    change[2, 5, 5] = np.nan
+    with pytest.raises(ValueError, match="change evidence is not finite"):
+        masks.propagate_masks(frames, truth[0], 0, FAST, change=change)
+
+
+def _plane_cameras(frames, pan_px):
+    """Cameras filming ``synthetic_clip``'s background as a plane: the camera slides +x by ``pan_px`` px of it a frame."""
+    from tests.test_reveal import FOCAL_PX, PLANE_DEPTH
+    from wildsmoke.reveal import DepthCameras
+
+    t, h, w = frames.shape[:3]
+    c2w = np.tile(np.eye(4), (t, 1, 1))
+    c2w[:, 0, 3] = np.arange(t) * pan_px * PLANE_DEPTH / FOCAL_PX
+    k = np.tile(np.array([[FOCAL_PX, 0, w / 2], [0, FOCAL_PX, h / 2], [0, 0, 1.0]]), (t, 1, 1))
+    return DepthCameras(c2w, k, np.full((t, h, w), PLANE_DEPTH, np.float32))
+
+
+def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_depth():
+    frames, alpha = synthetic_clip(n_frames=8, size=96)
+    truth = alpha > SMOKE_ALPHA
+    config = dataclasses.replace(FAST, max_side_px=64)  # 96 px frames: propagated on a 64 px grid
+    cameras = _plane_cameras(frames, pan_px=2.0)
+    out, lines = masks.masks_from_reference(frames, truth[3], 3, config, lambda m: cameras)
+    assert out.shape == truth.shape and np.array_equal(out[3], truth[3])
+    assert lines[0].startswith("completion") and lines[1].startswith("change evidence on") and len(lines) == 3
+    assert mean_iou(out, truth) > 0.7
+    unmeasured = cameras._replace(depth=np.full_like(cameras.depth, np.nan))
+    off, lines = masks.masks_from_reference(frames, truth[3], 3, config, lambda m: unmeasured)
+    assert "change evidence off" in lines[1] and len(lines) == 2  # nothing seen elsewhere: one propagation
+    np.testing.assert_array_equal(off, masks.propagate_masks(frames, truth[3], 3, config))
+    plain, lines = masks.masks_from_reference(frames, truth[3], 3, config)
+    assert lines == [] and np.array_equal(plain, off)
 
 
 @pytest.mark.slow

@@ -44,6 +44,11 @@ def _box_problem(box) -> str | None:
     return None
 
 
+def reference_frame(scene: dict) -> int:
+    """The frame a scene's box or reference mask annotates (``reference_frame``, default 0); also a suite entry's."""
+    return scene.get("reference_frame", 0)
+
+
 def check_prompts(config: dict) -> None:
     """Each scene's prompt: exactly one of ``box`` or ``reference_mask``, a well-formed box, and a
     ``reference_frame`` (the frame it annotates) inside the clip.
@@ -67,9 +72,9 @@ def check_prompts(config: dict) -> None:
             problem = _box_problem(scene["box"])
             if problem:
                 raise ConfigError(f"config: scenes.{name}.box = {scene['box']!r}: {problem}; expected {BOX_FORM}")
-        reference, frames = scene.get("reference_frame", 0), scene.get("frames")
+        reference, frames = reference_frame(scene), scene.get("frames")
         total = frames.get("total") if isinstance(frames, dict) else None
-        if isinstance(reference, int) and isinstance(total, int) and reference >= total > 0:  # total < 1: the schema says
+        if isinstance(reference, int) and isinstance(total, int) and reference >= total > 0:  # total < 2: the schema's error
             raise ConfigError(f"config: scenes.{name}.reference_frame = {reference}: the clip keeps frames 0..{total - 1} "
                               f"(frames.total = {total}); expected the frame that {given[0]} annotates")
 
@@ -157,4 +162,4 @@ def add_suite_scenes(config: dict) -> None:
         entry = {key: SUITE_FILE.format(name=name, file=file) for key, file in SUITE_INPUTS.items()}
         total = settings["frames"]
         scenes[name] = {**entry, "smoke": settings["smoke"], "frames": {"total": total, "train": train_frames(total)},
-                        "reference_frame": settings.get("reference_frame", 0)}
+                        "reference_frame": reference_frame(settings)}

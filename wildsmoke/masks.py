@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Callable, Iterator
 
 import cv2
 import numpy as np
@@ -53,6 +53,9 @@ from scipy import ndimage
 from wildsmoke.extract import fit_smoke_grey, light_smoke
 from wildsmoke.imaging import DisFlow, disk
 from wildsmoke.reveal import reveal_by_depth, smoke_free
+
+if TYPE_CHECKING:
+    from wildsmoke.cameras import Cameras
 
 # ---- numerical guards -------------------------------------------------------------------
 # Floor for a local variance before its square root: flat, black or saturated frames have
@@ -111,6 +114,7 @@ COMPLETE_WINDOW_SIGMA_PX = 1.0
 # A change below CHANGE_MIN_NEUTRAL (two grey levels of an 8-bit video) is never evidence of smoke,
 # however still the background (a static camera over a lossless clip measures a level of 0).
 CHANGE_NOISE_GAP_PX = 8
+CHANGE_MIN_PIXELS = 16  # fewest such pixels for a frame's own level; else the clip's median level
 CHANGE_FLOOR = 1e-3
 CHANGE_MIN_NEUTRAL = 2.0 / 255.0
 
@@ -456,6 +460,8 @@ def _check_inputs(frames: np.ndarray, reference_mask: np.ndarray, reference_inde
         raise ValueError("reference_mask is empty")
     if change is not None and change.shape != frames.shape[:3]:
         raise ValueError(f"change evidence {change.shape} does not match frames {frames.shape[:3]}")
+    if change is not None and not np.isfinite(change).all():
+        raise ValueError("change evidence is not finite everywhere; expected finite log-likelihood ratios")
 
 
 def propagate_masks(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, config: MaskConfig,
@@ -469,6 +475,7 @@ def propagate_masks(frames: np.ndarray, reference_mask: np.ndarray, reference_in
     intra-op threads meanwhile. ``change (T,H,W)``, if given, is evidence of smoke from the
     background seen in other frames (``change_evidence``), added to the classifier's.
     """
+    change = None if change is None else np.asarray(change, np.float32)
     with _torch_threads(TORCH_THREADS):
         return _propagate(np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config,
                           progress, change)
@@ -607,6 +614,14 @@ def classify_smoke_type(frames: np.ndarray, masks: np.ndarray, config: MaskConfi
     return "dense" if v < config.visibility_threshold else "light"
 
 
+def _seen_elsewhere(frames: np.ndarray, soft: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray,
+                    config: MaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's background as other frames show it smoke-free (outside the soft masks grown by
+    COMPLETE_CLEAN_MARGIN_PX), by depth: ``reveal.reveal_by_depth``'s (revealed (T,H,W,3), found (T,H,W))."""
+    clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
+    return reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window, targets=np.ones(soft.shape, bool))
+
+
 def complete_masks(frames: np.ndarray, masks: np.ndarray, reference_index: int, c2w: np.ndarray, k: np.ndarray,
                    depth: np.ndarray, config: MaskConfig) -> tuple[np.ndarray, str]:
     """Add the faint smoke next to the masks that the background seen in other frames reveals (module docs).
@@ -621,9 +636,7 @@ def complete_masks(frames: np.ndarray, masks: np.ndarray, reference_index: int, 
     if config.complete_reach_px == 0:
         return masks, "completion off"
     soft = smooth_boundary(masks, config.smoothing_sigma)
-    clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
-    revealed, found = reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window,
-                                      targets=np.ones(masks.shape, bool))
+    revealed, found = _seen_elsewhere(frames, soft, c2w, k, depth, config)
     background = np.where(found[..., None], revealed, frames)
     grey = fit_smoke_grey(frames, background, soft, COMPLETE_WINDOW_SIGMA_PX)
     if grey is None:
@@ -654,13 +667,12 @@ def change_evidence(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: n
     noise): the evidence is ``change_gain * log(d / (change_ratio * n))``, positive where the change
     exceeds ``change_ratio`` times the background's own, and 0 where no other frame shows the
     background. frames (T,H,W,3); masks (T,H,W) bool; cameras as ``complete_masks``. Returns
-    (evidence (T,H,W) float32, a line for the log).
+    (evidence (T,H,W) float32, a line for the log). The evidence is not clipped here: from about
+    ``-2 change_gain`` (an exact match) up, it is added to the classifier's before the filter's
+    dead zone and clip, so a pixel whose background is seen unchanged elsewhere outvotes it.
     """
     masks = np.asarray(masks, bool)
-    soft = smooth_boundary(masks, config.smoothing_sigma)
-    clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
-    revealed, found = reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window,
-                                      targets=np.ones(masks.shape, bool))
+    revealed, found = _seen_elsewhere(frames, smooth_boundary(masks, config.smoothing_sigma), c2w, k, depth, config)
     far = disk(CHANGE_NOISE_GAP_PX)
     distance = np.zeros(masks.shape, np.float32)
     levels = np.full(len(frames), np.nan)
@@ -668,9 +680,9 @@ def change_evidence(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: n
         residual = np.ascontiguousarray(frames[t] - revealed[t], np.float32)
         if config.change_sigma_px > 0:
             residual = _blur(residual, config.change_sigma_px)
-        distance[t] = np.sqrt(np.maximum((residual**2).sum(axis=-1), 0.0))
+        distance[t] = np.sqrt((residual**2).sum(axis=-1))
         away = found[t] & ~cv2.dilate(masks[t].astype(np.uint8), far).astype(bool)
-        if away.sum() >= VISIBILITY_MIN_PIXELS:
+        if away.sum() >= CHANGE_MIN_PIXELS:
             levels[t] = np.median(distance[t][away])
     known = np.isfinite(levels)
     if not known.any():
@@ -681,3 +693,37 @@ def change_evidence(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: n
     evidence = np.where(found, evidence, 0.0).astype(np.float32)
     return evidence, (f"change evidence on {100.0 * found.mean():.1f}% of the pixels; background level "
                       f"median {np.median(levels):.4f}")
+
+
+def masks_from_reference(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, config: MaskConfig,
+                         cameras_for: Callable[[np.ndarray], Cameras] | None = None,
+                         progress: Callable[[str], contextlib.AbstractContextManager] | None = None,
+                         ) -> tuple[np.ndarray, list[str]]:
+    """The built-in masks of a clip, as the masks stage makes them: (masks (T,H,W) bool, lines for the log).
+
+    Propagation from ``reference_mask`` of frame ``reference_index``; with ``cameras_for`` (the
+    cameras, with DUSt3R's per-pixel depth, that those masks give: ``cameras.from_dust3r``),
+    completion, then (``change_gain`` > 0 and some pixel seen elsewhere) a second propagation with
+    the change evidence from those masks and its completion. ``progress(description)``, if given, is a
+    context manager yielding the ``progress(n)`` callable of one propagation.
+    """
+    def propagate(description: str, change: np.ndarray | None = None) -> np.ndarray:
+        with (progress(description) if progress else contextlib.nullcontext()) as update:
+            return propagate_masks(frames, reference_mask, reference_index, config, progress=update, change=change)
+
+    masks = propagate("propagating masks")
+    if cameras_for is None:
+        return masks, []
+    cameras = cameras_for(masks)
+    masks, line = complete_masks(frames, masks, reference_index, cameras.c2w, cameras.K, cameras.depth, config)
+    lines = [line]
+    if config.change_gain > 0:
+        cameras = cameras_for(masks)
+        change, line = change_evidence(frames, masks, cameras.c2w, cameras.K, cameras.depth, config)
+        lines.append(line)
+        if change.any():
+            masks = propagate("propagating masks with the change from the background", change)
+            cameras = cameras_for(masks)
+            masks, line = complete_masks(frames, masks, reference_index, cameras.c2w, cameras.K, cameras.depth, config)
+            lines.append(line)
+    return masks, lines

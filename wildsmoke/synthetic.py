@@ -166,7 +166,8 @@ class SceneSpec:
                   "radius": min(self.radius) > 0 and max(self.radius) < CYLINDER_RADIUS}
         for name, ok in checks.items():
             if not ok:
-                raise ValueError(f"SceneSpec.{name} = {getattr(self, name)!r} is out of range")
+                expected = f"; expected 0..{self.frames - 1} (frames = {self.frames})" if name == "reference_frame" else ""
+                raise ValueError(f"SceneSpec.{name} = {getattr(self, name)!r} is out of range{expected}")
 
     @staticmethod
     def from_settings(settings: dict) -> "SceneSpec":

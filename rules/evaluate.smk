@@ -8,6 +8,7 @@ rule evaluate_extraction:
         metrics="results/{scene}/extraction_metrics.json",
     params:
         settings=config["evaluate"],
+        reference_frame=annotated_frame,
         code=script_digest("evaluate_extraction"),
     log:
         "logs/{scene}/evaluate_extraction.log",

@@ -29,7 +29,7 @@ gt_background = resize_stack(gt["background"], size).astype(np.float32) / 255.0
 
 metrics = extraction_metrics(
     frames, masks, smoke, alpha, background, gt_alpha, gt_smoke, gt_background,
-    snakemake.params.settings["gt_alpha_threshold"],
+    snakemake.params.settings["gt_alpha_threshold"], snakemake.params.reference_frame,
 )
 metrics["smoke_type"] = smoke_type
 log.info("%s", metrics)

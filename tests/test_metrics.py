@@ -36,6 +36,16 @@ def test_extraction_metrics_report_baselines_beside_each_figure():
     assert "background_psnr_in_smoke" not in dense
 
 
+def test_mask_baseline_copies_the_annotated_frame():
+    late = np.zeros((3, 8, 8), np.float32)
+    late[1:, 2:6, 2:6] = 0.5  # smoke from frame 1 on, annotated there
+    frames = np.zeros((3, 8, 8, 3), np.float32)
+    first = extraction_metrics(frames, late, late, late, None, late, late, frames, 0.03)
+    annotated = extraction_metrics(frames, late, late, late, None, late, late, frames, 0.03, reference_frame=1)
+    assert first["mask_iou_copy_reference"] == 1.0 / 3.0  # frame 0's empty mask matches only frame 0
+    assert annotated["mask_iou_copy_reference"] == 2.0 / 3.0
+
+
 def test_ssim_known_answers():
     rng = np.random.default_rng(0)
     image = rng.random((32, 32))

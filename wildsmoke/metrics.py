@@ -119,9 +119,11 @@ def extraction_metrics(
     gt_smoke: np.ndarray,
     gt_background: np.ndarray,
     gt_threshold: float,
+    reference_frame: int = 0,
 ) -> dict:
     """Extraction against ground truth, each figure beside a trivial baseline for scale
-    (``mask_iou_per_frame`` is the list the mean ``mask_iou`` is taken over).
+    (``mask_iou_per_frame`` is the list the mean ``mask_iou`` is taken over; the masks'
+    baseline copies the true mask of ``reference_frame``, the annotated one, to every frame).
 
     frames, background, gt_background (T,H,W,3); masks (soft f_g(M)), smoke, alpha, gt_* (T,H,W);
     all in [0,1]. ``background`` is None for dense smoke (no dehazing).
@@ -132,7 +134,7 @@ def extraction_metrics(
     result = {
         "mask_iou": float(np.mean(per_frame)),
         "mask_iou_per_frame": per_frame,
-        "mask_iou_copy_reference": mean_iou(np.broadcast_to(truth[:1], truth.shape), truth),
+        "mask_iou_copy_reference": mean_iou(np.broadcast_to(truth[reference_frame:reference_frame + 1], truth.shape), truth),
         "opacity_psnr": psnr(alpha, gt_alpha),
         "opacity_psnr_all_zero": psnr(zeros, gt_alpha),
         "smoke_psnr": psnr(smoke, gt_smoke),

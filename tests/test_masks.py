@@ -271,7 +271,7 @@ def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
 def test_change_evidence_is_zero_without_a_background_and_finite_on_flat_frames():
     frames, band, _, cameras = faint_rim_clip()
     unmeasured = np.full_like(cameras.depth, np.nan)
-    evidence, summary = masks.change_evidence(frames, band, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig())
+    evidence, summary = masks.change_evidence(frames, band, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig(change_gain=6.0))
     assert not evidence.any() and "off" in summary
     for flat in (np.zeros_like(frames), np.ones_like(frames)):  # black and saturated: every change is 0
         evidence, _ = masks.change_evidence(flat, band, *cameras, masks.MaskConfig(change_gain=20.0))
@@ -309,7 +309,7 @@ def _plane_cameras(frames, pan_px):
 def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_depth():
     frames, alpha = synthetic_clip(n_frames=8, size=96)
     truth = alpha > SMOKE_ALPHA
-    config = dataclasses.replace(FAST, max_side_px=64)  # 96 px frames: propagated on a 64 px grid
+    config = dataclasses.replace(FAST, max_side_px=64, change_gain=6.0)  # 96 px frames: propagated on a 64 px grid
     cameras = _plane_cameras(frames, pan_px=2.0)
     out, lines = masks.masks_from_reference(frames, truth[3], 3, config, lambda m: cameras)
     assert out.shape == truth.shape and np.array_equal(out[3], truth[3])

@@ -33,8 +33,11 @@ background's (light smoke over a pale wall or a grey sky) gives the classifier l
 and the masks shrink over the clip as the filter's state decays. The same 3D point seen
 smoke-free in another frame shows the change the smoke makes; the colour distance to it, over
 the background's own level of change away from the masks, is added to the evidence of a second
-propagation (``change_gain``; bench/sweep_masks_change.py, on the scene suite's 13 short
-scenes: mean mask IoU 0.813 -> 0.879, worst 0.598 -> 0.702 at gain 6, chosen there over 2-6).
+propagation (``change_gain``, off by default; bench/sweep_masks_change.py, on the scene suite's 13
+short scenes: mean mask IoU 0.813 -> 0.879, worst 0.598 -> 0.702 at gain 6, chosen there over
+2-6). It is off because the extraction does not gain from it (bench/results/suite_extraction_change_gain6.md:
+mean opacity 19.12 -> 18.92 dB over those scenes; a moving object in the background is change
+too, and joins the masks) and dev_light's background in the smoke falls 0.5 dB.
 
 Frames later than the reference are processed forwards from it, earlier ones backwards.
 """
@@ -162,7 +165,7 @@ class MaskConfig:
     complete_opacity: float = 0.08  # completion: least smoothed opacity against the revealed background (0..1)
     complete_sigma_px: float = 1.0  # completion: Gaussian smoothing of that opacity, px (0..8)
     complete_window: int = 32  # completion: frames each way searched for the background (1..10000)
-    change_gain: float = 6.0  # change evidence: log-odds per unit log of change over the background's own (0 = off; 0..20)
+    change_gain: float = 0.0  # change evidence: log-odds per unit log of change over the background's own (0 = off, the default; 6 measured; 0..20)
     change_ratio: float = 3.0  # change evidence: change over the background's own level that counts as neutral (1..100)
     change_sigma_px: float = 1.0  # change evidence: Gaussian smoothing of the colour difference, px (0..8)
 

@@ -295,15 +295,12 @@ def test_change_evidence_grows_the_mask_where_it_is_positive_and_is_checked():
 
 
 def _plane_cameras(frames, pan_px):
-    """Cameras filming ``synthetic_clip``'s background as a plane: the camera slides +x by ``pan_px`` px of it a frame."""
-    from tests.test_reveal import FOCAL_PX, PLANE_DEPTH
-    from wildsmoke.reveal import DepthCameras
+    """Cameras filming ``synthetic_clip``'s background as a plane: ``tests.test_reveal.panning_cameras``
+    (the camera slides +x by ``pan_px`` px of it a frame) with the plane's depth at every pixel."""
+    from tests.test_reveal import PLANE_DEPTH, panning_cameras
 
-    t, h, w = frames.shape[:3]
-    c2w = np.tile(np.eye(4), (t, 1, 1))
-    c2w[:, 0, 3] = np.arange(t) * pan_px * PLANE_DEPTH / FOCAL_PX
-    k = np.tile(np.array([[FOCAL_PX, 0, w / 2], [0, FOCAL_PX, h / 2], [0, 0, 1.0]]), (t, 1, 1))
-    return DepthCameras(c2w, k, np.full((t, h, w), PLANE_DEPTH, np.float32))
+    cameras = panning_cameras(frames, speed=pan_px)
+    return cameras._replace(depth=np.full_like(cameras.depth, PLANE_DEPTH))
 
 
 def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_depth():

@@ -500,7 +500,7 @@ def _propagate(frames: np.ndarray, reference_mask: np.ndarray, reference_index: 
         size = (max(int(round(w * scale)), 1), max(int(round(h * scale)), 1))
         work = np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in frames])
         if change is not None:
-            change = np.stack([cv2.resize(np.asarray(c, np.float32), size, interpolation=cv2.INTER_AREA) for c in change])
+            change = np.stack([cv2.resize(c, size, interpolation=cv2.INTER_AREA) for c in change])
         ref = cv2.resize(reference_mask.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0.5
         if not ref.any():  # a tiny annotation: keep its brightest downscaled pixel
             small = cv2.resize(reference_mask.astype(np.float32), size, interpolation=cv2.INTER_AREA)

@@ -11,9 +11,9 @@ include: "rules/common.smk"
 include: "rules/ingest.smk"
 include: "rules/annotate.smk"
 include: "rules/masks.smk"
+include: "rules/cameras.smk"
 include: "rules/dehaze.smk"
 include: "rules/extract.smk"
-include: "rules/cameras.smk"
 include: "rules/views.smk"
 include: "rules/physical.smk"
 include: "rules/visual.smk"
@@ -38,4 +38,9 @@ rule all:
         expand("results/{scene}/asset.h5", scene=SCENES),
         expand("results/{scene}/metrics.json", scene=SCENES),
         expand("results/{scene}/export.done", scene=SCENES),
-        [f"results/{name}/{kind}_metrics.json" for name, s in SCENES.items() if s.get("gt") for kind in ("extraction", "camera", "view")],
+        [
+            f"results/{name}/{kind}_metrics.json"
+            for name, s in SCENES.items()
+            if s.get("gt")
+            for kind in ("extraction", "camera", "view")
+        ],

@@ -29,8 +29,11 @@ def main() -> None:
     parser.add_argument("--scenes", nargs="+", default=["toy", "dev_light", "dev_dense"])
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/wildsmoke-asset-bench"))
-    parser.add_argument("--keep-others", action="store_true",
-                        help="keep the other scenes' entries of the existing OUT/asset.json (each entry says when it was run)")
+    parser.add_argument(
+        "--keep-others",
+        action="store_true",
+        help="keep the other scenes' entries of the existing OUT/asset.json (each entry says when it was run)",
+    )
     args = parser.parse_args()
 
     copy_checkout(args.workdir)
@@ -43,8 +46,14 @@ def main() -> None:
         load_start = os.getloadavg()
         seconds = snakemake(args.workdir, target, *extra)
         metrics = json.loads((args.workdir / target).read_text())["metrics"]
-        report["scenes"][name] = {"run": time.strftime("%Y-%m-%d %H:%M"), "wall_s": seconds, "stage_s": stage_seconds(args.workdir, name, STAGES), "metrics": metrics,
-                                  "load_average_start": load_start, "load_average_end": os.getloadavg()}
+        report["scenes"][name] = {
+            "run": time.strftime("%Y-%m-%d %H:%M"),
+            "wall_s": seconds,
+            "stage_s": stage_seconds(args.workdir, name, STAGES),
+            "metrics": metrics,
+            "load_average_start": load_start,
+            "load_average_end": os.getloadavg(),
+        }
         print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
     if args.keep_others and (args.out / "asset.json").exists():
         earlier = json.loads((args.out / "asset.json").read_text())
@@ -56,8 +65,10 @@ def write_report(report: dict, out: Path) -> None:
     """``out/asset.json`` and ``out/asset.md`` (metrics, stage seconds, when and under what load) of ``report``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "asset.json").write_text(json.dumps(report, indent=2))
-    rows = ["| scene | " + " | ".join(f"{c} PSNR / SSIM (black)" for c in COLUMNS) + " | wall s |",
-            "|---" * (len(COLUMNS) + 2) + "|"]
+    rows = [
+        "| scene | " + " | ".join(f"{c} PSNR / SSIM (black)" for c in COLUMNS) + " | wall s |",
+        "|---" * (len(COLUMNS) + 2) + "|",
+    ]
     for name, entry in report["scenes"].items():
         m = entry["metrics"]
         cells = [f"{m[c]['psnr']:.2f} / {m[c]['ssim']:.3f} ({m[c]['black_psnr']:.1f})" for c in COLUMNS]
@@ -65,9 +76,11 @@ def write_report(report: dict, out: Path) -> None:
     rows += ["", "| scene | " + " | ".join(STAGES) + " |", "|---" * (len(STAGES) + 1) + "|"]
     for name, entry in report["scenes"].items():
         rows.append(f"| {name} | " + " | ".join(f"{entry['stage_s'].get(s, float('nan')):.0f}" for s in STAGES) + " |")
-    rows += [""] + [f"{name}: run {entry.get('run', '?')}, load average (1, 5, 15 min) at start "
-                    f"{entry.get('load_average_start')}, at end {entry.get('load_average_end')}"
-                    for name, entry in report["scenes"].items()]
+    rows += [""] + [
+        f"{name}: run {entry.get('run', '?')}, load average (1, 5, 15 min) at start "
+        f"{entry.get('load_average_start')}, at end {entry.get('load_average_end')}"
+        for name, entry in report["scenes"].items()
+    ]
     (out / "asset.md").write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
 

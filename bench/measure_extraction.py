@@ -30,7 +30,18 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data"
 SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy"]
-STAGES = ["ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "evaluate_cameras", "evaluate_views"]
+STAGES = [
+    "ingest",
+    "annotate",
+    "masks",
+    "dehaze",
+    "extract",
+    "evaluate_extraction",
+    "cameras",
+    "views",
+    "evaluate_cameras",
+    "evaluate_views",
+]
 
 
 def copy_checkout(workdir: Path) -> None:
@@ -45,8 +56,9 @@ def copy_checkout(workdir: Path) -> None:
 def snakemake(workdir: Path, *args: str) -> float:
     start = time.perf_counter()
     env = dict(os.environ, PYTHONPATH=str(workdir))
-    result = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "2", *args], cwd=workdir, env=env,
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-m", "snakemake", "--cores", "2", *args], cwd=workdir, env=env, capture_output=True, text=True
+    )
     if result.returncode != 0:
         raise RuntimeError(result.stdout[-2000:] + result.stderr[-4000:])
     return time.perf_counter() - start
@@ -79,9 +91,9 @@ def stage_seconds(workdir: Path, scene: str, stages: list[str] = STAGES) -> dict
 
 def fosp_iou() -> dict:
     """The real pair: propagate the first frame's mask to the second (frames 60 s apart)."""
+    from wildsmoke.clean.masks.propagate import MaskConfig, propagate_masks
+    from wildsmoke.core.metrics import iou
     from wildsmoke.io.png import read_mask_png
-    from wildsmoke.masks import MaskConfig, propagate_masks
-    from wildsmoke.metrics import iou
 
     images = sorted((SHARED / "fosp_smokeseg" / "JPEGImages").glob("*.jpg"))
     labels = sorted((SHARED / "fosp_smokeseg" / "SegmentationClass").glob("*.png"))
@@ -107,8 +119,10 @@ def main() -> None:
     report = {"machine": f"{os.cpu_count()} cores", "toy_first_run_s": snakemake(args.workdir, "results/toy/smoke.h5")}
     report["toy_rerun_nothing_changed_s"] = snakemake(args.workdir, "results/toy/smoke.h5")
 
-    config = {"scenes": {f"bench_{name}": scene_entry(name) for name in args.scenes}
-              | {f"bench_{name}_builtin": scene_entry(name, dust3r=False) for name in args.scenes}}
+    config = {
+        "scenes": {f"bench_{name}": scene_entry(name) for name in args.scenes}
+        | {f"bench_{name}_builtin": scene_entry(name, dust3r=False) for name in args.scenes}
+    }
     (args.workdir / "bench.yaml").write_text(yaml.safe_dump(config))
     report["scenes"] = {}
     for name in args.scenes:
@@ -116,9 +130,13 @@ def main() -> None:
         targets = [f"results/{scene}/{kind}_metrics.json" for kind in ("extraction", "camera", "view")]
         seconds = snakemake(args.workdir, *targets, "--configfile", "config.yaml", "bench.yaml")
         metrics = json.loads((args.workdir / targets[0]).read_text())["metrics"]
-        report["scenes"][name] = {"metrics": metrics, "wall_s": seconds, "stage_s": stage_seconds(args.workdir, scene),
-                                  "cameras": json.loads((args.workdir / targets[1]).read_text())["metrics"],
-                                  "views": json.loads((args.workdir / targets[2]).read_text())["metrics"]}
+        report["scenes"][name] = {
+            "metrics": metrics,
+            "wall_s": seconds,
+            "stage_s": stage_seconds(args.workdir, scene),
+            "cameras": json.loads((args.workdir / targets[1]).read_text())["metrics"],
+            "views": json.loads((args.workdir / targets[2]).read_text())["metrics"],
+        }
         print(name, json.dumps(report["scenes"][name], indent=1), flush=True)
         target = f"results/{scene}_builtin/camera_metrics.json"
         seconds = snakemake(args.workdir, target, "--configfile", "config.yaml", "bench.yaml")
@@ -130,21 +148,33 @@ def main() -> None:
 
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "extraction.json").write_text(json.dumps(report, indent=2))
-    rows = ["| scene | smoke type | mask IoU | opacity PSNR | smoke PSNR | background PSNR in smoke | wall s |",
-            "|---|---|---|---|---|---|---|"]
+    rows = [
+        "| scene | smoke type | mask IoU | opacity PSNR | smoke PSNR | background PSNR in smoke | wall s |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, entry in report["scenes"].items():
         m = entry["metrics"]
-        rows.append(f"| {name} | {m['smoke_type']} | {m['mask_iou']:.3f} | {m['opacity_psnr']:.2f} | {m['smoke_psnr']:.2f} | "
-                    f"{m.get('background_psnr_in_smoke', float('nan')):.2f} | {entry['wall_s']:.0f} |")
+        rows.append(
+            f"| {name} | {m['smoke_type']} | {m['mask_iou']:.3f} | {m['opacity_psnr']:.2f} | {m['smoke_psnr']:.2f} | "
+            f"{m.get('background_psnr_in_smoke', float('nan')):.2f} | {entry['wall_s']:.0f} |"
+        )
     rows.append("")
-    rows.append(f"toy first run {report['toy_first_run_s']:.1f} s, rerun {report['toy_rerun_nothing_changed_s']:.1f} s; "
-                f"FoSp IoU {report['fosp']['iou_propagated']:.3f} (copy {report['fosp']['iou_copy_first_mask']:.3f})")
-    rows += ["", "| scene | cameras | relative rotation median deg | focal error | centre error max / path | "
-             "points inside (centre alignment) | points inside (pose alignment) |", "|---|---|---|---|---|---|---|"]
+    rows.append(
+        f"toy first run {report['toy_first_run_s']:.1f} s, rerun {report['toy_rerun_nothing_changed_s']:.1f} s; "
+        f"FoSp IoU {report['fosp']['iou_propagated']:.3f} (copy {report['fosp']['iou_copy_first_mask']:.3f})"
+    )
+    rows += [
+        "",
+        "| scene | cameras | relative rotation median deg | focal error | centre error max / path | "
+        "points inside (centre alignment) | points inside (pose alignment) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, entry in report["scenes"].items():
         for c in (entry["cameras"], entry["builtin_cameras"]):
-            rows.append(f"| {name} | {c['backend']} | {c['rel_rot_err_median_deg']:.2f} | {c['focal_err_rel']:.3f} | "
-                        f"{c['centre_err_max_rel']:.4f} | {c['points_inside_frac']:.3f} | {c['points_inside_frac_pose_aligned']:.3f} |")
+            rows.append(
+                f"| {name} | {c['backend']} | {c['rel_rot_err_median_deg']:.2f} | {c['focal_err_rel']:.3f} | "
+                f"{c['centre_err_max_rel']:.4f} | {c['points_inside_frac']:.3f} | {c['points_inside_frac_pose_aligned']:.3f} |"
+            )
     (args.out / "extraction.md").write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
 

@@ -1,4 +1,4 @@
-"""Measure the Gaussian splatting renderer (wildsmoke.splat): fast path against the dense reference.
+"""Measure the Gaussian splatting renderer (wildsmoke.render.splat): fast path against the dense reference.
 
     python bench/measure_renderer.py [--out bench/results] [--repeats 20] [--ref-repeats 3]
 
@@ -36,8 +36,10 @@ import torch  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from wildsmoke import splat  # noqa: E402
-from wildsmoke.taichi_runtime import init as taichi_init  # noqa: E402
+from wildsmoke.core.taichi_runtime import init as taichi_init  # noqa: E402
+from wildsmoke.render.splat.projection import project  # noqa: E402
+from wildsmoke.render.splat.reference import render_reference  # noqa: E402
+from wildsmoke.render.splat.tiles import _bin, render  # noqa: E402
 
 THREADS = 2
 SIZE = 128
@@ -101,8 +103,13 @@ def timed(fn, repeats: int, warmup: int) -> dict:
         times.append(1e3 * (time.perf_counter() - start))
     cpu = 1e3 * (time.process_time() - cpu)  # all threads of this process
     q = np.percentile(times, [10, 90]) if len(times) > 1 else [times[0], times[0]]
-    return {"median": statistics.median(times), "p10": float(q[0]), "p90": float(q[1]), "repeats": repeats,
-            "threads_busy": cpu / max(sum(times), 1e-9)}  # CPU time / wall time: ~2 when both threads ran
+    return {
+        "median": statistics.median(times),
+        "p10": float(q[0]),
+        "p90": float(q[1]),
+        "repeats": repeats,
+        "threads_busy": cpu / max(sum(times), 1e-9),
+    }  # CPU time / wall time: ~2 when both threads ran
 
 
 def agreement(fast, ref) -> dict:
@@ -111,33 +118,37 @@ def agreement(fast, ref) -> dict:
     return {
         "image_max_abs": float((image.double() - ref_image).abs().max()),
         "alpha_max_abs": float((alpha.double() - ref_alpha).abs().max()),
-        "grad_rel": {name: float((g.double() - r).norm() / r.norm().clamp_min(1e-300))
-                     for name, g, r in zip(INPUTS, grads, ref_grads)},
+        "grad_rel": {
+            name: float((g.double() - r).norm() / r.norm().clamp_min(1e-300)) for name, g, r in zip(INPUTS, grads, ref_grads)
+        },
     }
 
 
 def case(n: int, cams: int, repeats: int, ref_repeats: int, with_reference: bool) -> dict:
     gaussians, c2w, K = scene(n, cams)
-    forward, step = make_step(splat.render, gaussians, c2w, K, torch.float32)
+    forward, step = make_step(render, gaussians, c2w, K, torch.float32)
     fast_out = step()  # compiles the kernels (or loads them from taichi's offline cache)
     with torch.no_grad():
-        proj = splat.project(gaussians[0], gaussians[1], gaussians[2], c2w, K, SIZE, SIZE)
-        pairs = splat._bin(proj, gaussians[3], SIZE, SIZE).n_pairs
+        proj = project(gaussians[0], gaussians[1], gaussians[2], c2w, K, SIZE, SIZE)
+        pairs = _bin(proj, gaussians[3], SIZE, SIZE).n_pairs
     result = {
-        "gaussians": n, "cameras": cams, "width": SIZE, "height": SIZE, "tile_pairs": pairs,
+        "gaussians": n,
+        "cameras": cams,
+        "width": SIZE,
+        "height": SIZE,
+        "tile_pairs": pairs,
         "mean_alpha": float(fast_out[1].mean()),
         "fast_ms": {"forward_backward": timed(step, repeats, warmup=5), "forward": timed(forward, repeats, warmup=2)},
     }
     if with_reference:
-        _, ref_step = make_step(splat.render_reference, gaussians, c2w, K, torch.float64)
+        _, ref_step = make_step(render_reference, gaussians, c2w, K, torch.float64)
         times = []
         for _ in range(max(1, ref_repeats)):
             start = time.perf_counter()
             ref_out = ref_step()
             times.append(1e3 * (time.perf_counter() - start))
         result["reference_ms"] = {"forward_backward": {"median": statistics.median(times), "runs": times}}
-        result["speedup"] = result["reference_ms"]["forward_backward"]["median"] / \
-            result["fast_ms"]["forward_backward"]["median"]
+        result["speedup"] = result["reference_ms"]["forward_backward"]["median"] / result["fast_ms"]["forward_backward"]["median"]
         result["agreement"] = agreement(fast_out, ref_out)
     return result
 
@@ -151,24 +162,36 @@ def markdown(report: dict) -> str:
     ]
     for c in report["cases"]:
         fb, fw = c["fast_ms"]["forward_backward"], c["fast_ms"]["forward"]
-        row = [str(c["gaussians"]), str(c["cameras"]), str(c["tile_pairs"]),
-               f"{fb['median']:.1f} ({fb['p10']:.1f}-{fb['p90']:.1f})", f"{fb['threads_busy']:.1f}",
-               f"{fw['median']:.1f}"]
+        row = [
+            str(c["gaussians"]),
+            str(c["cameras"]),
+            str(c["tile_pairs"]),
+            f"{fb['median']:.1f} ({fb['p10']:.1f}-{fb['p90']:.1f})",
+            f"{fb['threads_busy']:.1f}",
+            f"{fw['median']:.1f}",
+        ]
         if "reference_ms" in c:
             a = c["agreement"]
-            row += [f"{c['reference_ms']['forward_backward']['median']:.0f}", f"{c['speedup']:.0f}x",
-                    f"{a['image_max_abs']:.1e} / {a['alpha_max_abs']:.1e}",
-                    ", ".join(f"{a['grad_rel'][k]:.1e}" for k in INPUTS)]
+            row += [
+                f"{c['reference_ms']['forward_backward']['median']:.0f}",
+                f"{c['speedup']:.0f}x",
+                f"{a['image_max_abs']:.1e} / {a['alpha_max_abs']:.1e}",
+                ", ".join(f"{a['grad_rel'][k]:.1e}" for k in INPUTS),
+            ]
         else:
             row += ["-", "-", "-", "-"]
         lines.append("| " + " | ".join(row) + " |")
     env = report["environment"]
-    lines += ["", "threads busy: CPU time / wall time of the timed fast runs (2.0 when both threads worked "
-                  "throughout; less when another process held a core).",
-              "", f"{SIZE}x{SIZE} px; torch {env['torch']}, taichi {env['taichi']}, {env['threads']} threads "
-                  f"(OMP_WAIT_POLICY={env['omp_wait_policy']}); load average before/after "
-                  f"{env['load_before']:.2f}/{env['load_after']:.2f} on {env['cpus']} CPUs; "
-                  f"{env['wall_s']:.0f} s in all."]
+    lines += [
+        "",
+        "threads busy: CPU time / wall time of the timed fast runs (2.0 when both threads worked "
+        "throughout; less when another process held a core).",
+        "",
+        f"{SIZE}x{SIZE} px; torch {env['torch']}, taichi {env['taichi']}, {env['threads']} threads "
+        f"(OMP_WAIT_POLICY={env['omp_wait_policy']}); load average before/after "
+        f"{env['load_before']:.2f}/{env['load_after']:.2f} on {env['cpus']} CPUs; "
+        f"{env['wall_s']:.0f} s in all.",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -183,14 +206,23 @@ def main(argv=None) -> int:
     import taichi
 
     start, load_before = time.perf_counter(), os.getloadavg()[0]
-    cases = [case(1000, 1, args.repeats, args.ref_repeats, True), case(5000, 1, args.repeats, args.ref_repeats, True),
-             case(2000, 6, args.repeats, args.ref_repeats, False)]
+    cases = [
+        case(1000, 1, args.repeats, args.ref_repeats, True),
+        case(5000, 1, args.repeats, args.ref_repeats, True),
+        case(2000, 6, args.repeats, args.ref_repeats, False),
+    ]
     report = {
-        "environment": {"torch": torch.__version__, "taichi": ".".join(map(str, taichi.__version__)),
-                        "threads": THREADS, "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
-                        "cpus": os.cpu_count(), "machine": platform.processor() or platform.machine(),
-                        "load_before": load_before, "load_after": os.getloadavg()[0],
-                        "wall_s": time.perf_counter() - start},
+        "environment": {
+            "torch": torch.__version__,
+            "taichi": ".".join(map(str, taichi.__version__)),
+            "threads": THREADS,
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+            "cpus": os.cpu_count(),
+            "machine": platform.processor() or platform.machine(),
+            "load_before": load_before,
+            "load_after": os.getloadavg()[0],
+            "wall_s": time.perf_counter() - start,
+        },
         "cases": cases,
     }
     args.out.mkdir(parents=True, exist_ok=True)

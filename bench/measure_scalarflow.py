@@ -21,8 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data" / "scalarflow"
 sys.path.insert(0, str(REPO))
 
-from wildsmoke.cameras import intrinsics  # noqa: E402
-from wildsmoke.evaluation import render_predictions, score  # noqa: E402
+from wildsmoke.asset.evaluation import render_predictions, score  # noqa: E402
+from wildsmoke.core.geometry import intrinsics  # noqa: E402
 from wildsmoke.io.asset import read_frames_of  # noqa: E402
 from wildsmoke.io.h5 import read_attrs, read_h5  # noqa: E402
 from wildsmoke.io.video import read_frames  # noqa: E402
@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=REPO / "results" / "scalarflow")
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     args = parser.parse_args()
-    from wildsmoke.taichi_runtime import init
+    from wildsmoke.core.taichi_runtime import init
 
     init(2)
     info = json.loads((SHARED / "info.json").read_text())
@@ -50,9 +50,14 @@ def main() -> None:
     frames = read_frames_of(args.results / "asset.h5", "visual")
     total = len(frames)
     train = int(read_attrs(args.results / "asset.h5")["train_frames"])
-    renders = render_predictions(frames, np.repeat(c2w[None], total, 0), np.repeat(K[None], total, 0), width, height)["input_view"]
+    renders = render_predictions(frames, np.repeat(c2w[None], total, 0), np.repeat(K[None], total, 0), width, height)[
+        "input_view"
+    ]
     video, _ = read_frames(SHARED / "train02.mp4", total)
-    truth = np.stack([cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in video]).astype(np.float32).mean(-1) / 255.0
+    truth = (
+        np.stack([cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in video]).astype(np.float32).mean(-1)
+        / 255.0
+    )
     metrics = json.loads((args.results / "metrics.json").read_text())["metrics"]
     result = {
         "novel_view_train02": score(renders[:train], truth[:train]),
@@ -65,7 +70,9 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "scalarflow.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
-    strip = np.concatenate([np.concatenate([renders[t], truth[t]], axis=1) for t in np.linspace(0, total - 1, 6).astype(int)], axis=1)
+    strip = np.concatenate(
+        [np.concatenate([renders[t], truth[t]], axis=1) for t in np.linspace(0, total - 1, 6).astype(int)], axis=1
+    )
     cv2.imwrite(str(args.out / "scalarflow_train02.png"), (np.clip(strip, 0, 1) * 255).astype(np.uint8))
 
 

@@ -22,9 +22,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from wildsmoke import eulerian as E  # noqa: E402
-from wildsmoke import taichi_runtime  # noqa: E402
+from wildsmoke.core import taichi_runtime  # noqa: E402
 from wildsmoke.io.runlog import set_threads  # noqa: E402
+from wildsmoke.simulate.eulerian.solver import initial_state, make_setup, simulate, step  # noqa: E402
+from wildsmoke.simulate.eulerian.state import Effects, SolverConfig  # noqa: E402
 
 THREADS = 2
 TOLERANCE = 1e-5  # CG relative tolerance, both codes
@@ -43,21 +44,28 @@ def initial_fields(n: int) -> tuple[np.ndarray, np.ndarray]:
     return density, velocity
 
 
-def phiflow_config() -> E.SolverConfig:
+def phiflow_config() -> SolverConfig:
     """Our scheme set to PhiFlow's: MacCormack density with clipping, semi-Lagrangian velocity, no substeps."""
-    return E.SolverConfig(boundary="closed", limiter="clamp", velocity_advection="semi_lagrangian",
-                          cg_rel_tol=TOLERANCE, cg_abs_tol=ABS_TOLERANCE, max_cfl=1e9, conserve_mass=False)
+    return SolverConfig(
+        boundary="closed",
+        limiter="clamp",
+        velocity_advection="semi_lagrangian",
+        cg_rel_tol=TOLERANCE,
+        cg_abs_tol=ABS_TOLERANCE,
+        max_cfl=1e9,
+        conserve_mass=False,
+    )
 
 
 def agreement(n: int, steps: int) -> dict:
     import phiflow_scheme
 
     density, velocity = initial_fields(n)
-    setup = E.make_setup(density.shape, E.Effects(buoyancy=BUOYANCY, reference_density=1.0), phiflow_config())
-    state = E.initial_state(density, velocity, setup)
+    setup = make_setup(density.shape, Effects(buoyancy=BUOYANCY, reference_density=1.0), phiflow_config())
+    state = initial_state(density, velocity, setup)
     faces = [q.cpu().numpy().copy() for q in (state.u, state.v, state.w)]
     start = time.perf_counter()
-    ours, _, stats = E.simulate(state, setup, steps, DT)
+    ours, _, stats = simulate(state, setup, steps, DT)
     ours_s = time.perf_counter() - start
     start = time.perf_counter()
     with warnings.catch_warnings():
@@ -67,28 +75,38 @@ def agreement(n: int, steps: int) -> dict:
     difference = float(np.linalg.norm(ours[-1] - reference[-1]) / np.linalg.norm(reference[-1]))
     restarts = len(phiflow_scheme.COLD_RESTARTS)
     phiflow_scheme.COLD_RESTARTS.clear()
-    return {"grid": n, "steps": steps, "density_relative_l2": difference, "phiflow_cg_cold_restarts": restarts,
-            "mass_drift_ours": float(ours[-1].sum() / ours[0].sum() - 1.0),
-            "mass_drift_phiflow": float(reference[-1].sum() / reference[0].sum() - 1.0),
-            "max_cfl_ours": float(max(s.cfl for s in stats)),
-            "cg_iterations_median_ours": float(np.median([s.cg_iterations for s in stats])),
-            "seconds_per_step_ours": ours_s / steps, "seconds_per_step_phiflow_float64": phi_s / steps}
+    return {
+        "grid": n,
+        "steps": steps,
+        "density_relative_l2": difference,
+        "phiflow_cg_cold_restarts": restarts,
+        "mass_drift_ours": float(ours[-1].sum() / ours[0].sum() - 1.0),
+        "mass_drift_phiflow": float(reference[-1].sum() / reference[0].sum() - 1.0),
+        "max_cfl_ours": float(max(s.cfl for s in stats)),
+        "cg_iterations_median_ours": float(np.median([s.cg_iterations for s in stats])),
+        "seconds_per_step_ours": ours_s / steps,
+        "seconds_per_step_phiflow_float64": phi_s / steps,
+    }
 
 
 def mass_drift(n: int, steps: int) -> dict:
     """Closed box, no sources: the default scheme with and without its mass correction."""
     density, velocity = initial_fields(n)
     out = {}
-    for name, effects in (("swirl", E.Effects()), ("swirl_and_buoyancy", E.Effects(buoyancy=BUOYANCY, reference_density=1.0))):
+    for name, effects in (("swirl", Effects()), ("swirl_and_buoyancy", Effects(buoyancy=BUOYANCY, reference_density=1.0))):
         for conserve in (True, False):
-            setup = E.make_setup(density.shape, effects, E.SolverConfig(boundary="closed", conserve_mass=conserve))
-            state = E.initial_state(density, velocity, setup)
+            setup = make_setup(density.shape, effects, SolverConfig(boundary="closed", conserve_mass=conserve))
+            state = initial_state(density, velocity, setup)
             mass0 = float(state.density.double().sum())
             for _ in range(steps):
-                state = E.step(state, DT, setup)
+                state = step(state, DT, setup)
             out[f"{name}_{'corrected' if conserve else 'raw'}"] = {
-                "grid": n, "steps": steps, "drift": float(state.density.double().sum()) / mass0 - 1.0,
-                "finite": bool(torch.isfinite(state.density).all()), "max": float(state.density.max())}
+                "grid": n,
+                "steps": steps,
+                "drift": float(state.density.double().sum()) / mass0 - 1.0,
+                "finite": bool(torch.isfinite(state.density).all()),
+                "max": float(state.density.max()),
+            }
     return out
 
 
@@ -122,13 +140,13 @@ def speed(n: int, steps: int, phi_steps: int) -> dict:
     import phiflow_scheme
 
     density, velocity = initial_fields(n)
-    setup = E.make_setup(density.shape, E.Effects(buoyancy=BUOYANCY, reference_density=1.0), phiflow_config())
-    state = E.initial_state(density, velocity, setup)
-    state = E.step(state, DT, setup)  # compile
+    setup = make_setup(density.shape, Effects(buoyancy=BUOYANCY, reference_density=1.0), phiflow_config())
+    state = initial_state(density, velocity, setup)
+    state = step(state, DT, setup)  # compile
     times, iterations = [], []
     for _ in range(steps):
         start = time.perf_counter()
-        state = E.step(state, DT, setup)
+        state = step(state, DT, setup)
         times.append(time.perf_counter() - start)
         iterations.append(state.stats.cg_iterations)
     faces = [q.cpu().numpy().copy() for q in (state.u, state.v, state.w)]
@@ -138,20 +156,27 @@ def speed(n: int, steps: int, phi_steps: int) -> dict:
         start = time.perf_counter()
         phiflow_scheme.run(state.density.cpu().numpy(), *faces, phi_steps, DT, BUOYANCY, 1.0, TOLERANCE, ABS_TOLERANCE)
         phi_step = (time.perf_counter() - start) / phi_steps
-    default_setup = E.make_setup(density.shape, E.Effects(buoyancy=BUOYANCY, reference_density=1.0), E.SolverConfig(boundary="closed"))
-    default_state = E.step(E.initial_state(density, velocity, default_setup), DT, default_setup)
+    default_setup = make_setup(density.shape, Effects(buoyancy=BUOYANCY, reference_density=1.0), SolverConfig(boundary="closed"))
+    default_state = step(initial_state(density, velocity, default_setup), DT, default_setup)
     default_times = []
     for _ in range(steps):
         start = time.perf_counter()
-        default_state = E.step(default_state, DT, default_setup)
+        default_state = step(default_state, DT, default_setup)
         default_times.append(time.perf_counter() - start)
     bandwidth = stream_bandwidth()
     ours = float(np.median(times))
     bound = bytes_per_step(n, float(np.median(iterations))) / bandwidth
-    return {"grid": n, "ours_seconds_per_step": ours, "ours_cg_iterations_median": float(np.median(iterations)),
-            "phiflow_seconds_per_step_float64": phi_step, "speedup": phi_step / ours,
-            "ours_default_scheme_seconds_per_step": float(np.median(default_times)),
-            "stream_copy_GBps": bandwidth / 1e9, "bandwidth_bound_seconds": bound, "step_over_bound": ours / bound}
+    return {
+        "grid": n,
+        "ours_seconds_per_step": ours,
+        "ours_cg_iterations_median": float(np.median(iterations)),
+        "phiflow_seconds_per_step_float64": phi_step,
+        "speedup": phi_step / ours,
+        "ours_default_scheme_seconds_per_step": float(np.median(default_times)),
+        "stream_copy_GBps": bandwidth / 1e9,
+        "bandwidth_bound_seconds": bound,
+        "step_over_bound": ours / bound,
+    }
 
 
 def main() -> None:

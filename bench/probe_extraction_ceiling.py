@@ -21,10 +21,10 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from wildsmoke.extract import light_smoke  # noqa: E402
+from wildsmoke.clean.extract import light_smoke  # noqa: E402
+from wildsmoke.core.metrics import psnr  # noqa: E402
 from wildsmoke.io.h5 import read_h5  # noqa: E402
 from wildsmoke.io.provenance import measurement_origin  # noqa: E402
-from wildsmoke.metrics import psnr  # noqa: E402
 
 GT_ALPHA = 0.03  # evaluate_extraction's gt_alpha_threshold
 PRIORS = (0.1, 1.0)
@@ -59,14 +59,22 @@ def main() -> None:
                 row.append(f"{psnr(opacity, alpha):.2f}")
         rows.append(row)
     origin = measurement_origin(REPO)
-    head = ["scene", "smoke grey", "video vs lossless dB"] + [f"opacity, {kind}, prior {p}" for kind in ("video", "lossless")
-                                                              for p in PRIORS]
-    lines = ["# The haze-model inversion with the exact background and masks (light suite scenes)", "",
-             f"- commit: {origin['commit']}", "- command: python bench/probe_extraction_ceiling.py",
-             f"- machine: {origin['machine']}", f"- date: {origin['date']}",
-             f"- method: extract.light_smoke against gt background, inside gt alpha > {GT_ALPHA}, the true mean grey, "
-             f"window {WINDOW_PX} px; opacity PSNR over the whole frame (as suite_extraction.md)", "",
-             "| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    head = ["scene", "smoke grey", "video vs lossless dB"] + [
+        f"opacity, {kind}, prior {p}" for kind in ("video", "lossless") for p in PRIORS
+    ]
+    lines = [
+        "# The haze-model inversion with the exact background and masks (light suite scenes)",
+        "",
+        f"- commit: {origin['commit']}",
+        "- command: python bench/probe_extraction_ceiling.py",
+        f"- machine: {origin['machine']}",
+        f"- date: {origin['date']}",
+        f"- method: extract.light_smoke against gt background, inside gt alpha > {GT_ALPHA}, the true mean grey, "
+        f"window {WINDOW_PX} px; opacity PSNR over the whole frame (as suite_extraction.md)",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|---|" + "---:|" * (len(head) - 1),
+    ]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     text = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from wildsmoke.io.provenance import measurement_origin  # noqa: E402
-from wildsmoke.suite import QUARTER_MIN_FRAMES  # noqa: E402
+from wildsmoke.suite.report import QUARTER_MIN_FRAMES  # noqa: E402
 
 GT_ALPHA = 0.03  # evaluate_extraction's gt_alpha_threshold
 
@@ -34,12 +34,13 @@ def scene_ious(name: str, reference_frame: int, gains: list[float]) -> dict[str,
     import torch
 
     torch.set_num_threads(1)
-    from wildsmoke.cameras import from_dust3r
+    from wildsmoke.cameras.dust3r import from_dust3r
+    from wildsmoke.clean.masks.complete import masks_from_reference
+    from wildsmoke.clean.masks.propagate import MaskConfig, smooth_boundary
+    from wildsmoke.core.metrics import frame_ious
     from wildsmoke.io.dust3r import read_dust3r
     from wildsmoke.io.h5 import read_h5
     from wildsmoke.io.png import read_mask_png
-    from wildsmoke.masks import MaskConfig, masks_from_reference, smooth_boundary
-    from wildsmoke.metrics import frame_ious
 
     (frames,) = read_h5(REPO / "results" / name / "frames.h5", "frames")
     reference = read_mask_png(REPO / "results" / name / "reference_mask.png")
@@ -50,14 +51,17 @@ def scene_ious(name: str, reference_frame: int, gains: list[float]) -> dict[str,
         config = dataclasses.replace(MaskConfig(), change_gain=gain)
 
         def cameras(masks):
-            return from_dust3r(**dust3r, masks=smooth_boundary(masks, config.smoothing_sigma),
-                               working_size=(frames.shape[2], frames.shape[1]))
+            return from_dust3r(
+                **dust3r, masks=smooth_boundary(masks, config.smoothing_sigma), working_size=(frames.shape[2], frames.shape[1])
+            )
 
         masks, _ = masks_from_reference(frames, reference, reference_frame, config, cameras)
         per_frame = frame_ious(masks, truth)
         n = len(per_frame)
-        scores[str(gain)] = {"mean": float(np.mean(per_frame)),
-                             "quarters": [float(np.mean(per_frame[q * n // 4:(q + 1) * n // 4])) for q in range(4)]}
+        scores[str(gain)] = {
+            "mean": float(np.mean(per_frame)),
+            "quarters": [float(np.mean(per_frame[q * n // 4 : (q + 1) * n // 4])) for q in range(4)],
+        }
     return scores
 
 
@@ -69,29 +73,48 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     args = parser.parse_args()
     suite = yaml.safe_load((REPO / "bench" / "suite.yaml").read_text())["suite"]
-    names = [n for n, spec in suite.items() if (spec["frames"] >= QUARTER_MIN_FRAMES) == args.long
-             and (REPO / "results" / n / "reference_mask.png").exists()]
+    names = [
+        n
+        for n, spec in suite.items()
+        if (spec["frames"] >= QUARTER_MIN_FRAMES) == args.long and (REPO / "results" / n / "reference_mask.png").exists()
+    ]
     with ProcessPoolExecutor(args.jobs) as pool:
         frames = [suite[n].get("reference_frame", 0) for n in names]
         results = dict(zip(names, pool.map(scene_ious, names, frames, [args.gains] * len(names))))
     origin = measurement_origin(REPO)
     keys = [str(g) for g in args.gains]
-    lines = [f"# Mask IoU with the change evidence, over its gain ({'long' if args.long else 'short'} scenes)", "",
-             f"- commit: {origin['commit']}", f"- command: python bench/sweep_masks_change.py {' '.join(sys.argv[1:])}",
-             f"- machine: {origin['machine']}", f"- date: {origin['date']}",
-             f"- scenes: {len(names)} (those whose reference mask exists; gain 0 = today's propagation + completion)", "",
-             "| scene | " + " | ".join(f"gain {k}" for k in keys) + " |", "|---|" + "---:|" * len(keys)]
+    lines = [
+        f"# Mask IoU with the change evidence, over its gain ({'long' if args.long else 'short'} scenes)",
+        "",
+        f"- commit: {origin['commit']}",
+        f"- command: python bench/sweep_masks_change.py {' '.join(sys.argv[1:])}",
+        f"- machine: {origin['machine']}",
+        f"- date: {origin['date']}",
+        f"- scenes: {len(names)} (those whose reference mask exists; gain 0 = today's propagation + completion)",
+        "",
+        "| scene | " + " | ".join(f"gain {k}" for k in keys) + " |",
+        "|---|" + "---:|" * len(keys),
+    ]
     for name, scores in results.items():
         lines.append(f"| {name} | " + " | ".join(f"{scores[k]['mean']:.3f}" for k in keys) + " |")
     for label, reduce in (("mean", np.mean), ("worst", np.min)):
-        lines.append(f"| **{label}** | " + " | ".join(f"{reduce([s[k]['mean'] for s in results.values()]):.3f}"
-                                                     for k in keys) + " |")
-    lines += ["", "Worst quarter of the clip (mean over scenes of each scene's lowest-quarter IoU):", "",
-              "| | " + " | ".join(f"gain {k}" for k in keys) + " |", "|---|" + "---:|" * len(keys),
-              "| worst quarter, mean | " + " | ".join(f"{np.mean([min(s[k]['quarters']) for s in results.values()]):.3f}"
-                                                    for k in keys) + " |",
-              "| worst quarter, worst | " + " | ".join(f"{min(min(s[k]['quarters']) for s in results.values()):.3f}"
-                                                     for k in keys) + " |", ""]
+        lines.append(
+            f"| **{label}** | " + " | ".join(f"{reduce([s[k]['mean'] for s in results.values()]):.3f}" for k in keys) + " |"
+        )
+    lines += [
+        "",
+        "Worst quarter of the clip (mean over scenes of each scene's lowest-quarter IoU):",
+        "",
+        "| | " + " | ".join(f"gain {k}" for k in keys) + " |",
+        "|---|" + "---:|" * len(keys),
+        "| worst quarter, mean | "
+        + " | ".join(f"{np.mean([min(s[k]['quarters']) for s in results.values()]):.3f}" for k in keys)
+        + " |",
+        "| worst quarter, worst | "
+        + " | ".join(f"{min(min(s[k]['quarters']) for s in results.values()):.3f}" for k in keys)
+        + " |",
+        "",
+    ]
     text = "\n".join(lines)
     args.out.mkdir(parents=True, exist_ok=True)
     stem = "suite_masks_change_sweep" + ("_long" if args.long else "")

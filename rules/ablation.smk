@@ -10,16 +10,16 @@ rule ablation:
     output:
         table="results/{scene}/ablation.md",
         json="results/{scene}/ablation.json",
+    log:
+        "logs/{scene}/ablation.log",
+    benchmark:
+        "benchmarks/{scene}/ablation.tsv"
+    threads: 1
     params:
         physical=config["physical"],
         visual=config["visual"],
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("ablation"),
-    log:
-        "logs/{scene}/ablation.log",
-    benchmark:
-        "benchmarks/{scene}/ablation.tsv"
-    threads: 1
     script:
         "../scripts/ablation.py"

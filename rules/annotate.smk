@@ -6,16 +6,16 @@ rule annotate:
     output:
         mask="results/{scene}/reference_mask.png",
         preview="results/{scene}/reference_overlay.png",
+    log:
+        "logs/{scene}/annotate.log",
+    benchmark:
+        "benchmarks/{scene}/annotate.tsv"
+    cache: CACHING
+    threads: 1
     params:
         box=lambda w: scene(w).get("box"),
         reference_frame=annotated_frame,
         settings=config["annotate"],
         code=script_digest("annotate"),
-    log:
-        "logs/{scene}/annotate.log",
-    benchmark:
-        "benchmarks/{scene}/annotate.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/annotate.py"

@@ -7,16 +7,16 @@ rule asset:
     output:
         asset="results/{scene}/asset.h5",
         preview="results/{scene}/asset.png",
+    log:
+        "logs/{scene}/asset.log",
+    benchmark:
+        "benchmarks/{scene}/asset.tsv"
+    cache: CACHING
+    threads: 1
     params:
         settings=config["asset"],
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("asset"),
-    log:
-        "logs/{scene}/asset.log",
-    benchmark:
-        "benchmarks/{scene}/asset.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/asset.py"

@@ -6,8 +6,16 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
-from wildsmoke.config import (SUITE_FILE, SUITE_STAGE_FILES, ConfigError, add_suite_scenes, check_scenes, reference_frame,
-                              schema_errors, train_frames)
+from wildsmoke.config import (
+    SUITE_FILE,
+    SUITE_STAGE_FILES,
+    ConfigError,
+    add_suite_scenes,
+    check_scenes,
+    reference_frame,
+    schema_errors,
+    train_frames,
+)
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
 
@@ -60,12 +68,15 @@ def checked(path):
         return path
     makers = [r.name for r in workflow.rules if r.is_producer(path)]
     settings = workflow.dag_settings
-    if settings is not None and (settings.forceall or set(makers) & set(settings.forcerun)
-                                 or (settings.forcetargets and path in settings.targets)):
+    if settings is not None and (
+        settings.forceall or set(makers) & set(settings.forcerun) or (settings.forcetargets and path in settings.targets)
+    ):
         return path  # asked to be rebuilt: its rule runs before anything reads it
     maker = makers[0] if makers else "?"
-    message = (f"wildsmoke: error: {path} is unreadable ({problem}); rule {maker} makes it: "
-               f"rebuild it with --forcerun {maker}, or delete it")
+    message = (
+        f"wildsmoke: error: {path} is unreadable ({problem}); rule {maker} makes it; "
+        f"rebuild it with --forcerun {maker}, or delete it"
+    )
     print(message, file=sys.stderr)
     raise WorkflowError(message)
 
@@ -191,8 +202,10 @@ def scenarios(name):
 def scenario_settings(wildcards):
     found = scenarios(wildcards.scene)
     if wildcards.scenario not in found:
-        raise WorkflowError(f"scene {wildcards.scene!r} has no simulation scenario {wildcards.scenario!r} "
-                            f"(config scenes.{wildcards.scene}.simulate lists: {', '.join(found) or 'none'})")
+        raise WorkflowError(
+            f"scene {wildcards.scene!r} has no simulation scenario {wildcards.scenario!r} "
+            f"(config scenes.{wildcards.scene}.simulate lists: {', '.join(found) or 'none'})"
+        )
     return found[wildcards.scenario]
 
 

@@ -10,14 +10,14 @@ rule dehaze:
         background="results/{scene}/background.h5",
         preview="results/{scene}/background.png",
         curve="results/{scene}/dehaze/loss.png",
-    params:
-        settings={k: v for k, v in config["dehaze"].items() if k != "weights"},
-        code=script_digest("dehaze"),
     log:
         "logs/{scene}/dehaze.log",
     benchmark:
         "benchmarks/{scene}/dehaze.tsv"
-    threads: 1
     cache: CACHING
+    threads: 1
+    params:
+        settings={k: v for k, v in config["dehaze"].items() if k != "weights"},
+        code=script_digest("dehaze"),
     script:
         "../scripts/dehaze.py"

@@ -6,17 +6,57 @@ rule evaluate_extraction:
         gt=gt_input,
     output:
         metrics="results/{scene}/extraction_metrics.json",
-    params:
-        settings=config["evaluate"],
-        reference_frame=annotated_frame,
-        code=script_digest("evaluate_extraction"),
     log:
         "logs/{scene}/evaluate_extraction.log",
     benchmark:
         "benchmarks/{scene}/evaluate_extraction.tsv"
     threads: 1
+    params:
+        settings=config["evaluate"],
+        reference_frame=annotated_frame,
+        code=script_digest("evaluate_extraction"),
     script:
         "../scripts/evaluate_extraction.py"
+
+
+rule evaluate_cameras:
+    """Cameras and points against ground truth, after a similarity fitted to the camera centres (the points also after one fitted to the whole poses)."""
+    input:
+        cameras=result("cameras.h5"),
+        points=result("points.h5"),
+        gt=gt_input,
+    output:
+        metrics="results/{scene}/camera_metrics.json",
+    log:
+        "logs/{scene}/evaluate_cameras.log",
+    benchmark:
+        "benchmarks/{scene}/evaluate_cameras.tsv"
+    threads: 1
+    params:
+        code=script_digest("evaluate_cameras"),
+    script:
+        "../scripts/evaluate_cameras.py"
+
+
+rule evaluate_views:
+    """Novel views against the GT density rendered at the same cameras, per offset."""
+    input:
+        views=result("views.h5"),
+        cameras=result("cameras.h5"),
+        smoke=result("smoke.h5"),
+        gt=gt_input,
+    output:
+        metrics="results/{scene}/view_metrics.json",
+    log:
+        "logs/{scene}/evaluate_views.log",
+    benchmark:
+        "benchmarks/{scene}/evaluate_views.tsv"
+    threads: 1
+    params:
+        frame_stride=config["evaluate"]["view_frame_stride"],
+        code=script_digest("evaluate_views"),
+    script:
+        "../scripts/evaluate_views.py"
 
 
 rule evaluate:
@@ -31,12 +71,12 @@ rule evaluate:
         metrics="results/{scene}/metrics.json",
         input_movie="results/{scene}/input_view.mp4",
         novel_movie="results/{scene}/novel_view.mp4",
-    params:
-        code=script_digest("evaluate"),
     log:
         "logs/{scene}/evaluate.log",
     benchmark:
         "benchmarks/{scene}/evaluate.tsv"
     threads: 1
+    params:
+        code=script_digest("evaluate"),
     script:
         "../scripts/evaluate.py"

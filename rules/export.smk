@@ -7,12 +7,12 @@ rule export:
         done="results/{scene}/export.done",
         vdb=directory("results/{scene}/vdb"),
         ply=directory("results/{scene}/ply"),
-    params:
-        code=script_digest("export"),
     log:
         "logs/{scene}/export.log",
     benchmark:
         "benchmarks/{scene}/export.tsv"
     threads: 1
+    params:
+        code=script_digest("export"),
     script:
         "../scripts/export.py"

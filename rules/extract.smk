@@ -5,14 +5,14 @@ rule extract:
     output:
         smoke="results/{scene}/smoke.h5",
         preview="results/{scene}/smoke.png",
-    params:
-        settings=config["extract"],
-        code=script_digest("extract"),
     log:
         "logs/{scene}/extract.log",
     benchmark:
         "benchmarks/{scene}/extract.tsv"
-    threads: 1
     cache: CACHING
+    threads: 1
+    params:
+        settings=config["extract"],
+        code=script_digest("extract"),
     script:
         "../scripts/extract.py"

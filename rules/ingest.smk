@@ -5,16 +5,16 @@ rule ingest:
     output:
         frames="results/{scene}/frames.h5",
         preview="results/{scene}/frames.png",
+    log:
+        "logs/{scene}/ingest.log",
+    benchmark:
+        "benchmarks/{scene}/ingest.tsv"
+    cache: CACHING
+    threads: 1
     params:
         total=lambda w: scene(w)["frames"]["total"],
         source=lambda w: scene(w)["video"],
         settings=config["ingest"],
         code=script_digest("ingest"),
-    log:
-        "logs/{scene}/ingest.log",
-    benchmark:
-        "benchmarks/{scene}/ingest.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/ingest.py"

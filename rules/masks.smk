@@ -10,17 +10,17 @@ checkpoint masks:
     output:
         masks="results/{scene}/masks.h5",
         preview="results/{scene}/masks.png",
+    log:
+        "logs/{scene}/masks.log",
+    benchmark:
+        "benchmarks/{scene}/masks.tsv"
+    cache: CACHING
+    threads: 1
     params:
         smoke=lambda w: scene(w)["smoke"],
         reference_frame=annotated_frame,
         settings=config["masks"],
         conf_threshold=config["cameras"].get("conf_threshold"),  # of the DUSt3R depth that completes the masks
         code=script_digest("masks"),
-    log:
-        "logs/{scene}/masks.log",
-    benchmark:
-        "benchmarks/{scene}/masks.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/masks.py"

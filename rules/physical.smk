@@ -9,17 +9,17 @@ rule physical:
     output:
         physical="results/{scene}/physical.h5",
         preview="results/{scene}/physical.png",
+    log:
+        "logs/{scene}/physical.log",
+    benchmark:
+        "benchmarks/{scene}/physical.tsv"
+    cache: CACHING
+    threads: 1
     params:
         settings=config["physical"],
         switches=config["ablation"],
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("physical"),
-    log:
-        "logs/{scene}/physical.log",
-    benchmark:
-        "benchmarks/{scene}/physical.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/physical.py"

@@ -7,14 +7,14 @@ rule simulate:
         camera_video="results/{scene}/sim/{scenario}.camera.mp4",
         top_video="results/{scene}/sim/{scenario}.top.mp4",
         preview="results/{scene}/sim/{scenario}.png",
-    params:
-        scenario=scenario_settings,
-        code=script_digest("simulate"),
     log:
         "logs/{scene}/simulate_{scenario}.log",
     benchmark:
         "benchmarks/{scene}/simulate_{scenario}.tsv"
-    threads: 2
     cache: CACHING
+    threads: 2
+    params:
+        scenario=scenario_settings,
+        code=script_digest("simulate"),
     script:
         "../scripts/simulate.py"

@@ -1,6 +1,7 @@
 # The scene suite (bench/suite.yaml, config `suite`): synthetic scenes with full ground truth, and
 # the report of every stage's figures over them.
 
+
 rule synthesize:
     """A synthetic scene from the suite's settings: video, ground truth, DUSt3R-like alignment, reference mask."""
     output:
@@ -9,15 +10,15 @@ rule synthesize:
         dust3r=SUITE_FILE.format(name="{name}", file="dust3r.npz"),
         reference_mask=SUITE_FILE.format(name="{name}", file="reference_mask.png"),
         scene=SUITE_FILE.format(name="{name}", file="scene.yaml"),
-    params:
-        settings=lambda w: SUITE[w.name],
-        frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
-        code=script_digest("synthesize"),
     log:
         "logs/synthetic/{name}/synthesize.log",
     benchmark:
         "benchmarks/synthetic/{name}/synthesize.tsv"
     threads: 1
+    params:
+        settings=lambda w: SUITE[w.name],
+        frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
+        code=script_digest("synthesize"),
     script:
         "../scripts/synthesize.py"
 
@@ -29,6 +30,11 @@ rule suite_report:
     output:
         table="results/suite/suite.md",
         json="results/suite/suite.json",
+    log:
+        "logs/suite/suite_report.log",
+    benchmark:
+        "benchmarks/suite/suite_report.tsv"
+    threads: 1
     params:
         stages=list(SUITE_STAGE_FILES),
         scenes=list(SUITE),
@@ -36,11 +42,6 @@ rule suite_report:
         title="Scene suite: every stage",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
-    log:
-        "logs/suite/suite_report.log",
-    benchmark:
-        "benchmarks/suite/suite_report.tsv"
-    threads: 1
     script:
         "../scripts/suite_report.py"
 
@@ -52,6 +53,11 @@ rule suite_extraction_report:
     output:
         table="results/suite/extraction.md",
         json="results/suite/extraction.json",
+    log:
+        "logs/suite/suite_extraction_report.log",
+    benchmark:
+        "benchmarks/suite/suite_extraction_report.tsv"
+    threads: 1
     params:
         stages=["extraction"],
         scenes=list(SUITE),
@@ -59,10 +65,5 @@ rule suite_extraction_report:
         title="Scene suite: extraction",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
-    log:
-        "logs/suite/suite_extraction_report.log",
-    benchmark:
-        "benchmarks/suite/suite_extraction_report.tsv"
-    threads: 1
     script:
         "../scripts/suite_report.py"

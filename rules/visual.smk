@@ -10,17 +10,17 @@ rule visual:
     output:
         visual="results/{scene}/visual.h5",
         preview="results/{scene}/visual.png",
+    log:
+        "logs/{scene}/visual.log",
+    benchmark:
+        "benchmarks/{scene}/visual.tsv"
+    cache: CACHING
+    threads: 1
     params:
         settings=config["visual"],
         switches=config["ablation"],
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("visual"),
-    log:
-        "logs/{scene}/visual.log",
-    benchmark:
-        "benchmarks/{scene}/visual.tsv"
-    threads: 1
-    cache: CACHING
     script:
         "../scripts/visual.py"

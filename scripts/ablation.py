@@ -12,18 +12,18 @@ import time
 
 import numpy as np
 
+from wildsmoke.asset.evaluation import gt_scores, render_predictions
 from wildsmoke.config import stage_config, stage_configs
-from wildsmoke.evaluation import gt_scores, render_predictions
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
-from wildsmoke.particles import Switches
-from wildsmoke.pbf import PBFConfig
-from wildsmoke.physical import PhysicalConfig, train_physical
-from wildsmoke.visual import VisualConfig, train_visual
+from wildsmoke.particles.gaussians import Switches
+from wildsmoke.particles.pbf.solver import PBFConfig
+from wildsmoke.particles.physical import PhysicalConfig, train_physical
+from wildsmoke.particles.visual import VisualConfig, train_visual
 
 ROWS = [
     ("baseline", Switches(extraction=False, point_init=False, perturbation=False, multiview=False)),
@@ -36,7 +36,7 @@ COLUMNS = [("novel_view", "novel view"), ("future_input_view", "future, input vi
 
 log = start(snakemake.log[0], "ablation", snakemake.output)
 set_threads(snakemake.threads)
-from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)
 
@@ -52,23 +52,41 @@ rows = []
 with progress(len(ROWS) * 2 * total, "ablation") as bar:
     for name, switches in ROWS:
         began = time.perf_counter()
-        supervision, fps = read_supervision(snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras,
-                                            snakemake.input.views, train, switches)
-        physical = train_physical(supervision, points, fps, physical_config, pbf_config, switches, total, on_frame=lambda t: bar.update(1))
-        visual = train_visual(supervision, points, physical.positions, physical.kernel_radius, visual_config, switches, total,
-                              on_frame=lambda t: bar.update(1))
+        supervision, fps = read_supervision(
+            snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, snakemake.input.views, train, switches
+        )
+        physical = train_physical(
+            supervision, points, fps, physical_config, pbf_config, switches, total, on_frame=lambda t: bar.update(1)
+        )
+        visual = train_visual(
+            supervision,
+            points,
+            physical.positions,
+            physical.kernel_radius,
+            visual_config,
+            switches,
+            total,
+            on_frame=lambda t: bar.update(1),
+        )
         height, width = supervision.images.shape[-2:]
         predictions = render_predictions(visual.frames, c2w, K, width, height)
         scores = gt_scores(predictions, truth_input, truth_novel, train)
         rows.append({"row": name, "switches": switches.__dict__, "scores": scores, "seconds": time.perf_counter() - began})
         log.info("%s: %s", name, json.dumps(scores))
 
-lines = [f"# Cumulative ablation on {snakemake.wildcards.scene}", "",
-         "PSNR (dB) / SSIM against the ground truth; each row adds one component to the row above.", "",
-         "| | " + " | ".join(title for _, title in COLUMNS) + " | seconds |", "|---" * (len(COLUMNS) + 2) + "|"]
+lines = [
+    f"# Cumulative ablation on {snakemake.wildcards.scene}",
+    "",
+    "PSNR (dB) / SSIM against the ground truth; each row adds one component to the row above.",
+    "",
+    "| | " + " | ".join(title for _, title in COLUMNS) + " | seconds |",
+    "|---" * (len(COLUMNS) + 2) + "|",
+]
 for row in rows:
-    cells = [f"{row['scores'][key]['psnr']:.2f} / {row['scores'][key]['ssim']:.3f}" if row["scores"][key]["frames"] else "no frames"
-             for key, _ in COLUMNS]
+    cells = [
+        f"{row['scores'][key]['psnr']:.2f} / {row['scores'][key]['ssim']:.3f}" if row["scores"][key]["frames"] else "no frames"
+        for key, _ in COLUMNS
+    ]
     lines.append(f"| {row['row']} | " + " | ".join(cells) + f" | {row['seconds']:.0f} |")
 black = [f"{rows[-1]['scores'][key].get('black_psnr', float('nan')):.2f}" for key, _ in COLUMNS]
 lines += ["", "All-black prediction PSNR for scale: " + ", ".join(f"{title} {b}" for (_, title), b in zip(COLUMNS, black)), ""]

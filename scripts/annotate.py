@@ -2,12 +2,12 @@
 
 import numpy as np
 
-from wildsmoke.annotate import fit_reference_mask, grabcut_mask, working_box
+from wildsmoke.clean.annotate import fit_reference_mask, grabcut_mask, working_box
+from wildsmoke.core.preview import overlay
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
-from wildsmoke.preview import overlay
 
 log = start(snakemake.log[0], "annotate", snakemake.output)
 set_threads(snakemake.threads)
@@ -18,8 +18,10 @@ source_size = (attrs["source_height"], attrs["source_width"])
 working = frames.shape[1:3]
 index = snakemake.params.reference_frame
 if index >= len(frames):  # config.check_prompts checks it against frames.total; this guards a run by hand
-    raise ValueError(f"config: scenes.{snakemake.wildcards.scene}.reference_frame = {index}: {snakemake.input.frames} "
-                     f"holds frames 0..{len(frames) - 1}; expected 0 <= reference_frame <= {len(frames) - 1}")
+    raise ValueError(
+        f"config: scenes.{snakemake.wildcards.scene}.reference_frame = {index}: {snakemake.input.frames} "
+        f"holds frames 0..{len(frames) - 1}; expected 0 <= reference_frame <= {len(frames) - 1}"
+    )
 inputs = {"frames": snakemake.input.frames}
 if "mask" in snakemake.input.keys():
     inputs["mask"] = snakemake.input.mask
@@ -36,4 +38,4 @@ else:
 
 provenance = make_provenance("annotate", dict(snakemake.params.items()), inputs)
 write_png(snakemake.output.mask, mask.astype(np.uint8) * 255, provenance)
-write_png(snakemake.output.preview, overlay(frames[index:index + 1], mask[None].astype(np.float32))[0], provenance)
+write_png(snakemake.output.preview, overlay(frames[index : index + 1], mask[None].astype(np.float32))[0], provenance)

@@ -5,13 +5,17 @@ from pathlib import Path
 
 import numpy as np
 
-from wildsmoke.cameras import CameraConfig, builtin, from_dust3r, from_transforms, plot_cameras
+from wildsmoke.cameras.dust3r import from_dust3r
+from wildsmoke.cameras.evaluation import plot_cameras
+from wildsmoke.cameras.model import CameraConfig
+from wildsmoke.cameras.sfm import builtin
+from wildsmoke.cameras.transforms import from_transforms
 from wildsmoke.config import stage_config
+from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.h5 import read_attrs, read_h5, row_offsets, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
-from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.transforms import read_transforms
 
 log = start(snakemake.log[0], "cameras", snakemake.output)
@@ -36,8 +40,9 @@ elif backend == "transforms":
     source_hw = (int(attrs["source_height"]), int(attrs["source_width"]))
     view = read_transforms(snakemake.input.transforms, Path(snakemake.params.video).name, len(frames), source_hw)
     source_height, source_width = view.camera_hw or source_hw
-    cameras = from_transforms(view.transform_matrix, view.camera_angle_x,
-                              (source_width, source_height), (width, height), masks, config)
+    cameras = from_transforms(
+        view.transform_matrix, view.camera_angle_x, (source_width, source_height), (width, height), masks, config
+    )
 else:
     cameras = builtin(frames, masks, config)
 for note in cameras.notes:
@@ -45,35 +50,31 @@ for note in cameras.notes:
 log.info("%s cameras: %d frames, %d points", cameras.backend, len(cameras.c2w), len(cameras.points))
 
 provenance = make_provenance("cameras", dict(snakemake.params.items()), dict(snakemake.input.items()))
-camera_arrays = {"c2w": cameras.c2w.astype(np.float64), "K": cameras.K.astype(np.float64),
-                 "source_to_world": cameras.source_to_world}
-camera_attrs = {
-    "c2w": {"units": "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "shape": "(T, 4, 4)"},
-    "K": {"units": "intrinsics in px of the working size", "shape": "(T, 3, 3)"},
-    "source_to_world": {"units": "similarity from the backend's own world", "shape": "(4, 4)"},
+camera_arrays = {
+    "c2w": cameras.c2w.astype(np.float64),
+    "K": cameras.K.astype(np.float64),
+    "source_to_world": cameras.source_to_world,
 }
 if cameras.depth is not None:
     camera_arrays["depth"] = cameras.depth
-    camera_attrs["depth"] = {"units": "depth of each pixel's surface along the camera's view axis, world units; "
-                                      "NaN = not measured", "shape": "(T, H, W)"}
     log.info("per-pixel depth measured at %.1f%% of the pixels", 100.0 * float(np.isfinite(cameras.depth).mean()))
 write_h5(
     snakemake.output.cameras,
     camera_arrays,
     provenance,
-    attrs={"width": width, "height": height, "backend": cameras.backend, "notes": json.dumps(cameras.notes),
-           "world_unit": "mean distance from the camera centres to the smoke points' centroid"},
-    dataset_attrs=camera_attrs,
+    attrs={
+        "width": width,
+        "height": height,
+        "backend": cameras.backend,
+        "notes": json.dumps(cameras.notes),
+        "world_unit": "mean distance from the camera centres to the smoke points' centroid",
+    },
 )
 point_arrays = {"points": cameras.points.astype(np.float32)}
-point_attrs = {"points": {"units": "world units, smoke centroid at the origin", "shape": "(N, 3)"}}
 if cameras.frame_points is not None:
     counts = [len(p) for p in cameras.frame_points]
     point_arrays["frame_points"] = np.concatenate(cameras.frame_points).astype(np.float32).reshape(-1, 3)
     point_arrays["frame_offsets"] = row_offsets(counts)
-    point_attrs["frame_points"] = {"units": "world units; frame t's smoke surface points are rows "
-                                            "frame_offsets[t]:frame_offsets[t+1]", "shape": "(P, 3)"}
-    point_attrs["frame_offsets"] = {"units": "row index into frame_points", "shape": "(T+1,)"}
     log.info("per-frame surface points: %d to %d a frame", min(counts), max(counts))
-write_h5(snakemake.output.points, point_arrays, provenance, dataset_attrs=point_attrs)
+write_h5(snakemake.output.points, point_arrays, provenance)
 write_png(snakemake.output.preview, plot_cameras(cameras.c2w, cameras.points), provenance)

@@ -2,22 +2,17 @@
 
 import torch
 
+from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig, atmospheric_light, fine_tune, recover_background
+from wildsmoke.clean.dehaze.network import dehazeformer_t
+from wildsmoke.clean.reveal import align_to_frames, combine_backgrounds, reveal_hidden
 from wildsmoke.config import stage_config
-from wildsmoke.dehaze import (
-    DehazeConfig,
-    atmospheric_light,
-    dehazeformer_t,
-    fine_tune,
-    recover_background,
-)
+from wildsmoke.core.preview import curve, overlay, strip
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.checkpoint import load_dehaze_weights
 from wildsmoke.io.h5 import read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.preview import curve, overlay, strip
-from wildsmoke.reveal import align_to_frames, combine_backgrounds, reveal_hidden
 
 log = start(snakemake.log[0], "dehaze", snakemake.output)
 set_threads(snakemake.threads)
@@ -40,8 +35,7 @@ rows = [frames, background]
 if config.reveal_window > 0:
     geometry = read_depth_cameras(snakemake.input.cameras) if config.reveal_method == "depth" else None  # None: by flow
     with progress(len(frames), "revealing the background in other frames") as bar:
-        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window,
-                               geometry, progress=bar.update)
+        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=bar.update)
     log.info("%s", hidden.summary())
     revealed, found = hidden.revealed, hidden.found
     weight = config.depth_reveal_weight
@@ -60,7 +54,6 @@ write_h5(
     {"background": background},
     provenance,
     attrs={"atmospheric_light": light},
-    dataset_attrs={"background": {"units": "clean background RGB in [0, 1]", "shape": "(T, H, W, 3)"}},
 )
 write_png(snakemake.output.preview, strip(rows), provenance)  # frames, network, [revealed (tinted where found), blend]
 write_png(snakemake.output.curve, curve(losses), provenance)

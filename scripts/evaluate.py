@@ -10,31 +10,31 @@ import json
 
 import cv2
 import numpy as np
-from wildsmoke.evaluation import composite, gt_scores, render_predictions, score, side_by_side
-from wildsmoke.io.asset import read_frames_of
+
+from wildsmoke.asset.evaluation import composite, gt_scores, render_predictions, score, side_by_side
+from wildsmoke.io.asset import read_cameras, read_frames_of
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
-from wildsmoke.io.h5 import open_h5, read_h5, write_h5
+from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.video import write_mp4
 
 log = start(snakemake.log[0], "evaluate", snakemake.output)
 set_threads(snakemake.threads)
-from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)
 
-with open_h5(snakemake.input.asset) as f:
-    c2w, K = f["cameras"]["c2w"][()], f["cameras"]["K"][()]
-    width, height, fps = int(f["cameras"].attrs["width"]), int(f["cameras"].attrs["height"]), float(f["cameras"].attrs["fps"])
-    train = int(f.attrs["train_frames"])
+c2w, K, width, height, fps, train = read_cameras(snakemake.input.asset)
 frames = read_frames_of(snakemake.input.asset, "visual")
 total = len(frames)
 truth = None  # the ground truth, checked before the renders
 if "gt" in snakemake.input.keys():
-    truth = {k: v.astype(np.float32) for k, v in
-             read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the evaluate stage").items()}
+    truth = {
+        k: v.astype(np.float32)
+        for k, v in read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the evaluate stage").items()
+    }
 
 with progress(total, "rendering") as bar:
     outputs = render_predictions(frames, c2w, K, width, height, on_frame=lambda t: bar.update(1))
@@ -42,12 +42,17 @@ with progress(total, "rendering") as bar:
 smoke, smoke_alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 (video,) = read_h5(snakemake.input.frames, "frames")
 past, future = slice(0, train), slice(train, total)
-metrics = {"train_frames": train, "future_frames": total - train,
-           "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past])}
+metrics = {
+    "train_frames": train,
+    "future_frames": total - train,
+    "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past]),
+}
 movies = {}
 if truth is not None:
     if truth["smoke_input"].shape[1:] != (height, width):
-        truth = {k: np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in v]) for k, v in truth.items()}
+        truth = {
+            k: np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in v]) for k, v in truth.items()
+        }
     metrics.update(gt_scores(outputs, truth["smoke_input"], truth["smoke_novel"], train))
     movies["input"] = side_by_side(outputs["input_view"], truth["smoke_input"])
     movies["novel"] = side_by_side(outputs["novel_view"], truth["smoke_novel"])
@@ -64,14 +69,7 @@ for name, value in metrics.items():
     log.info("%s: %s", name, value)
 
 provenance = make_provenance("evaluate", dict(snakemake.params.items()), dict(snakemake.input.items()))
-units = "premultiplied grey radiance on black, [0, 1]"
-write_h5(snakemake.output.predictions, outputs, provenance, attrs={"train_frames": train},
-         dataset_attrs={
-             "input_view": {"units": units + ", along the estimated input cameras", "shape": "(T, H, W)"},
-             "input_alpha": {"units": "opacity [0, 1], along the estimated input cameras", "shape": "(T, H, W)"},
-             "novel_view": {"units": units + ", from the estimated camera of frame 0", "shape": "(T, H, W)"},
-             "novel_alpha": {"units": "opacity [0, 1], from the estimated camera of frame 0", "shape": "(T, H, W)"},
-         })
+write_h5(snakemake.output.predictions, outputs, provenance, attrs={"train_frames": train})
 with atomic_path(snakemake.output.metrics) as tmp:
     tmp.write_text(json.dumps({"metrics": metrics, "provenance": provenance}, indent=2, sort_keys=True))
 write_mp4(snakemake.output.input_movie, movies["input"], fps)

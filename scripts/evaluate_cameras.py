@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from wildsmoke.cameras import evaluate_cameras
+from wildsmoke.cameras.evaluation import evaluate_cameras
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5

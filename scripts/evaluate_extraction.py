@@ -4,13 +4,13 @@ import json
 
 import numpy as np
 
-from wildsmoke.imaging import resize_stack
+from wildsmoke.core.imaging import resize_stack
+from wildsmoke.core.metrics import extraction_metrics
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
-from wildsmoke.metrics import extraction_metrics
 
 log = start(snakemake.log[0], "evaluate_extraction", snakemake.output)
 set_threads(snakemake.threads)
@@ -28,8 +28,16 @@ gt_smoke = resize_stack(gt["smoke_input"].astype(np.float32), size)
 gt_background = resize_stack(gt["background"], size).astype(np.float32) / 255.0
 
 metrics = extraction_metrics(
-    frames, masks, smoke, alpha, background, gt_alpha, gt_smoke, gt_background,
-    snakemake.params.settings["gt_alpha_threshold"], snakemake.params.reference_frame,
+    frames,
+    masks,
+    smoke,
+    alpha,
+    background,
+    gt_alpha,
+    gt_smoke,
+    gt_background,
+    snakemake.params.settings["gt_alpha_threshold"],
+    snakemake.params.reference_frame,
 )
 metrics["smoke_type"] = smoke_type
 log.info("%s", metrics)

@@ -10,13 +10,14 @@ import json
 
 import numpy as np
 
-from wildsmoke.cameras import umeyama
+from wildsmoke.core.geometry import umeyama
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.views import fit_shading, render_density, view_scores
+from wildsmoke.render.volume import fit_shading, render_density
+from wildsmoke.views.scores import view_scores
 
 log = start(snakemake.log[0], "evaluate_views", snakemake.output)
 set_threads(snakemake.threads)
@@ -27,8 +28,12 @@ smoke, smoke_alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 attrs = read_attrs(snakemake.input.cameras)
 total, count, height, width = images.shape
 frames = np.arange(0, total, snakemake.params.frame_stride)
-gt = read_gt(snakemake.input.gt, ("c2w", "density", "grid_lo", "voxel", "sigma_scale", "video", "K", "smoke_input"),
-             total, "the view evaluation")
+gt = read_gt(
+    snakemake.input.gt,
+    ("c2w", "density", "grid_lo", "voxel", "sigma_scale", "video", "K", "smoke_input"),
+    total,
+    "the view evaluation",
+)
 gt_c2w, density = gt["c2w"], gt["density"].astype(np.float32)
 grid_lo, voxel, sigma_scale = gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"])
 gt_height, gt_width = gt["video"].shape[1:3]
@@ -46,8 +51,12 @@ def to_gt(pose):
     return mapped
 
 
-key, key_alpha = zip(*[render_density(density[t], grid_lo, voxel, sigma_scale, gt_c2w[t], gt_K, height, width,
-                                      light=1.0, ambient=0.0) for t in frames])
+key, key_alpha = zip(
+    *[
+        render_density(density[t], grid_lo, voxel, sigma_scale, gt_c2w[t], gt_K, height, width, light=1.0, ambient=0.0)
+        for t in frames
+    ]
+)
 light, ambient = fit_shading(np.stack(key), np.stack(key_alpha), gt_smoke[frames])
 log.info("GT shading: light %.3f, ambient %.3f; alignment scale %.4g", light, ambient, scale)
 
@@ -56,8 +65,9 @@ truth_alpha = np.zeros_like(truth)
 with progress(len(frames) * count, "rendering GT views") as bar:
     for i, t in enumerate(frames):
         for v in range(count):
-            truth[i, v], truth_alpha[i, v] = render_density(density[t], grid_lo, voxel, sigma_scale, to_gt(view_c2w[t, v]),
-                                                            gt_K, height, width, light=light, ambient=ambient)
+            truth[i, v], truth_alpha[i, v] = render_density(
+                density[t], grid_lo, voxel, sigma_scale, to_gt(view_c2w[t, v]), gt_K, height, width, light=light, ambient=ambient
+            )
             bar.update(1)
 offsets = tuple(float(o) for o in offsets)
 reused = np.repeat(smoke[frames][:, None], count, axis=1)

@@ -5,9 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wildsmoke.io.asset import read_frames_of
+from wildsmoke.io.asset import read_frames_of, read_grid, read_simulation
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.h5 import open_h5
 from wildsmoke.io.ply import write_splat_ply
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, start
@@ -17,13 +16,8 @@ log = start(snakemake.log[0], "export", snakemake.output)
 vdb_root, ply_root = Path(snakemake.output.vdb), Path(snakemake.output.ply)
 simulations = {name: path for name, path in snakemake.input.items() if name != "asset"}
 
-sequences = {}
-with open_h5(snakemake.input.asset) as f:
-    sequences["reconstruction"] = (f["grid/density"][()], f["grid/velocity"][()], f["grid"].attrs["origin"],
-                                   float(f["grid"].attrs["voxel_size"]))
-for name, path in simulations.items():
-    with open_h5(path) as f:
-        sequences[name] = (f["density"][()], f["velocity"][()], f.attrs["origin"], float(f.attrs["voxel_size"]))
+sequences = {"reconstruction": read_grid(snakemake.input.asset)}
+sequences.update({name: read_simulation(path) for name, path in simulations.items()})
 
 report = {"up_axis": "y", "vdb": {}, "ply": {}}
 for name, (density, velocity, origin, voxel) in sequences.items():
@@ -35,17 +29,27 @@ for name, (density, velocity, origin, voxel) in sequences.items():
             for grid in worst:
                 worst[grid] = max(worst[grid], checked[grid]["value_error"])
             bar.update(1)
-    report["vdb"][name] = {"files": len(paths), "first": str(paths[0]), "voxel_size": voxel,
-                           "origin": np.asarray(origin).tolist(), "max_value_error": worst}
+    report["vdb"][name] = {
+        "files": len(paths),
+        "first": str(paths[0]),
+        "voxel_size": voxel,
+        "origin": np.asarray(origin).tolist(),
+        "max_value_error": worst,
+    }
     log.info("vdb %s: %d files, read back by the independent reader, largest value error %s", name, len(paths), worst)
 
 frames = read_frames_of(snakemake.input.asset, "visual")
 ply_root.mkdir(parents=True, exist_ok=True)
 for t, frame in enumerate(frames):
-    write_splat_ply(ply_root / f"frame.{t + 1:04d}.ply", frame["positions"], frame["colors"], frame["scales"],
-                    frame["opacities"], frame["rotations"])
-report["ply"] = {"files": len(frames), "first": str(ply_root / "frame.0001.ply"),
-                 "splats": [len(f["positions"]) for f in frames]}
+    write_splat_ply(
+        ply_root / f"frame.{t + 1:04d}.ply",
+        frame["positions"],
+        frame["colors"],
+        frame["scales"],
+        frame["opacities"],
+        frame["rotations"],
+    )
+report["ply"] = {"files": len(frames), "first": str(ply_root / "frame.0001.ply"), "splats": [len(f["positions"]) for f in frames]}
 log.info("ply: %d frames", len(frames))
 
 report["provenance"] = make_provenance("export", dict(snakemake.params.items()), dict(snakemake.input.items()))

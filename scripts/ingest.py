@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from wildsmoke.imaging import resize_stack, working_size
+from wildsmoke.core.imaging import resize_stack, working_size
+from wildsmoke.core.preview import strip
 from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import file_sha256, make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.video import read_frames
-from wildsmoke.preview import strip
 
 log = start(snakemake.log[0], "ingest", snakemake.output)
 set_threads(snakemake.threads)
@@ -28,6 +28,5 @@ write_h5(
     {"frames": frames},
     provenance,
     attrs={"fps": fps, "source_sha256": file_sha256(source), "source_height": source_height, "source_width": source_width},
-    dataset_attrs={"frames": {"units": "RGB in [0, 1]", "shape": "(T, H, W, 3)"}},
 )
 write_png(snakemake.output.preview, strip([frames]), provenance)

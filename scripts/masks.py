@@ -4,16 +4,17 @@ import contextlib
 
 import numpy as np
 
-from wildsmoke.annotate import fit_reference_mask
-from wildsmoke.cameras import from_dust3r
+from wildsmoke.cameras.dust3r import from_dust3r
+from wildsmoke.clean.annotate import fit_reference_mask
+from wildsmoke.clean.masks.complete import classify_smoke_type, masks_from_reference, smoke_visibility
+from wildsmoke.clean.masks.propagate import MaskConfig, smooth_boundary
 from wildsmoke.config import stage_config
+from wildsmoke.core.preview import overlay, strip
+from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
-from wildsmoke.io.dust3r import read_dust3r
-from wildsmoke.masks import MaskConfig, classify_smoke_type, masks_from_reference, smoke_visibility, smooth_boundary
-from wildsmoke.preview import overlay, strip
 
 log = start(snakemake.log[0], "masks", snakemake.output)
 set_threads(snakemake.threads)
@@ -34,20 +35,28 @@ if "imported" in snakemake.input.keys():
     backend = "import"
     folder = snakemake.input.imported
     imported = read_mask_folder(folder, len(frames), sizes=(tuple(source_size), tuple(working)))
-    masks = np.stack([  # imported masks may cover the whole frame (smoke filling the view)
-        fit_reference_mask(m, source_size, working, f"{folder} (mask {t})", max_fraction=None) if m.any()
-        else np.zeros(working, bool)
-        for t, m in enumerate(imported)
-    ])
+    masks = np.stack(
+        [  # imported masks may cover the whole frame (smoke filling the view)
+            fit_reference_mask(m, source_size, working, f"{folder} (mask {t})", max_fraction=None)
+            if m.any()
+            else np.zeros(working, bool)
+            for t, m in enumerate(imported)
+        ]
+    )
     log.info("imported %d masks from %s", len(masks), folder)
 else:
     backend = "builtin"
     cameras_for = None
     if dust3r is not None:
+
         def cameras_for(masks):
             try:
-                return from_dust3r(**dust3r, masks=smooth_boundary(masks, config.smoothing_sigma),
-                                   working_size=(working[1], working[0]), conf_threshold=snakemake.params.conf_threshold)
+                return from_dust3r(
+                    **dust3r,
+                    masks=smooth_boundary(masks, config.smoothing_sigma),
+                    working_size=(working[1], working[0]),
+                    conf_threshold=snakemake.params.conf_threshold,
+                )
             except ValueError as error:
                 raise ValueError(f"{snakemake.input.dust3r}: {error}") from None
 
@@ -64,16 +73,24 @@ soft = smooth_boundary(masks, config.smoothing_sigma)
 visibility = smoke_visibility(frames, masks)
 declared = snakemake.params.smoke
 smoke_type = classify_smoke_type(frames, masks, config) if declared == "auto" else declared
-log.info("backend %s; smoke visibility %.3f; smoke type %s (%s)", backend, visibility, smoke_type,
-         "decided" if declared == "auto" else "declared")
+log.info(
+    "backend %s; smoke visibility %.3f; smoke type %s (%s)",
+    backend,
+    visibility,
+    smoke_type,
+    "decided" if declared == "auto" else "declared",
+)
 
 provenance = make_provenance("masks", dict(snakemake.params.items()), dict(snakemake.input.items()))
 write_h5(
     snakemake.output.masks,
     {"masks": soft},
     provenance,
-    attrs={"smoke_type": smoke_type, "smoke_type_source": "auto" if declared == "auto" else "scene",
-           "background_visibility": visibility, "backend": backend},
-    dataset_attrs={"masks": {"units": "smoke mask f_g(M) in [0, 1] (> 0.5 = smoke)", "shape": "(T, H, W)"}},
+    attrs={
+        "smoke_type": smoke_type,
+        "smoke_type_source": "auto" if declared == "auto" else "scene",
+        "background_visibility": visibility,
+        "backend": backend,
+    },
 )
 write_png(snakemake.output.preview, strip([overlay(frames, soft)]), provenance)

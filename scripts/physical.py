@@ -1,20 +1,21 @@
 """physical: PBF particles fitted to the smoke, then simulated into the future -> physical.h5, physical.png."""
 
 import numpy as np
+
 from wildsmoke.config import stage_config, stage_configs
+from wildsmoke.core.preview import curve
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
-from wildsmoke.particles import Switches
-from wildsmoke.pbf import PBFConfig
-from wildsmoke.physical import PhysicalConfig, train_physical
-from wildsmoke.preview import curve
+from wildsmoke.particles.gaussians import Switches
+from wildsmoke.particles.pbf.solver import PBFConfig
+from wildsmoke.particles.physical import PhysicalConfig, train_physical
 
 log = start(snakemake.log[0], "physical", snakemake.output)
 set_threads(snakemake.threads)
-from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)
 
@@ -22,34 +23,48 @@ config, pbf_config = stage_configs(snakemake.params.settings, "physical", Physic
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
 train, total = snakemake.params.train, snakemake.params.total
 views = snakemake.input.get("views") if switches.multiview else None
-supervision, fps = read_supervision(snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches)
+supervision, fps = read_supervision(
+    snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches
+)
 (points,) = read_h5(snakemake.input.points, "points")
 
 with progress(total, "physical frames") as bar:
     result = train_physical(supervision, points, fps, config, pbf_config, switches, total, on_frame=lambda t: bar.update(1))
-log.info("buoyancy %.4g (PBF units), world scale %.4g, %d particles, final loss %.4f",
-         result.buoyancy, result.world_scale, result.positions.shape[1], float(result.losses[-1]))
+log.info(
+    "buoyancy %.4g (PBF units), world scale %.4g, %d particles, final loss %.4f",
+    result.buoyancy,
+    result.world_scale,
+    result.positions.shape[1],
+    float(result.losses[-1]),
+)
 if total > train:
-    log.info("future starts from the %s velocity: mean speed %.4g world units / s (last fitted step: %.4g)", config.future_velocity,
-             float(np.linalg.norm(result.future_start_velocity, axis=1).mean()), float(np.linalg.norm(result.velocities[train - 1], axis=1).mean()))
+    log.info(
+        "future starts from the %s velocity: mean speed %.4g world units / s (last fitted step: %.4g)",
+        config.future_velocity,
+        float(np.linalg.norm(result.future_start_velocity, axis=1).mean()),
+        float(np.linalg.norm(result.velocities[train - 1], axis=1).mean()),
+    )
 
 provenance = make_provenance("physical", dict(snakemake.params.items()), dict(snakemake.input.items()))
 write_h5(
     snakemake.output.physical,
-    {"positions": result.positions, "velocities": result.velocities, "future_start_velocity": result.future_start_velocity,
-     "losses": result.losses,
-     "frame_of_step": result.frame_of_step, "buoyancy_per_frame": result.buoyancy_per_frame},
+    {
+        "positions": result.positions,
+        "velocities": result.velocities,
+        "future_start_velocity": result.future_start_velocity,
+        "losses": result.losses,
+        "frame_of_step": result.frame_of_step,
+        "buoyancy_per_frame": result.buoyancy_per_frame,
+    },
     provenance,
-    attrs={"buoyancy": result.buoyancy, "world_scale": result.world_scale, "render_scale": result.render_scale,
-           "kernel_radius": result.kernel_radius, "train_frames": train, "fps": fps, "pbf_dt": pbf_config.dt},
-    dataset_attrs={
-        "positions": {"units": "world units", "shape": "(T, M, 3)"},
-        "velocities": {"units": "world units per second (displacement per frame x fps)", "shape": "(T, M, 3)"},
-        "future_start_velocity": {"units": "world units per second the first future PBF step starts from (physical.future_velocity)",
-                                  "shape": "(M, 3)"},
-        "losses": {"units": "training loss per step", "shape": "(steps,)"},
-        "frame_of_step": {"units": "frame fitted at each step", "shape": "(steps,)"},
-        "buoyancy_per_frame": {"units": "PBF buoyancy after each training frame", "shape": "(T_train,)"},
+    attrs={
+        "buoyancy": result.buoyancy,
+        "world_scale": result.world_scale,
+        "render_scale": result.render_scale,
+        "kernel_radius": result.kernel_radius,
+        "train_frames": train,
+        "fps": fps,
+        "pbf_dt": pbf_config.dt,
     },
 )
 write_png(snakemake.output.preview, curve(result.losses.tolist()), provenance)

@@ -5,7 +5,7 @@ import json
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.provenance import measurement_origin
 from wildsmoke.io.runlog import start
-from wildsmoke.suite import QUARTER_MIN_FRAMES, markdown, quarter_ious, table
+from wildsmoke.suite.report import QUARTER_MIN_FRAMES, markdown, quarter_ious, table
 
 log = start(snakemake.log[0], "suite_report", snakemake.output)
 
@@ -18,8 +18,11 @@ for stage in stages:
             scenes[name][stage] = json.load(handle)["metrics"]
 report = table(scenes, stages)
 settings = snakemake.params.settings
-quarters = {name: quarter_ious(scenes[name]["extraction"]["mask_iou_per_frame"]) for name in names
-            if settings[name]["frames"] >= QUARTER_MIN_FRAMES and "mask_iou_per_frame" in scenes[name]["extraction"]}
+quarters = {
+    name: quarter_ious(scenes[name]["extraction"]["mask_iou_per_frame"])
+    for name in names
+    if settings[name]["frames"] >= QUARTER_MIN_FRAMES and "mask_iou_per_frame" in scenes[name]["extraction"]
+}
 
 
 header = {**measurement_origin(snakemake.params.repo), "scenes": str(len(names))}
@@ -27,5 +30,10 @@ log.info("%s", header)
 with atomic_path(snakemake.output.table) as tmp:
     tmp.write_text(markdown(snakemake.params.title, report, settings, quarters, header))
 with atomic_path(snakemake.output.json) as tmp:
-    tmp.write_text(json.dumps({"header": header, "report": report, "quarters": quarters, "settings": settings,
-                               "metrics": scenes}, indent=2, sort_keys=True))
+    tmp.write_text(
+        json.dumps(
+            {"header": header, "report": report, "quarters": quarters, "settings": settings, "metrics": scenes},
+            indent=2,
+            sort_keys=True,
+        )
+    )

@@ -10,7 +10,7 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.video import write_mp4
-from wildsmoke.synthetic import Scene, SceneSpec, synthesize
+from wildsmoke.suite.synthetic import Scene, SceneSpec, synthesize
 
 log = start(snakemake.log[0], "synthesize", snakemake.output)
 set_threads(snakemake.threads)
@@ -31,8 +31,17 @@ for name, arrays in (("gt", scene.gt), ("dust3r", scene.dust3r)):
 write_png(snakemake.output.reference_mask, np.where(scene.reference_mask, 255, 0).astype(np.uint8), provenance)
 write_mp4(snakemake.output.video, scene.video.astype(np.float32) / 255.0, spec.fps)
 total, train = snakemake.params.frames
-summary = {"seed": spec.seed, "kind": spec.smoke, "frames": total, "train_frames": train, "future_frames": total - train,
-           "size": spec.size, "fps": spec.fps, "camera_convention": "OpenGL c2w, looks along -z, y up",
-           "made_in_s": round(seconds, 1), "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(spec).items()}}
+summary = {
+    "seed": spec.seed,
+    "kind": spec.smoke,
+    "frames": total,
+    "train_frames": train,
+    "future_frames": total - train,
+    "size": spec.size,
+    "fps": spec.fps,
+    "camera_convention": "OpenGL c2w, looks along -z, y up",
+    "made_in_s": round(seconds, 1),
+    "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(spec).items()},
+}
 with atomic_path(snakemake.output.scene) as tmp:
     tmp.write_text(yaml.safe_dump(summary, sort_keys=False))

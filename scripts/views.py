@@ -11,7 +11,10 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.sv4d import sv4d_files
 from wildsmoke.io.video import read_frames
-from wildsmoke.views import ViewsConfig, builtin, clips, contact_sheet, frame_weights, import_sv4d, orbit_pose
+from wildsmoke.views.lift import builtin
+from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights, orbit_pose
+from wildsmoke.views.scores import contact_sheet
+from wildsmoke.views.sv4d import import_sv4d
 
 # SV4D 2.0's simple_video_sample_4d2.py names its outputs {base:06d}_v001.mp4 ... (DESIGN.md)
 SV4D_FRAMES = 21
@@ -54,22 +57,22 @@ else:
     views = builtin(smoke, alpha, c2w, K, points, config, frame_points)
     images, opacity, cameras = views.images, views.alpha, views.c2w
     backend = "builtin"
-weights = np.repeat(frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1)
+weights = np.repeat(
+    frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1
+)
 log.info("%s views at %s deg: %d frames, mean opacity %.3f", backend, config.offsets, total, float(opacity.mean()))
 
 provenance = make_provenance("views", dict(snakemake.params.items()), dict(snakemake.input.items()))
 write_h5(
     snakemake.output.views,
-    {"images": images, "alpha": opacity, "c2w": cameras, "azimuth_deg": np.asarray(config.offsets, np.float32),
-     "weights": weights.astype(np.float32)},
+    {
+        "images": images,
+        "alpha": opacity,
+        "c2w": cameras,
+        "azimuth_deg": np.asarray(config.offsets, np.float32),
+        "weights": weights.astype(np.float32),
+    },
     provenance,
     attrs={"backend": backend, "clip_length": config.clip_length, "elevation_deg": config.elevation_deg},
-    dataset_attrs={
-        "images": {"units": "premultiplied grey radiance on black, [0, 1]", "shape": "(T, V, H, W)"},
-        "alpha": {"units": "opacity, [0, 1]", "shape": "(T, V, H, W)"},
-        "c2w": {"units": "camera-to-world, OpenGL, world units", "shape": "(T, V, 4, 4)"},
-        "azimuth_deg": {"units": "deg, relative to each frame's own camera", "shape": "(V,)"},
-        "weights": {"units": "loss weight w_t = w_min + (1 - w_min) exp(-k (t - t0))", "shape": "(T, V)"},
-    },
 )
 write_png(snakemake.output.preview, contact_sheet(images, smoke), provenance)

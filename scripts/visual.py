@@ -2,20 +2,20 @@
 
 import numpy as np
 
+from wildsmoke.asset.evaluation import render_predictions
 from wildsmoke.config import stage_config
-from wildsmoke.evaluation import render_predictions
+from wildsmoke.core.preview import pick_frames, strip
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
-from wildsmoke.particles import Switches
-from wildsmoke.preview import pick_frames, strip
-from wildsmoke.visual import VisualConfig, train_visual
+from wildsmoke.particles.gaussians import Switches
+from wildsmoke.particles.visual import VisualConfig, train_visual
 
 log = start(snakemake.log[0], "visual", snakemake.output)
 set_threads(snakemake.threads)
-from wildsmoke.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
+from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)
 
@@ -23,7 +23,9 @@ config = stage_config(VisualConfig, dict(snakemake.params.settings), "visual")
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
 train, total = snakemake.params.train, snakemake.params.total
 views = snakemake.input.get("views") if switches.multiview else None
-supervision, fps = read_supervision(snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches)
+supervision, fps = read_supervision(
+    snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches
+)
 (points,) = read_h5(snakemake.input.points, "points")
 (physical,) = read_h5(snakemake.input.physical, "positions")
 kernel_radius = float(read_attrs(snakemake.input.physical)["kernel_radius"])
@@ -39,15 +41,6 @@ write_h5(
     {**stacked, "losses": result.losses, "frame_of_step": result.frame_of_step},
     provenance,
     attrs={"train_frames": train, "fps": fps},
-    dataset_attrs={
-        "positions": {"units": "world units", "shape": "(T, N, 3)"},
-        "scales": {"units": "std-dev, world units", "shape": "(T, N, 3)"},
-        "rotations": {"units": "unit quaternion (w, x, y, z)", "shape": "(T, N, 4)"},
-        "opacities": {"units": "[0, 1]", "shape": "(T, N)"},
-        "colors": {"units": "grey radiance [0, 1]", "shape": "(T, N)"},
-        "losses": {"units": "training loss per step", "shape": "(steps,)"},
-        "frame_of_step": {"units": "frame fitted at each step", "shape": "(steps,)"},
-    },
 )
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 height, width = supervision.images.shape[-2:]

@@ -13,7 +13,7 @@ with the given tolerances, warm-started from the last pressure.
 
 import numpy as np
 from phi import math
-from phi.flow import CenteredGrid, Solve, StaggeredGrid, advect, extrapolation, fluid, spatial, dual
+from phi.flow import CenteredGrid, Solve, StaggeredGrid, advect, dual, extrapolation, fluid, spatial
 from phiml.backend._numpy_backend import NumPyBackend
 
 _ravel_multi_index = NumPyBackend.ravel_multi_index
@@ -35,14 +35,25 @@ def _staggered(u, v, w):
     return StaggeredGrid(math.stack(faces, dual(vector="x,y,z")), 0, x=x, y=y, z=z)
 
 
-def run(density: np.ndarray, u: np.ndarray, v: np.ndarray, w: np.ndarray, steps: int, dt: float, buoyancy: float,
-        reference_density: float, rel_tol: float, abs_tol: float) -> np.ndarray:
+def run(
+    density: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    steps: int,
+    dt: float,
+    buoyancy: float,
+    reference_density: float,
+    rel_tol: float,
+    abs_tol: float,
+) -> np.ndarray:
     """Density (steps+1, X, Y, Z) from PhiFlow in float64 (in float32 its CG stalls above a 1e-5
-    relative residual); faces as :class:`wildsmoke.eulerian.SmokeState` holds them."""
+    relative residual); faces as :class:`wildsmoke.simulate.eulerian.state.SmokeState` holds them."""
     math.set_global_precision(64)
     shape = density.shape
-    smoke = CenteredGrid(math.tensor(density.astype(np.float64), spatial("x,y,z")), extrapolation.ZERO_GRADIENT,
-                         x=shape[0], y=shape[1], z=shape[2])
+    smoke = CenteredGrid(
+        math.tensor(density.astype(np.float64), spatial("x,y,z")), extrapolation.ZERO_GRADIENT, x=shape[0], y=shape[1], z=shape[2]
+    )
     velocity = _staggered(*(q.astype(np.float64) for q in (u, v, w)))
     pressure = None
     out = [smoke.values.numpy("x,y,z")]

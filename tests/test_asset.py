@@ -4,9 +4,10 @@ import h5py
 import numpy as np
 import pytest
 
-from wildsmoke.asset import density_grid, grid_bounds, velocity_grid
+from wildsmoke.asset.grids import density_grid, grid_bounds, velocity_grid
 from wildsmoke.cli import inspect
-from wildsmoke.io.asset import read_frames_of, validate_asset, write_asset
+from wildsmoke.io.asset import read_cameras, read_frames_of, read_grid, read_simulation, validate_asset, write_asset
+from wildsmoke.io.h5 import write_h5
 
 
 def _frame(n, rng, scale=0.05):
@@ -21,8 +22,12 @@ def _frame(n, rng, scale=0.05):
 
 
 def test_density_of_one_isotropic_gaussian_matches_the_formula():
-    frame = {"positions": np.zeros((1, 3), np.float32), "scales": np.full((1, 3), 0.05, np.float32),
-             "rotations": np.array([[1, 0, 0, 0]], np.float32), "opacities": np.array([0.5], np.float32)}
+    frame = {
+        "positions": np.zeros((1, 3), np.float32),
+        "scales": np.full((1, 3), 0.05, np.float32),
+        "rotations": np.array([[1, 0, 0, 0]], np.float32),
+        "opacities": np.array([0.5], np.float32),
+    }
     origin, voxel, shape = grid_bounds([frame], 24)
     density = density_grid(frame, origin, voxel, shape)
     centres = origin + (np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), -1) + 0.5) * voxel
@@ -55,16 +60,36 @@ def test_velocity_is_the_particles_velocity_where_they_are_and_zero_in_empty_cel
 def _write(path, frames_total=3, train=2, rng=None):
     rng = rng or np.random.default_rng(2)
     visual = [_frame(30, rng) for _ in range(frames_total)]
-    physical = [{"positions": rng.uniform(-0.2, 0.2, (10, 3)).astype(np.float32),
-                 "velocities": rng.standard_normal((10, 3)).astype(np.float32)} for _ in range(frames_total)]
+    physical = [
+        {
+            "positions": rng.uniform(-0.2, 0.2, (10, 3)).astype(np.float32),
+            "velocities": rng.standard_normal((10, 3)).astype(np.float32),
+        }
+        for _ in range(frames_total)
+    ]
     origin, voxel, shape = grid_bounds(visual, 12)
-    grid = {"density": np.stack([density_grid(f, origin, voxel, shape) for f in visual]),
-            "velocity": np.stack([velocity_grid(p["positions"], p["velocities"], 0.05, origin, voxel, shape) for p in physical]),
-            "origin": origin, "voxel_size": voxel}
-    cameras = {"c2w": np.tile(np.eye(4), (frames_total, 1, 1)), "K": np.tile(np.eye(3), (frames_total, 1, 1)),
-               "width": 32, "height": 32, "fps": 24.0}
-    write_asset(path, cameras, visual, physical, grid, {"train_frames": train, "future_frames": frames_total - train,
-                                                         "buoyancy": 0.5}, {"stage": "asset"})
+    grid = {
+        "density": np.stack([density_grid(f, origin, voxel, shape) for f in visual]),
+        "velocity": np.stack([velocity_grid(p["positions"], p["velocities"], 0.05, origin, voxel, shape) for p in physical]),
+        "origin": origin,
+        "voxel_size": voxel,
+    }
+    cameras = {
+        "c2w": np.tile(np.eye(4), (frames_total, 1, 1)),
+        "K": np.tile(np.eye(3), (frames_total, 1, 1)),
+        "width": 32,
+        "height": 32,
+        "fps": 24.0,
+    }
+    write_asset(
+        path,
+        cameras,
+        visual,
+        physical,
+        grid,
+        {"train_frames": train, "future_frames": frames_total - train, "buoyancy": 0.5},
+        {"stage": "asset"},
+    )
     return visual
 
 
@@ -78,11 +103,54 @@ def test_written_asset_is_valid_round_trips_and_inspects(tmp_path):
     assert "2 training + 1 future frames" in text and "valid asset" in text and "INVALID" not in text
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda f: f["grid/density"].__setitem__((0, 0, 0, 0), np.nan), "/grid/density: holds NaN"),
-    (lambda f: f.attrs.__delitem__("buoyancy"), "missing root attribute buoyancy"),
-    (lambda f: f["visual/offsets"].attrs.__delitem__("units"), "/visual/offsets: no 'units' attribute"),
-])
+def test_the_asset_readers_give_the_cameras_and_one_frame_or_all_of_the_grid(tmp_path):
+    path = tmp_path / "asset.h5"
+    _write(path, frames_total=3, train=2)
+    cameras = read_cameras(path)
+    assert cameras.c2w.shape == (3, 4, 4) and (cameras.width, cameras.height, cameras.fps, cameras.train_frames) == (
+        32,
+        32,
+        24.0,
+        2,
+    )
+    every = read_grid(path)
+    last = read_grid(path, 1)
+    assert every.density.ndim == 4 and np.array_equal(last.density, every.density[1])
+    assert last.velocity.shape == every.density.shape[1:] + (3,) and last.voxel_size == every.voxel_size > 0
+
+
+def test_the_asset_readers_refuse_a_file_that_is_not_an_asset(tmp_path):
+    other = tmp_path / "frames.h5"
+    write_h5(other, {"frames": np.zeros((1, 2, 2, 3), np.float32)}, {"stage": "test"})
+    with pytest.raises(ValueError, match="frames.h5: not an asset"):
+        read_cameras(other)
+    with pytest.raises(ValueError, match="frames.h5: not an asset"):
+        read_grid(other)
+
+
+def test_a_simulation_reads_back_as_a_grid(tmp_path):
+    path = tmp_path / "wind.h5"
+    states = np.random.default_rng(0).random((3, 4, 5, 6)).astype(np.float32)
+    attrs = {"origin": np.zeros(3, np.float32), "voxel_size": 0.1}
+    write_h5(
+        path,
+        {"density": states, "velocity": np.zeros(states.shape + (3,), np.float32)},
+        {"stage": "test"},
+        attrs,
+        "simulation.h5",
+    )
+    grid = read_simulation(path)
+    assert np.array_equal(grid.density, states) and grid.velocity.shape == (3, 4, 5, 6, 3) and grid.voxel_size == 0.1
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda f: f["grid/density"].__setitem__((0, 0, 0, 0), np.nan), "/grid/density: holds NaN"),
+        (lambda f: f.attrs.__delitem__("buoyancy"), "missing root attribute buoyancy"),
+        (lambda f: f["visual/offsets"].attrs.__delitem__("units"), "/visual/offsets: no 'units' attribute"),
+    ],
+)
 def test_validator_names_what_is_wrong(tmp_path, damage, message):
     path = tmp_path / "asset.h5"
     _write(path)

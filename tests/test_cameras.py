@@ -5,15 +5,30 @@ a large background sphere, ray-cast into a DUSt3R-style npz in the OpenCV conven
 tests read ../shared/data and assert the acceptance figures on dev_light.
 """
 
-import subprocess
-import sys
-
 import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import REPO, SHARED_DATA
-from wildsmoke import cameras as C
+from tests.conftest import SHARED_DATA
+from wildsmoke.cameras.dust3r import from_dust3r
+from wildsmoke.cameras.evaluation import evaluate_cameras, plot_cameras
+from wildsmoke.cameras.model import CameraConfig
+from wildsmoke.cameras.points import multiview_vote, vertical_axis_depths
+from wildsmoke.cameras.sfm import builtin
+from wildsmoke.cameras.transforms import from_transforms
+from wildsmoke.cameras.world import voxel_downsample
+from wildsmoke.core.geometry import (
+    apply_similarity,
+    camera_rays_gl,
+    intrinsics,
+    lift_gl,
+    opencv_to_opengl,
+    pixel_bins,
+    pixel_indices,
+    project_gl,
+    rotation_angle_deg,
+    umeyama,
+)
 
 SMOKE_CENTRE = np.array([0.0, 0.3, 0.0])
 SMOKE_RADIUS = 0.3
@@ -57,7 +72,7 @@ def render_scene(c2w_gl, k, width, height):
     uv = np.stack([j.ravel(), i.ravel()], 1)
     pts, masks = [], []
     for cam in c2w_gl:
-        d = C.camera_rays_gl(cam, k, uv)
+        d = camera_rays_gl(cam, k, uv)
         o = np.broadcast_to(cam[:3, 3], d.shape)
         ts = ray_sphere(o, d, SMOKE_CENTRE, SMOKE_RADIUS)
         tb = ray_sphere(o, d, np.zeros(3), BACKGROUND_RADIUS, far=True)
@@ -72,7 +87,7 @@ def make_dust3r(c2w_gl, k, width, height, scale=0.7, smoke_conf=3.0, bg_conf=6.0
     """A synthetic dust3r.npz (dict) in DUSt3R's convention: OpenCV cam-to-world in the frame
     of camera 0, scaled; plus the masks (T,h,w) float."""
     pts_gl, masks = render_scene(c2w_gl, k, width, height)
-    c2w_cv = C.opencv_to_opengl(c2w_gl)  # F C F is its own inverse
+    c2w_cv = opencv_to_opengl(c2w_gl)  # F C F is its own inverse
     to_d = np.linalg.inv(c2w_cv[0])
     poses = to_d[None] @ c2w_cv
     poses[:, :3, 3] *= scale
@@ -92,7 +107,7 @@ def make_dust3r(c2w_gl, k, width, height, scale=0.7, smoke_conf=3.0, bg_conf=6.0
 @pytest.fixture(scope="module")
 def scene():
     width, height = 64, 48
-    k = C.intrinsics(60.0, 60.0, width / 2, height / 2)
+    k = intrinsics(60.0, 60.0, width / 2, height / 2)
     gt = orbit()
     npz, masks = make_dust3r(gt, k, width, height)
     return {"gt": gt, "k": k, "w": width, "h": height, "npz": npz, "masks": masks}
@@ -100,13 +115,20 @@ def scene():
 
 def run_dust3r(scene, masks=None, working=None, **kw):
     d = scene["npz"]
-    return C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"],
-                         scene["masks"] if masks is None else masks,
-                         working or (scene["w"], scene["h"]), **kw)
+    return from_dust3r(
+        d["poses"],
+        d["focals"],
+        d["pp"],
+        d["pts3d"],
+        d["conf"],
+        scene["masks"] if masks is None else masks,
+        working or (scene["w"], scene["h"]),
+        **kw,
+    )
 
 
 def inside_sphere_after_alignment(cam, gt):
-    s, r, t = C.umeyama(cam.c2w[:, :3, 3], gt[:, :3, 3])
+    s, r, t = umeyama(cam.c2w[:, :3, 3], gt[:, :3, 3])
     p = cam.points @ (s * r).T + t
     return float(np.mean(np.linalg.norm(p - SMOKE_CENTRE, axis=1) <= SMOKE_RADIUS * 1.02))
 
@@ -116,12 +138,12 @@ def test_flip_gives_opengl_camera_looking_at_origin():
     # DUSt3R camera at z = -2 in its (OpenCV, y down) world, looking along +z at the origin
     cv = np.eye(4)
     cv[:3, 3] = [0.0, 0.0, -2.0]
-    gl = C.opencv_to_opengl(cv)
+    gl = opencv_to_opengl(cv)
     assert np.allclose(gl[:3, 3], [0.0, 0.0, 2.0])
     assert np.allclose(-gl[:3, 2], [0.0, 0.0, -1.0])  # looks along -z, towards the origin
     assert np.allclose(gl[:3, 1], [0.0, 1.0, 0.0])  # camera up = world up
-    k = C.intrinsics(100.0, 100.0, 32.0, 24.0)
-    uv, depth = C.project_gl(np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]), gl, k)
+    k = intrinsics(100.0, 100.0, 32.0, 24.0)
+    uv, depth = project_gl(np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]), gl, k)
     assert np.allclose(uv[0], [32.0, 24.0]) and depth[0] == pytest.approx(2.0)
     assert uv[1, 1] < 24.0  # a point above the origin (y' = -y_cv up) is higher in the image
     # the same point through the OpenCV camera, with x' = diag(1,-1,-1) x
@@ -135,7 +157,7 @@ def test_lift_inverts_project(scene):
     cam, k = scene["gt"][3], scene["k"]
     uv = rng.uniform(0, [scene["w"], scene["h"]], (50, 2))
     depth = rng.uniform(0.5, 5.0, 50)
-    back_uv, back_depth = C.project_gl(C.lift_gl(uv, depth, cam, k), cam, k)
+    back_uv, back_depth = project_gl(lift_gl(uv, depth, cam, k), cam, k)
     np.testing.assert_allclose(back_uv, uv, atol=1e-9)
     np.testing.assert_allclose(back_depth, depth, rtol=1e-12)
 
@@ -146,14 +168,13 @@ def test_dust3r_recovers_cameras_and_points(scene):
     assert cam.c2w.shape == (12, 4, 4) and cam.K.shape == (12, 3, 3)
     assert 100 <= len(cam.points) <= 300
     assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.points))
-    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, scene["gt"], scene["k"],
-                           np.zeros((4, 4, 4)), np.zeros(3), 1.0)
+    e = evaluate_cameras(cam.c2w, cam.K, cam.points, scene["gt"], scene["k"], np.zeros((4, 4, 4)), np.zeros(3), 1.0)
     assert e["centre_err_max_rel"] < 1e-3
     assert e["rot_err_max_deg"] < 0.05 and e["rel_rot_err_max_deg"] < 0.05
     assert e["focal_err_max_rel"] < 1e-6
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
     # the points are the smoke of frame 0: they project inside its mask
-    uv, depth = C.project_gl(cam.points, cam.c2w[0], cam.K[0])
+    uv, depth = project_gl(cam.points, cam.c2w[0], cam.K[0])
     col, row = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
     ok = (col >= 0) & (col < scene["w"]) & (row >= 0) & (row < scene["h"]) & (depth > 0)
     assert ok.all() and scene["masks"][0][row, col].mean() > 0.95
@@ -162,10 +183,10 @@ def test_dust3r_recovers_cameras_and_points(scene):
 def test_dust3r_frame_points_lie_on_each_frames_smoke_surface(scene):
     cam = run_dust3r(scene)
     assert len(cam.frame_points) == len(scene["gt"])
-    s, r, t = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    s, r, t = umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
     for f, pts in enumerate(cam.frame_points):
-        assert 50 <= len(pts) <= C.CameraConfig().frame_points and np.all(np.isfinite(pts))
-        uv, depth = C.project_gl(pts, cam.c2w[f], cam.K[f])
+        assert 50 <= len(pts) <= CameraConfig().frame_points and np.all(np.isfinite(pts))
+        uv, depth = project_gl(pts, cam.c2w[f], cam.K[f])
         col, row = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
         assert (depth > 0).all() and scene["masks"][f][row.clip(0, scene["h"] - 1), col.clip(0, scene["w"] - 1)].mean() > 0.95
         radius = np.linalg.norm(pts @ (s * r).T + t - SMOKE_CENTRE, axis=1)  # on the sphere's surface
@@ -176,11 +197,11 @@ def test_dust3r_frame_points_drop_the_background_seen_through_a_mask(scene):
     # Masks one pixel too wide: their rim shows the background sphere, several times farther away.
     grown = np.stack([cv2.dilate(m.astype(np.uint8), np.ones((3, 3), np.uint8)) for m in scene["masks"]]).astype(np.float32)
     cam = run_dust3r(scene, masks=grown)
-    s, r, t = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    s, r, t = umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
     for pts in cam.frame_points:
         radius = np.linalg.norm(pts @ (s * r).T + t - SMOKE_CENTRE, axis=1)
         assert radius.max() < 1.1 * SMOKE_RADIUS
-    assert all(len(p) == 0 for p in run_dust3r(scene, config=C.CameraConfig(frame_points=0)).frame_points)
+    assert all(len(p) == 0 for p in run_dust3r(scene, config=CameraConfig(frame_points=0)).frame_points)
 
 
 def test_dust3r_depth_lifts_each_pixel_to_the_surface_it_sees(scene):
@@ -189,18 +210,18 @@ def test_dust3r_depth_lifts_each_pixel_to_the_surface_it_sees(scene):
     assert cam.depth.shape == (t, h, w) and cam.depth.dtype == np.float32
     assert np.isfinite(cam.depth).all() and (cam.depth > 0).all()  # every conf (3 and 6) is above 2
     truth, _ = render_scene(scene["gt"], scene["k"], w, h)  # the surface points, ground-truth world
-    s, r, t_ = C.umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
+    s, r, t_ = umeyama(cam.c2w[:, :3, 3], scene["gt"][:, :3, 3])
     j, i = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     uv = np.stack([j.ravel(), i.ravel()], 1)
     for f in range(0, t, 5):
-        rays = C.camera_rays_gl(cam.c2w[f], cam.K[f], uv)
+        rays = camera_rays_gl(cam.c2w[f], cam.K[f], uv)
         along = -(rays @ cam.c2w[f, :3, :3])[:, 2]  # view-axis component of each unit ray
         lifted = cam.c2w[f, :3, 3] + rays * (cam.depth[f].ravel() / along)[:, None]
         np.testing.assert_allclose(lifted @ (s * r).T + t_, truth[f].reshape(-1, 3), atol=0.02)  # float16 pointmaps
     low = dict(scene["npz"])
     low["conf"] = low["conf"].copy()
     low["conf"][:, :, :10] = 1.5
-    unsure = C.from_dust3r(low["poses"], low["focals"], low["pp"], low["pts3d"], low["conf"], scene["masks"], (w, h))
+    unsure = from_dust3r(low["poses"], low["focals"], low["pp"], low["pts3d"], low["conf"], scene["masks"], (w, h))
     assert np.isnan(unsure.depth[:, :, :10]).all() and np.isfinite(unsure.depth[:, :, 10:]).all()
     big = run_dust3r(scene, working=(2 * w, 2 * h))  # nearest pixel: no depth blended across an edge
     assert big.depth.shape == (t, 2 * h, 2 * w)
@@ -228,7 +249,7 @@ def test_normalisation_centroid_origin_mean_distance_one_y_up(scene):
     fwd0 = -cam.c2w[0, :3, 2]
     assert fwd0[2] < 0 and abs(fwd0[0]) < 1e-6  # camera 0 looks towards -z
     # the similarity maps the source world (after the F flip) to this one
-    src_c = C.opencv_to_opengl(scene["npz"]["poses"].astype(np.float64))[:, :3, 3]
+    src_c = opencv_to_opengl(scene["npz"]["poses"].astype(np.float64))[:, :3, 3]
     mapped = src_c @ cam.source_to_world[:3, :3].T + cam.source_to_world[:3, 3]
     assert np.allclose(mapped, cam.c2w[:, :3, 3], atol=1e-6)
 
@@ -237,7 +258,7 @@ def test_normalisation_centroid_origin_mean_distance_one_y_up(scene):
 def test_voxel_downsample_lands_in_range(n):
     rng = np.random.default_rng(n)
     pts = rng.normal(size=(n, 3)) * [1.0, 3.0, 0.2]
-    out, voxel, _ = C.voxel_downsample(pts, 100, 300, 200)
+    out, voxel, _ = voxel_downsample(pts, 100, 300, 200)
     if n <= 300:
         assert len(out) == n and voxel == 0.0
     else:
@@ -245,15 +266,14 @@ def test_voxel_downsample_lands_in_range(n):
     assert np.all(np.isfinite(out))
     # coincident points (no voxel size can split them) fall back to a random subset
     dup = np.repeat(rng.normal(size=(3, 3)), 400, axis=0)
-    out2, _, notes = C.voxel_downsample(dup, 100, 300, 200)
+    out2, _, notes = voxel_downsample(dup, 100, 300, 200)
     assert 100 <= len(out2) <= 300 and notes
 
 
 def test_low_confidence_follows_documented_fallback(scene):
     d = dict(scene["npz"])
     d["conf"] = np.where(scene["masks"] > 0.5, 1.3, 6.0).astype(np.float16)  # smoke below 2.0
-    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
-                        (scene["w"], scene["h"]))
+    cam = from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"], (scene["w"], scene["h"]))
     assert any("threshold lowered" in n for n in cam.notes)
     assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
@@ -272,8 +292,12 @@ def test_too_few_smoke_pixels_are_padded(scene):
 def test_empty_mask_frames(scene):
     masks = scene["masks"].copy()
     masks[0] = 0.0  # the reference frame is empty: the next frame with smoke is used
-    cam = C.from_dust3r(*(scene["npz"][k] for k in ("poses", "focals", "pp", "pts3d", "conf")), masks,
-                        (scene["w"], scene["h"]), config=C.CameraConfig(point_frames=2))
+    cam = from_dust3r(
+        *(scene["npz"][k] for k in ("poses", "focals", "pp", "pts3d", "conf")),
+        masks,
+        (scene["w"], scene["h"]),
+        config=CameraConfig(point_frames=2),
+    )
     assert 100 <= len(cam.points) <= 300
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
     empty = np.zeros_like(scene["masks"])
@@ -286,11 +310,11 @@ def test_empty_mask_frames(scene):
 def test_mismatched_frames_raise_naming_the_array(scene):
     d = scene["npz"]
     with pytest.raises(ValueError, match="focals"):
-        C.from_dust3r(d["poses"], d["focals"][:-1], d["pp"], d["pts3d"], d["conf"], scene["masks"], (64, 48))
+        from_dust3r(d["poses"], d["focals"][:-1], d["pp"], d["pts3d"], d["conf"], scene["masks"], (64, 48))
     with pytest.raises(ValueError, match="conf"):
-        C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"][:-1], scene["masks"], (64, 48))
+        from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"][:-1], scene["masks"], (64, 48))
     with pytest.raises(ValueError, match="masks"):
-        C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"][:-2], (64, 48))
+        from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"][:-2], (64, 48))
 
 
 def test_dust3r_partly_invalid_file_is_used_for_its_valid_part(scene, tmp_path):
@@ -306,7 +330,7 @@ def test_dust3r_partly_invalid_file_is_used_for_its_valid_part(scene, tmp_path):
     arrays = read_dust3r(tmp_path / "dust3r.npz", len(d["poses"]))
     invalid = bad_pts | bad_conf
     assert arrays.valid_fraction == pytest.approx(1 - invalid.mean())
-    cam = C.from_dust3r(**arrays, masks=scene["masks"], working_size=(scene["w"], scene["h"]))
+    cam = from_dust3r(**arrays, masks=scene["masks"], working_size=(scene["w"], scene["h"]))
     assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
     assert all(np.all(np.isfinite(p)) and len(p) > 0 for p in cam.frame_points)
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
@@ -315,7 +339,7 @@ def test_dust3r_partly_invalid_file_is_used_for_its_valid_part(scene, tmp_path):
     assert np.isnan(cam.depth[invalid]).all()
     assert np.isfinite(cam.depth[~invalid & confident]).all()
     clean = run_dust3r(scene)
-    s, r, t = C.umeyama(cam.c2w[:, :3, 3], clean.c2w[:, :3, 3])
+    s, r, t = umeyama(cam.c2w[:, :3, 3], clean.c2w[:, :3, 3])
     assert np.abs(s * r @ cam.c2w[:, :3, 3].T + t[:, None] - clean.c2w[:, :3, 3].T).max() < 1e-6
 
 
@@ -330,8 +354,16 @@ def test_dust3r_never_keeps_a_pixel_whose_confidence_is_not_finite(scene):
     far = smoke & (cols > centre)
     d["pts3d"][far] *= 4.0
     d["conf"][far] = np.nan
-    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
-                        (scene["w"], scene["h"]), config=C.CameraConfig(consistency_vote=0.0))
+    cam = from_dust3r(
+        d["poses"],
+        d["focals"],
+        d["pp"],
+        d["pts3d"],
+        d["conf"],
+        scene["masks"],
+        (scene["w"], scene["h"]),
+        config=CameraConfig(consistency_vote=0.0),
+    )
     assert any("kept every masked pixel" in n for n in cam.notes)
     assert np.all(np.isfinite(cam.points))
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
@@ -340,8 +372,7 @@ def test_dust3r_never_keeps_a_pixel_whose_confidence_is_not_finite(scene):
 def test_dust3r_note_says_when_the_masks_have_smoke_but_no_finite_point(scene):
     d = {k: v.copy() for k, v in scene["npz"].items()}
     d["pts3d"][scene["masks"] > 0.5] = np.nan
-    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"],
-                        (scene["w"], scene["h"]))
+    cam = from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"], (scene["w"], scene["h"]))
     assert any("no finite pointmap pixel inside the smoke masks" in n for n in cam.notes)
     assert not any("no smoke pixel in any mask" in n for n in cam.notes)
 
@@ -352,19 +383,19 @@ def test_transforms_static_camera_and_orbit(scene):
     # a static camera: one view, the silhouette spread at the world origin's depth
     static = np.repeat(scene["gt"][:1], 6, axis=0)
     _, masks = render_scene(static, scene["k"], w, h)
-    cam = C.from_transforms(scene["gt"][0], angle, (w, h), (2 * w, 2 * h), masks.astype(np.float32))
+    cam = from_transforms(scene["gt"][0], angle, (w, h), (2 * w, 2 * h), masks.astype(np.float32))
     assert np.allclose(cam.K[:, 0, 0], 120.0) and np.allclose(cam.K[:, 0, 2], w)
     assert any("single-view fallback" in n for n in cam.notes)
     assert 100 <= len(cam.points) <= 300 and np.all(np.isfinite(cam.points))
-    uv, _ = C.project_gl(cam.points, cam.c2w[0], cam.K[0])
+    uv, _ = project_gl(cam.points, cam.c2w[0], cam.K[0])
     big = cv2.resize(masks[0].astype(np.uint8), (2 * w, 2 * h), interpolation=cv2.INTER_NEAREST)
     assert big[np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)].mean() > 0.95
     # moving calibrated cameras: the smoke's axis is triangulated
-    cam = C.from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
+    cam = from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
     assert any("axis triangulated" in n for n in cam.notes)
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
     with pytest.raises(ValueError, match="transform_matrices"):
-        C.from_transforms(scene["gt"][:3], angle, (w, h), (w, h), scene["masks"])
+        from_transforms(scene["gt"][:3], angle, (w, h), (w, h), scene["masks"])
 
 
 def rotating_clip(n=10, size=80, f=90.0, pan_deg=1.0, tilt_deg=0.3, seed=0):
@@ -388,28 +419,28 @@ def rotating_clip(n=10, size=80, f=90.0, pan_deg=1.0, tilt_deg=0.3, seed=0):
 
 def test_builtin_pure_rotation_falls_back_without_nan():
     frames, masks = rotating_clip()
-    cam = C.builtin(frames, masks)
+    cam = builtin(frames, masks)
     assert cam.backend == "builtin"
     assert any("rotation-only fallback" in n for n in cam.notes)
     assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.points))
     assert 100 <= len(cam.points) <= 300
     assert np.ptp(cam.c2w[:, :3, 3], axis=0).max() < 1e-9  # one centre
-    turn = C.rotation_angle_deg(cam.c2w[0, :3, :3].T @ cam.c2w[-1, :3, :3])
+    turn = rotation_angle_deg(cam.c2w[0, :3, :3].T @ cam.c2w[-1, :3, :3])
     assert turn == pytest.approx(np.hypot(9.0, 2.7), abs=1.0)
     assert cam.K[0, 0, 0] == pytest.approx(90.0, rel=0.1)  # focal from the homographies
     with pytest.raises(ValueError, match="degenerate"):
-        C.builtin(frames, masks, C.CameraConfig(strict=True))
+        builtin(frames, masks, CameraConfig(strict=True))
 
 
 def test_builtin_static_featureless_and_empty_masks():
     frames, masks = rotating_clip(n=6, pan_deg=0.0, tilt_deg=0.0)
-    cam = C.builtin(frames, masks)
+    cam = builtin(frames, masks)
     assert any("barely turns" in n for n in cam.notes)
     assert np.allclose(cam.c2w[:, :3, :3], cam.c2w[:1, :3, :3])
-    black = C.builtin(np.zeros_like(frames), np.zeros_like(masks))
+    black = builtin(np.zeros_like(frames), np.zeros_like(masks))
     assert np.all(np.isfinite(black.c2w)) and 100 <= len(black.points) <= 300
     with pytest.raises(ValueError, match="masks"):
-        C.builtin(frames, masks[:-1])
+        builtin(frames, masks[:-1])
 
 
 def test_evaluate_is_similarity_invariant_and_plot(scene):
@@ -418,16 +449,16 @@ def test_evaluate_is_similarity_invariant_and_plot(scene):
     sim[:3, :3] = 2.5 * cv2.Rodrigues(np.array([0.3, -1.0, 0.2]))[0]
     sim[:3, 3] = [1.0, -2.0, 0.5]
     pts = SMOKE_CENTRE + np.random.default_rng(0).normal(0, 0.05, (150, 3))
-    c2w, p = C.apply_similarity(gt, pts, sim)
+    c2w, p = apply_similarity(gt, pts, sim)
     dens = np.zeros((20, 20, 20), np.float32)
     dens[8:12, 8:12, 8:12] = 1.0  # a cube of side 0.4 at the smoke centre
     lo = SMOKE_CENTRE - 0.5
-    e = C.evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, lo, 0.05)
+    e = evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, lo, 0.05)
     assert e["centre_err_max_rel"] < 1e-9 and e["rot_err_max_deg"] < 1e-5
     assert e["rel_rot_err_max_deg"] < 1e-5 and e["focal_err_rel"] == 0.0
     assert e["align_scale"] == pytest.approx(1 / 2.5)
     assert e["points_inside_frac"] > 0.95 and e["points_inside_frac_pose_aligned"] > 0.95
-    img = C.plot_cameras(c2w, p)
+    img = plot_cameras(c2w, p)
     assert img.shape == (256, 512, 3) and img.dtype == np.float32
     assert 0.0 <= img.min() and img.max() <= 1.0 and img.min() < 0.5
 
@@ -440,22 +471,13 @@ def test_pose_alignment_scores_points_the_centres_cannot_place(scene):
     sim = np.eye(4)  # 40 deg about the cameras' line (x axis through y = 0.3, z = 2)
     sim[:3, :3] = cv2.Rodrigues(np.array([np.radians(40.0), 0.0, 0.0]))[0]
     sim[:3, 3] = eyes[0] - sim[:3, :3] @ eyes[0]
-    c2w, p = C.apply_similarity(gt, truth, sim)
+    c2w, p = apply_similarity(gt, truth, sim)
     assert np.allclose(c2w[:, :3, 3], gt[:, :3, 3])  # the same centres
     dens = np.zeros((20, 20, 20), np.float32)
     dens[8:12, 8:12, 8:12] = 1.0
-    e = C.evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, np.array([0.0, 0.3, 0.0]) - 0.5, 0.05)
+    e = evaluate_cameras(c2w, scene["k"], p, gt, scene["k"], dens, np.array([0.0, 0.3, 0.0]) - 0.5, 0.05)
     assert e["points_inside_frac"] < 0.05
     assert e["points_inside_frac_pose_aligned"] > 0.95
-
-
-def test_cameras_imports_no_io():
-    code = (
-        "import sys, wildsmoke.cameras; "
-        "bad = [m for m in sys.modules if m.startswith(('wildsmoke.io', 'h5py', 'snakemake', 'wildsmoke.cli'))]; "
-        "sys.exit(1 if bad else 0)"
-    )
-    assert subprocess.run([sys.executable, "-c", code], cwd=REPO).returncode == 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -481,9 +503,10 @@ def load_frames(name):
 def test_dust3r_acceptance_dev_light():
     gt, masks = load_scene("dev_light")
     d = np.load(SHARED_DATA / "dev_light" / "dust3r.npz")
-    cam = C.from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], masks, (128, 128))
-    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"],
-                           float(gt["voxel"]), density_frame=0)
+    cam = from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], masks, (128, 128))
+    e = evaluate_cameras(
+        cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"], float(gt["voxel"]), density_frame=0
+    )
     assert e["centre_err_max_rel"] <= 0.01
     assert e["rot_err_max_deg"] <= 0.5
     assert e["focal_err_max_rel"] <= 0.01
@@ -495,9 +518,10 @@ def test_dust3r_acceptance_dev_light():
 def test_builtin_acceptance_dev_light():
     gt, masks = load_scene("dev_light")
     cv2.setNumThreads(1)
-    cam = C.builtin(load_frames("dev_light"), masks)
-    e = C.evaluate_cameras(cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"],
-                           float(gt["voxel"]), density_frame=0)
+    cam = builtin(load_frames("dev_light"), masks)
+    e = evaluate_cameras(
+        cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"], float(gt["voxel"]), density_frame=0
+    )
     assert e["rel_rot_err_median_deg"] <= 2.0
     assert e["focal_err_rel"] <= 0.1
     assert e["points_inside_frac_pose_aligned"] >= 0.7
@@ -507,16 +531,18 @@ def test_builtin_acceptance_dev_light():
 def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_depth():
     K = np.array([[50.0, 0, 4.0], [0, 50.0, 3.0], [0, 0, 1]])
     c2w = np.eye(4)  # at the origin looking along -z
-    points = np.array([
-        [0.0, 0.0, -2.0],  # the principal point: pixel (col 4, row 3), depth 2
-        [-0.16, 0.12, -2.0],  # u = 4 - 4 = 0, v = 3 - 3 = 0: the corner pixel (0, 0)
-        [0.0, 0.0, 2.0],  # behind the camera
-        [0.0, 0.0, 0.0],  # on the camera centre
-        [1.0, 0.0, -2.0],  # u = 29: right of the 8 px wide image
-    ])
-    index, depth = C.pixel_bins(points, c2w, K, height=6, width=8)
+    points = np.array(
+        [
+            [0.0, 0.0, -2.0],  # the principal point: pixel (col 4, row 3), depth 2
+            [-0.16, 0.12, -2.0],  # u = 4 - 4 = 0, v = 3 - 3 = 0: the corner pixel (0, 0)
+            [0.0, 0.0, 2.0],  # behind the camera
+            [0.0, 0.0, 0.0],  # on the camera centre
+            [1.0, 0.0, -2.0],  # u = 29: right of the 8 px wide image
+        ]
+    )
+    index, depth = pixel_bins(points, c2w, K, height=6, width=8)
     assert index.tolist() == [3 * 8 + 4, 0] and np.allclose(depth, [2.0, 2.0])
-    every, depths, inside = C.pixel_indices(points, c2w, K, height=6, width=8)
+    every, depths, inside = pixel_indices(points, c2w, K, height=6, width=8)
     assert inside.tolist() == [True, True, False, False, False]
     assert every.tolist() == [3 * 8 + 4, 0, 0, 0, 0] and np.allclose(depths[:2], [2.0, 2.0])
     # multiview_vote over two copies of this camera: the first point is in the mask in one of
@@ -524,7 +550,7 @@ def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_de
     masks = np.zeros((2, 6, 8), bool)
     masks[0, 3, 4] = True
     masks[:, 0, 0] = True
-    vote = C.multiview_vote(points, np.stack([c2w, c2w]), np.stack([K, K]), masks, dilate_px=0)
+    vote = multiview_vote(points, np.stack([c2w, c2w]), np.stack([K, K]), masks, dilate_px=0)
     assert np.allclose(vote, [0.5, 1.0, 0.0, 0.0, 0.0])
 
 
@@ -534,15 +560,15 @@ def test_vertical_axis_depths_put_the_rows_on_a_vertical_line():
     c2w = np.eye(4)
     c2w[:3, :3] = np.array([[1, 0, 0], [0, np.cos(pitch), -np.sin(pitch)], [0, np.sin(pitch), np.cos(pitch)]])
     c2w[:3, 3] = [0.2, -0.1, 3.0]
-    depths = C.vertical_axis_depths(c2w, K, 80, 2.5)
+    depths = vertical_axis_depths(c2w, K, 80, 2.5)
     uv = np.stack([np.full(80, K[0, 2]), np.arange(80) + 0.5], axis=1)
-    line = C.lift_gl(uv, depths, c2w, K)
+    line = lift_gl(uv, depths, c2w, K)
     assert np.allclose(line[:, [0, 2]], line[0, [0, 2]], atol=1e-9)  # one vertical line
-    principal = C.lift_gl(np.array([[K[0, 2], K[1, 2]]]), np.array([2.5]), c2w, K)[0]
+    principal = lift_gl(np.array([[K[0, 2], K[1, 2]]]), np.array([2.5]), c2w, K)[0]
     assert np.allclose(line[0, [0, 2]], principal[[0, 2]])  # through the point on the axis at depth 2.5
     assert np.ptp(depths) > 0.3  # a pitched camera sees it at depths that vary by row
     level = np.eye(4)
-    assert np.allclose(C.vertical_axis_depths(level, K, 80, 2.5), 2.5)
+    assert np.allclose(vertical_axis_depths(level, K, 80, 2.5), 2.5)
     up = np.eye(4)
     up[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # looking straight up: no vertical plane faces it
-    assert np.allclose(-up[:3, 2], [0, 1, 0]) and np.allclose(C.vertical_axis_depths(up, K, 80, 2.5), 2.5)
+    assert np.allclose(-up[:3, 2], [0, 1, 0]) and np.allclose(vertical_axis_depths(up, K, 80, 2.5), 2.5)

@@ -17,8 +17,12 @@ from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.ply import write_splat_ply
 from wildsmoke.io.png import write_png
 
-PROVENANCE = {"stage": "demo", "params": {"k": 1}, "wildsmoke_version": "0.1.0",
-              "inputs": {"video": {"path": "v.mp4", "sha256": "ab" * 32}}}
+PROVENANCE = {
+    "stage": "demo",
+    "params": {"k": 1},
+    "wildsmoke_version": "0.1.0",
+    "inputs": {"video": {"path": "v.mp4", "sha256": "ab" * 32}},
+}
 
 
 def _string(text: str) -> bytes:
@@ -43,9 +47,9 @@ def _tiny_vdb(voxels: dict) -> bytes:
     grid = struct.pack("<II", 0x1, 0) + _string("TranslationMap") + struct.pack("<3d", 0.5, 0.5, 0.5)
     grid += struct.pack("<ifII3i", 1, 0.0, 0, 1, 0, 0, 0)  # one buffer, background 0, no root tile, one child at 0
     for edge in (32, 16):  # the two internal nodes: first child only, no active tile, all values inactive
-        children = np.zeros(edge ** 3, bool)
+        children = np.zeros(edge**3, bool)
         children[0] = True
-        grid += _bits(children) + _bits(np.zeros(edge ** 3, bool)) + b"\x00" + _zipped(np.zeros(edge ** 3))
+        grid += _bits(children) + _bits(np.zeros(edge**3, bool)) + b"\x00" + _zipped(np.zeros(edge**3))
     active, values = np.zeros(512, bool), np.zeros(512, np.float32)
     for (i, j, k), value in voxels.items():
         active[i * 64 + j * 8 + k], values[i * 64 + j * 8 + k] = True, value
@@ -61,12 +65,20 @@ def _good_files(folder) -> dict:
     write_h5(folder / "good.h5", {"x": np.arange(600, dtype=np.float32).reshape(20, 30)}, PROVENANCE, attrs={"fps": 24.0})
     write_png(folder / "good.png", np.linspace(0, 1, 16 * 16 * 3).reshape(16, 16, 3), PROVENANCE)
     (folder / "good.json").write_text(json.dumps({"metrics": {"psnr": 30.0}, "provenance": PROVENANCE}))
-    (folder / "good.done").write_text(json.dumps({"vdb": {"d": {"files": 2, "first": "a.vdb", "max_value_error": 0}},
-                                                  "ply": {"files": 1, "first": "b.ply"}, "provenance": PROVENANCE}))
+    (folder / "good.done").write_text(
+        json.dumps(
+            {
+                "vdb": {"d": {"files": 2, "first": "a.vdb", "max_value_error": 0}},
+                "ply": {"files": 1, "first": "b.ply"},
+                "provenance": PROVENANCE,
+            }
+        )
+    )
     torch.save({"state_dict": {"w": torch.arange(6.0)}, "provenance": PROVENANCE}, folder / "good.pt")
     (folder / "good.vdb").write_bytes(_tiny_vdb({(1, 2, 3): 0.5, (7, 7, 7): 2.0}))
-    write_splat_ply(folder / "good.ply", np.zeros((3, 3)), np.full(3, 0.5), np.ones((3, 3)), np.full(3, 0.5),
-                    np.tile([1.0, 0, 0, 0], (3, 1)))
+    write_splat_ply(
+        folder / "good.ply", np.zeros((3, 3)), np.full(3, 0.5), np.ones((3, 3)), np.full(3, 0.5), np.tile([1.0, 0, 0, 0], (3, 1))
+    )
     return {path.suffix: path for path in folder.iterdir()}
 
 
@@ -89,23 +101,34 @@ def test_good_files_of_every_kind_inspect(tmp_path, capsys):
 
 
 BAD_FILES = {  # name: (bytes from the good files, by suffix, what the message says)
-    "text.h5": (lambda good: b"time,density\n0,1\n", "not a readable HDF5 file: Unable to synchronously open file (file signature not found)"),
+    "text.h5": (
+        lambda good: b"time,density\n0,1\n",
+        "not a readable HDF5 file: Unable to synchronously open file (file signature not found)",
+    ),
     "empty.h5": (lambda good: b"", "file signature not found"),
     "truncated.h5": (lambda good: good[".h5"][: len(good[".h5"]) // 2], "(truncated file: eof = "),
     "text.png": (lambda good: b"GIF89a, not a PNG", "not a PNG file (no PNG signature)"),
     "truncated.png": (lambda good: good[".png"][:-20], "truncated: chunk 'IDAT' at byte"),
     "corrupt.png": (lambda good: _flip(good[".png"], len(good[".png"]) - 30), "fails its CRC"),
-    "bad.json": (lambda good: b'{"metrics": {"psnr": 30.0,}}', "not valid JSON: Expecting property name enclosed in double quotes at line 1 column 27"),
+    "bad.json": (
+        lambda good: b'{"metrics": {"psnr": 30.0,}}',
+        "not valid JSON: Expecting property name enclosed in double quotes at line 1 column 27",
+    ),
     "list.json": (lambda good: b"[1, 2]", "the top level is of type list, not a dict"),
     "empty.json": (lambda good: b"", "not valid JSON: Expecting value at line 1 column 1"),
     "latin1.json": (lambda good: '{"metrics": "\xe9"}'.encode("latin-1"), "byte 13 is not UTF-8 text"),
     "metrics.json": (lambda good: b'{"metrics": [30.0]}', "metrics is of type list, not a dict"),
-    "provenance.json": (lambda good: b'{"provenance": {"inputs": {"video": {"path": "v.mp4"}}}}', "provenance input video lacks sha256"),
+    "provenance.json": (
+        lambda good: b'{"provenance": {"inputs": {"video": {"path": "v.mp4"}}}}',
+        "provenance input video lacks sha256",
+    ),
     "entry.done": (lambda good: b'{"vdb": {"density": {"files": 3}}}', "vdb density lacks first, max_value_error"),
     "text.pt": (lambda good: b"not a checkpoint\n", "not a readable zip archive, as torch.save writes (File is not a zip file)"),
     "truncated.pt": (lambda good: good[".pt"][: len(good[".pt"]) // 2], "not a readable zip archive"),
-    "corrupt.pt": (lambda good: good[".pt"].replace(np.arange(6, dtype="<f4").tobytes()[8:12], b"\0\0\0\0"),
-                   "corrupt: archive member 'good/data/0' fails its CRC"),
+    "corrupt.pt": (
+        lambda good: good[".pt"].replace(np.arange(6, dtype="<f4").tobytes()[8:12], b"\0\0\0\0"),
+        "corrupt: archive member 'good/data/0' fails its CRC",
+    ),
     "truncated.vdb": (lambda good: good[".vdb"][:-100], "truncated: "),
     "text.vdb": (lambda good: b"ply\nformat binary_little_endian 1.0\nend_header\n", "not an OpenVDB file (bad magic number)"),
     "corrupt.vdb": (lambda good: _flip(good[".vdb"], len(good[".vdb"]) - 10), "grid 'density': the zip block at offset"),
@@ -157,9 +180,11 @@ def test_statistics_of_a_large_dataset_are_read_in_bounded_memory(tmp_path, caps
     data[3, 5, :100] = np.nan
     size = data.nbytes
     assert size > 4 * STATS_BLOCK_BYTES  # several blocks, else this tests nothing
-    expected = (f"dataset frames: float32 (64, 512, 512) min {np.nanmin(data):.4g} max {np.nanmax(data):.4g} "
-                f"mean {np.nanmean(data, dtype=np.float64):.4g} non-finite 100 units=linear")
-    write_h5(tmp_path / "frames.h5", {"frames": data}, PROVENANCE, dataset_attrs={"frames": {"units": "linear"}})
+    expected = (
+        f"dataset frames: float32 (64, 512, 512) min {np.nanmin(data):.4g} max {np.nanmax(data):.4g} "
+        f"mean {np.nanmean(data, dtype=np.float64):.4g} non-finite 100 shape=(T, H, W, 3) units=RGB in [0, 1]"
+    )
+    write_h5(tmp_path / "frames.h5", {"frames": data}, PROVENANCE)
     del data
     gc.collect()
     tracemalloc.start()

@@ -15,23 +15,30 @@ def package(tmp_path, monkeypatch):
     monkeypatch.setattr(codehash.wildsmoke, "__file__", str(root / "__init__.py"))
     script = tmp_path / "scripts" / "stage.py"
     script.parent.mkdir()
-    script.write_text("from wildsmoke.extract import light_smoke\nimport numpy\n")
+    script.write_text("from wildsmoke.clean.extract import light_smoke\nimport numpy\n")
     return root, script
 
 
 def test_digest_follows_imports_transitively(package):
     root, script = package
     names = {p.relative_to(root.parent).as_posix() for p in codehash.library_files(script)}
-    # extract imports imaging; the package __init__ always runs
-    assert {"scripts/stage.py", "wildsmoke/__init__.py", "wildsmoke/extract.py", "wildsmoke/imaging.py"} == names
+    # extract imports core.imaging; the packages' __init__ always run
+    assert {
+        "scripts/stage.py",
+        "wildsmoke/__init__.py",
+        "wildsmoke/clean/__init__.py",
+        "wildsmoke/clean/extract.py",
+        "wildsmoke/core/__init__.py",
+        "wildsmoke/core/imaging.py",
+    } == names
 
 
 def test_digest_changes_with_used_code_only(package):
     root, script = package
     before = codehash.library_digest(script)
-    (root / "metrics.py").write_text((root / "metrics.py").read_text() + "\n# unrelated edit\n")
+    (root / "core" / "metrics.py").write_text((root / "core" / "metrics.py").read_text() + "\n# unrelated edit\n")
     assert codehash.library_digest(script) == before
-    (root / "imaging.py").write_text((root / "imaging.py").read_text() + "\n# edit\n")
+    (root / "core" / "imaging.py").write_text((root / "core" / "imaging.py").read_text() + "\n# edit\n")
     assert codehash.library_digest(script) != before
 
 
@@ -39,17 +46,38 @@ def test_an_added_import_is_followed_after_the_file_is_parsed_once(package):
     root, script = package
     names = lambda: {p.name for p in codehash.library_files(script)}  # noqa: E731
     assert "metrics.py" not in names()
-    script.write_text(script.read_text() + "from wildsmoke.metrics import iou\n")
+    script.write_text(script.read_text() + "from wildsmoke.core.metrics import iou\n")
     assert "metrics.py" in names()
 
 
-UPSTREAM_STAGES = ("ingest", "masks", "dehaze", "extract", "cameras", "views")
-PARTICLE_MODULES = {"particles.py", "splat.py", "pbf.py", "physical.py", "visual.py", "taichi_runtime.py"}
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
-@pytest.mark.parametrize("stage", UPSTREAM_STAGES)
+def covered(stage: str) -> set[str]:
+    """The library files (relative to wildsmoke/) whose edit reruns ``stage``."""
+    root = Path(wildsmoke.__file__).resolve().parent
+    return {p.relative_to(root).as_posix() for p in codehash.library_files(SCRIPTS / f"{stage}.py") if p.is_relative_to(root)}
+
+
+def stages_covering(prefix: str) -> set[str]:
+    return {s.stem for s in SCRIPTS.glob("*.py") if any(f.startswith(prefix) for f in covered(s.stem))}
+
+
+@pytest.mark.parametrize("stage", ["ingest", "masks", "dehaze", "extract", "cameras", "views"])
 def test_an_edit_to_the_particle_code_reruns_no_stage_before_it(stage):
-    scripts = Path(__file__).resolve().parents[1] / "scripts"
-    covered = {p.name for p in codehash.library_files(scripts / f"{stage}.py")}
-    assert f"{stage}.py" in covered
-    assert not covered & PARTICLE_MODULES, f"scripts/{stage}.py's digest covers {sorted(covered & PARTICLE_MODULES)}"
+    assert not {f for f in covered(stage) if f.startswith(("particles/", "render/splat"))}
+
+
+@pytest.mark.parametrize("part", ["cameras/sfm.py", "cameras/bundle_adjustment.py"])
+def test_an_edit_to_the_structure_from_motion_reruns_only_the_cameras_stage(part):
+    """A DUSt3R scene's masks, dehaze and extract never run the builtin backend, so they do not rerun."""
+    assert stages_covering(part) == {"cameras"}
+
+
+def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
+    assert stages_covering("render/volume.py") == {"evaluate_views", "simulate", "synthesize"}
+
+
+def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generator():
+    """On a user's clip that is simulate, then export through its outputs; synthesize makes the suite's scenes."""
+    assert stages_covering("simulate/") == {"simulate", "synthesize"}

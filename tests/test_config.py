@@ -28,7 +28,10 @@ def test_shipped_config_is_valid(config):
         (lambda c: c["scenes"]["toy"].update(vidoe="x.mp4"), r"vidoe.*scenes\.toy.*allowed keys: .*video"),
         (lambda c: c.update(ingest={"max_size": "big"}), r"ingest\.max_size = 'big': .*integer"),
         (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]), r"scenes\.toy"),
-        (lambda c: c.update(physical={"future_velocity": "wind"}), r"physical\.future_velocity = 'wind': .*flow.*flow_fitted_along.*fitted"),
+        (
+            lambda c: c.update(physical={"future_velocity": "wind"}),
+            r"physical\.future_velocity = 'wind': .*flow.*flow_fitted_along.*fitted",
+        ),
         (lambda c: c.update(physical={"flow_lags": [0, 3]}), r"physical\.flow_lags\.0 = 0: .*minimum"),
         (lambda c: c.update(extract={"dense_radiance": "mask"}), r"extract\.dense_radiance = 'mask': .*haze.*masked"),
         (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),
@@ -65,22 +68,28 @@ def test_schema_lists_every_stage_setting_with_its_type():
     import dataclasses
     import typing
 
-    from wildsmoke.cameras import CameraConfig
-    from wildsmoke.dehaze import DehazeConfig
-    from wildsmoke.masks import MaskConfig
-    from wildsmoke.particles import Switches
-    from wildsmoke.pbf import PBFConfig
-    from wildsmoke.physical import PhysicalConfig
-    from wildsmoke.views import ViewsConfig
-    from wildsmoke.visual import VisualConfig
+    from wildsmoke.cameras.model import CameraConfig
+    from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig
+    from wildsmoke.clean.masks.propagate import MaskConfig
+    from wildsmoke.particles.gaussians import Switches
+    from wildsmoke.particles.pbf.solver import PBFConfig
+    from wildsmoke.particles.physical import PhysicalConfig
+    from wildsmoke.particles.visual import VisualConfig
+    from wildsmoke.views.schedule import ViewsConfig
 
     with open(SCHEMA) as handle:
         sections = yaml.safe_load(handle)["properties"]
     types = {int: "integer", float: "number", bool: "boolean", str: "string"}
-    for key, cls, extra in [("masks", MaskConfig, set()), ("dehaze", DehazeConfig, {"weights"}),
-                            ("cameras", CameraConfig, {"backend"}), ("views", ViewsConfig, set()),
-                            ("physical", PhysicalConfig, {"pbf"}), ("physical.pbf", PBFConfig, set()),
-                            ("visual", VisualConfig, set()), ("ablation", Switches, set())]:
+    for key, cls, extra in [
+        ("masks", MaskConfig, set()),
+        ("dehaze", DehazeConfig, {"weights"}),
+        ("cameras", CameraConfig, {"backend"}),
+        ("views", ViewsConfig, set()),
+        ("physical", PhysicalConfig, {"pbf"}),
+        ("physical.pbf", PBFConfig, set()),
+        ("visual", VisualConfig, set()),
+        ("ablation", Switches, set()),
+    ]:
         section = sections
         for part in key.split("."):
             section = section[part] if part in section else section["properties"][part]
@@ -93,33 +102,47 @@ def test_schema_lists_every_stage_setting_with_its_type():
 
 def box_scene(box):
     """Edit: the toy scene prompted by ``box`` instead of its reference mask."""
+
     def edit(c):
         del c["scenes"]["toy"]["reference_mask"]
         c["scenes"]["toy"]["box"] = box
+
     return edit
 
 
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]),
-         r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has both: box = \[0, 0, 5, 5\], "
-         r"reference_mask = 'data/toy/reference_mask\.png'\)$"),
-        (lambda c: c["scenes"]["toy"].pop("reference_mask"),
-         r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has neither: reference_mask is a png "
-         r"of the reference frame \(nonzero = smoke\), box is \[x0, y0, x1, y1\]"),
-        (box_scene([0, -1, 5, 5]), r"^config: scenes\.toy\.box = \[0, -1, 5, 5\]: item 1 = -1 is negative; expected "
-                                   r"\[x0, y0, x1, y1\], four numbers >= 0 in source pixels"),
+        (
+            lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]),
+            r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has both: box = \[0, 0, 5, 5\], "
+            r"reference_mask = 'data/toy/reference_mask\.png'\)$",
+        ),
+        (
+            lambda c: c["scenes"]["toy"].pop("reference_mask"),
+            r"^config: scenes\.toy: give exactly one of `box` or `reference_mask` \(has neither: reference_mask is a png "
+            r"of the reference frame \(nonzero = smoke\), box is \[x0, y0, x1, y1\]",
+        ),
+        (
+            box_scene([0, -1, 5, 5]),
+            r"^config: scenes\.toy\.box = \[0, -1, 5, 5\]: item 1 = -1 is negative; expected "
+            r"\[x0, y0, x1, y1\], four numbers >= 0 in source pixels",
+        ),
         (box_scene([0, "a", 5, 5]), r"^config: scenes\.toy\.box = \[0, 'a', 5, 5\]: item 1 = 'a' is not a number; expected"),
         (box_scene([0, True, 5, 5]), r"^config: scenes\.toy\.box = \[0, True, 5, 5\]: item 1 = True is not a number"),
         (box_scene([0, 1, 5]), r"^config: scenes\.toy\.box = \[0, 1, 5\]: 3 values, not 4; expected \[x0, y0, x1, y1\]"),
         (box_scene(5), r"^config: scenes\.toy\.box = 5: not a list; expected \[x0, y0, x1, y1\]"),
         (box_scene([0, 1, 5, float("nan")]), r"^config: scenes\.toy\.box = \[0, 1, 5, nan\]: item 3 = nan is not finite"),
-        (box_scene([5, 1, 5, 4]), r"^config: scenes\.toy\.box = \[5, 1, 5, 4\]: x1 = 5 is not greater than x0 = 5; "
-                                  r"expected .* with x1 > x0 and y1 > y0"),
-        (lambda c: c["scenes"]["toy"].update(reference_frame=c["scenes"]["toy"]["frames"]["total"]),
-         r"^config: scenes\.toy\.reference_frame = (\d+): the clip keeps frames 0\.\.\d+ \(frames\.total = \1\); "
-         r"expected the frame that reference_mask annotates$"),
+        (
+            box_scene([5, 1, 5, 4]),
+            r"^config: scenes\.toy\.box = \[5, 1, 5, 4\]: x1 = 5 is not greater than x0 = 5; "
+            r"expected .* with x1 > x0 and y1 > y0",
+        ),
+        (
+            lambda c: c["scenes"]["toy"].update(reference_frame=c["scenes"]["toy"]["frames"]["total"]),
+            r"^config: scenes\.toy\.reference_frame = (\d+): the clip keeps frames 0\.\.\d+ \(frames\.total = \1\); "
+            r"expected the frame that reference_mask annotates$",
+        ),
     ],
 )
 def test_scene_prompt_errors_name_the_scene_and_what_was_expected(config, edit, message):

@@ -1,4 +1,4 @@
-"""Tests of wildsmoke.dehaze: official DehazeFormer-T layout and checkpoints, the dark channel
+"""Tests of wildsmoke.clean.dehaze: official DehazeFormer-T layout and checkpoints, the dark channel
 prior, fine-tuning on synthetic blends, background recovery and the hard cases."""
 
 import dataclasses
@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from wildsmoke import dehaze
-from wildsmoke.dehaze import (DehazeConfig, adapt_official_state_dict, atmospheric_light, dehazeformer_t,
-                              fine_tune, load_official_weights, recover_background)
+from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig, atmospheric_light, dark_channel, fine_tune, recover_background
+from wildsmoke.clean.dehaze.network import adapt_official_state_dict, dehazeformer_t, load_official_weights
 
 # Tiny, fast settings for the synthetic scenes below (the defaults are sized for real videos).
 FAST = DehazeConfig(iterations=3, batch=2, crop=32, warmup=1)
@@ -129,7 +128,7 @@ def test_atmospheric_light_is_the_smoke_colour_not_a_lamp():
 def test_dark_channel_known_answer():
     image = np.full((9, 9, 3), 0.8, np.float32)
     image[4, 4, 1] = 0.1
-    dark = dehaze.dark_channel(image, 3)
+    dark = dark_channel(image, 3)
     assert dark[4, 4] == pytest.approx(0.1) and dark[3, 5] == pytest.approx(0.1)
     assert dark[0, 0] == pytest.approx(0.8) and dark[4, 6] == pytest.approx(0.8)
 
@@ -237,7 +236,7 @@ DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 @pytest.mark.slow
 def test_toy_scene_background_and_opacity():
     cv2 = pytest.importorskip("cv2")
-    from wildsmoke.metrics import psnr
+    from wildsmoke.core.metrics import psnr
 
     scene = DATA / "toy"
     if not scene.exists():

@@ -1,4 +1,6 @@
-"""Every package the code imports is declared in pyproject.toml: the base install for the library, scripts and rules; the test extra for the tests.
+"""Every package the code imports is declared in pyproject.toml.
+
+The base install covers the library, scripts and rules; the test extra the tests.
 
 A fresh install has only what pyproject.toml declares; a package that some other package of the
 test extra happens to bring (scipy came with phiflow) hides an undeclared import from every
@@ -54,8 +56,13 @@ def _undeclared(paths, allowed: set[str]) -> dict[str, str]:
     distributions = importlib.metadata.packages_distributions()
     missing = {}
     for path in paths:
-        for module in sorted(_imports(path) - set(sys.stdlib_module_names) - {"wildsmoke", "tests", "__future__"}
-                             - SYSTEM_PYTHON_MODULES - _local_modules()):
+        for module in sorted(
+            _imports(path)
+            - set(sys.stdlib_module_names)
+            - {"wildsmoke", "tests", "__future__"}
+            - SYSTEM_PYTHON_MODULES
+            - _local_modules()
+        ):
             providers = {_normalise(d) for d in distributions.get(module, [])}
             if not providers & allowed:
                 missing[module] = f"{path.relative_to(REPO)} (installed from: {sorted(providers) or 'nothing'})"
@@ -63,8 +70,12 @@ def _undeclared(paths, allowed: set[str]) -> dict[str, str]:
 
 
 def _workflow_files():
-    return [*(REPO / "wildsmoke").rglob("*.py"), *(REPO / "scripts").glob("*.py"), *(REPO / "rules").glob("*.smk"),
-            REPO / "Snakefile"]
+    return [
+        *(REPO / "wildsmoke").rglob("*.py"),
+        *(REPO / "scripts").glob("*.py"),
+        *(REPO / "rules").glob("*.smk"),
+        REPO / "Snakefile",
+    ]
 
 
 def test_the_library_scripts_and_rules_import_only_base_dependencies():
@@ -77,7 +88,9 @@ def test_the_tests_import_only_base_and_test_dependencies():
     assert _undeclared([*(REPO / "tests").glob("*.py"), *(REPO / "bench").glob("*.py")], base | test) == {}
 
 
-@pytest.mark.parametrize("source, module", [("import scipy.ndimage\n", "scipy"), ("def f():\n    from cv2 import imread\n", "cv2")])
+@pytest.mark.parametrize(
+    "source, module", [("import scipy.ndimage\n", "scipy"), ("def f():\n    from cv2 import imread\n", "cv2")]
+)
 def test_an_undeclared_import_is_caught(tmp_path, source, module):
     path = REPO / "tests" / f"_probe_{module}.py"  # under REPO: the report names files relative to it
     try:

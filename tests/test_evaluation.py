@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from wildsmoke.evaluation import composite, gt_scores, score, side_by_side
-from wildsmoke.metrics import psnr
+from wildsmoke.asset.evaluation import composite, gt_scores, score, side_by_side
+from wildsmoke.core.metrics import psnr
 
 
 def test_score_is_the_mean_of_per_frame_psnr_with_the_black_baseline():

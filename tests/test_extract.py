@@ -3,8 +3,8 @@ import itertools
 import numpy as np
 import pytest
 
-from wildsmoke.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
-from wildsmoke.imaging import to_gray
+from wildsmoke.clean.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
+from wildsmoke.core.imaging import to_gray
 
 RNG = np.random.default_rng(0)
 
@@ -21,7 +21,9 @@ def _scene(shape=(2, 16, 16), shading=0.0):
 
 def test_light_smoke_inverts_the_haze_model():
     frames, background, alpha, light, grey = _scene()
-    radiance, opacity = light_smoke(frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=1.0, window_sigma_px=0.0)
+    radiance, opacity = light_smoke(
+        frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=1.0, window_sigma_px=0.0
+    )
     # only where the background contrasts with the smoke's grey is S measurable; the ridge biases by < 5% there
     contrast = ((background - 0.9) ** 2).sum(-1)
     measurable = contrast > 0.05
@@ -33,10 +35,14 @@ def test_light_smoke_colour_prior_lets_the_smoke_grey_stray_from_a():
     frames, background, alpha, light, grey = _scene(shading=0.3)
     errors = {}
     for prior in (0.3, 1000.0):
-        _, opacity = light_smoke(frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=prior, window_sigma_px=0.0)
+        _, opacity = light_smoke(
+            frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=prior, window_sigma_px=0.0
+        )
         errors[prior] = np.abs(opacity - alpha).mean()
     assert errors[0.3] < 0.8 * errors[1000.0]  # shaded smoke: a fixed colour misreads S (measured 0.71x)
-    radiance, opacity = light_smoke(frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=1000.0, window_sigma_px=0.0)
+    radiance, opacity = light_smoke(
+        frames, background, float(light.mean()), np.ones_like(alpha), colour_prior=1000.0, window_sigma_px=0.0
+    )
     unclipped = opacity < 0.9
     np.testing.assert_allclose(radiance[unclipped], 0.9 * opacity[unclipped], atol=0.01)  # the paper's radiance A S
 
@@ -49,7 +55,9 @@ def test_light_smoke_rejects_a_negative_colour_prior():
 
 def test_light_smoke_is_zero_outside_the_masks():
     frames, background, alpha, light, _ = _scene()
-    radiance, opacity = light_smoke(frames, background, float(light.mean()), np.zeros_like(alpha), colour_prior=1.0, window_sigma_px=0.0)
+    radiance, opacity = light_smoke(
+        frames, background, float(light.mean()), np.zeros_like(alpha), colour_prior=1.0, window_sigma_px=0.0
+    )
     assert np.all(opacity == 0) and np.all(radiance == 0)
 
 
@@ -62,12 +70,16 @@ def test_light_smoke_hard_cases_finite_and_in_range():
         "black": (np.zeros(shape + (3,), np.float32), np.zeros(shape + (3,), np.float32)),
     }
     for (name, (frames, background)), sigma in itertools.product(cases.items(), (0.0, 1.0)):
-        radiance, opacity = light_smoke(frames, background, float(light.mean()), np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=sigma)
+        radiance, opacity = light_smoke(
+            frames, background, float(light.mean()), np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=sigma
+        )
         for array in (radiance, opacity):
             assert np.isfinite(array).all(), name
             assert array.min() >= 0 and array.max() <= 1, name
     frames, background = cases["background equals A"]
-    _, opacity = light_smoke(frames, background, float(light.mean()), np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=0.0)
+    _, opacity = light_smoke(
+        frames, background, float(light.mean()), np.ones(shape, np.float32), colour_prior=1.0, window_sigma_px=0.0
+    )
     assert opacity.max() == 0  # no contrast: no measurable smoke
 
 
@@ -77,12 +89,14 @@ def test_dense_smoke_opacity_is_the_haze_fit_and_its_radiance_leaves_out_the_bac
     masks[:, 2:14, 2:14] = 1.0
     inside = masks > 0
     truth = grey * alpha * masks
-    radiance, opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0,
-                                    radiance="haze")
+    radiance, opacity = dense_smoke(
+        frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="haze"
+    )
     assert np.abs(opacity[inside] - alpha[inside]).max() < 0.05  # the mask would say 1 there
     assert opacity[~inside].max() == 0 and radiance[~inside].max() == 0
-    masked, masked_opacity = dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0,
-                                         window_sigma_px=0.0, radiance="masked")
+    masked, masked_opacity = dense_smoke(
+        frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="masked"
+    )
     np.testing.assert_allclose(masked, masks * to_gray(frames), atol=1e-6)  # the paper's f_g(M) * grey(I)
     np.testing.assert_array_equal(masked_opacity, opacity)
     # the masked frame counts the background seen through the smoke as smoke; the haze fit does not
@@ -112,7 +126,9 @@ def test_light_smoke_window_averages_out_the_video_noise():
     light = np.full(3, 0.9, np.float32)
     errors = {}
     for sigma in (0.0, 1.0):
-        radiance, opacity = light_smoke(frames.astype(np.float32), background, float(light.mean()), np.ones(shape, np.float32), 1.0, sigma)
+        radiance, opacity = light_smoke(
+            frames.astype(np.float32), background, float(light.mean()), np.ones(shape, np.float32), 1.0, sigma
+        )
         assert np.isfinite(opacity).all() and np.isfinite(radiance).all()
         errors[sigma] = np.sqrt(((opacity - alpha) ** 2).mean())
     assert errors[1.0] < 0.75 * errors[0.0]

@@ -17,21 +17,23 @@ import torch
 import wildsmoke.io.png as png_io
 import wildsmoke.io.sv4d as sv4d_io
 import wildsmoke.io.video as video_io
-from tests.conftest import SHARED_DATA, REPO, write_video
-from wildsmoke.dehaze import dehazeformer_t
+from tests.conftest import REPO, SHARED_DATA, write_video
+from wildsmoke.clean.dehaze.network import dehazeformer_t
 from wildsmoke.io.checkpoint import load_dehaze_weights, read_torch_checkpoint
 from wildsmoke.io.gt import GT_SHAPES, read_gt
 from wildsmoke.io.png import read_mask_folder, write_png
 from wildsmoke.io.sv4d import sv4d_files
 from wildsmoke.io.transforms import RIGID_TOLERANCE, parse_transforms, read_transforms
 from wildsmoke.io.video import MIN_FRAME_SIDE_PX, read_frames
-from wildsmoke.views import clips
+from wildsmoke.views.schedule import clips
 
 
 def no_call(name):
     """A stand-in that fails the test if the costly step it replaces runs."""
+
     def fail(*args, **kwargs):
         raise AssertionError(f"{name} ran before the input was refused")
+
     return fail
 
 
@@ -49,8 +51,11 @@ def test_empty_frame_folder_names_the_other_files(tmp_path):
     folder.mkdir()
     (folder / "notes.txt").write_text("x")
     (folder / "0000.tif").write_bytes(b"II*\x00")
-    with pytest.raises(ValueError, match=r"frames: holds 0 frames \(.png/.jpg/.jpeg\); other files: 0000.tif, notes.txt; "
-                                         r"expected at least frames.total = 2"):
+    with pytest.raises(
+        ValueError,
+        match=r"frames: holds 0 frames \(.png/.jpg/.jpeg\); other files: 0000.tif, notes.txt; "
+        r"expected at least frames.total = 2",
+    ):
         read_frames(folder, 2)
 
 
@@ -180,8 +185,11 @@ def test_mask_of_a_wrong_size_names_the_file_and_both_sizes(tmp_path, monkeypatc
 def test_too_few_masks_name_the_other_files_and_extra_masks_are_allowed(tmp_path):
     folder = mask_folder(tmp_path)
     (folder / "0003.jpg").write_bytes(b"x")
-    with pytest.raises(ValueError, match=r"masks: holds 3 mask PNGs \(other files, not read: 0003.jpg\), expected one a frame, "
-                                         r"frames.total = 4"):
+    with pytest.raises(
+        ValueError,
+        match=r"masks: holds 3 mask PNGs \(other files, not read: 0003.jpg\), expected one a frame, "
+        r"frames.total = 4",
+    ):
         read_mask_folder(folder, 4)
     masks = read_mask_folder(folder, 2, sizes=((32, 48),))
     assert len(masks) == 2 and masks[0].shape == (32, 48) and masks[0].all()
@@ -199,12 +207,13 @@ def pose(deg=20.0, t=(0.1, 0.2, 3.0)):
 
 
 def info(**changes):
-    entry = {"file_name": "video.mp4", "camera_angle_x": 0.7, "camera_hw": [96, 128], "frame_num": 30,
-             "transform_matrix": pose()}
+    entry = {"file_name": "video.mp4", "camera_angle_x": 0.7, "camera_hw": [96, 128], "frame_num": 30, "transform_matrix": pose()}
     entry.update(changes)
     entry = {k: v for k, v in entry.items() if v is not None}
-    return {"train_videos": [{"file_name": "a.mp4", "camera_angle_x": 0.5, "transform_matrix": pose(5)}, entry],
-            "test_videos": [{"file_name": "b.mp4", "camera_angle_x": 0.5, "transform_matrix": pose(9)}]}
+    return {
+        "train_videos": [{"file_name": "a.mp4", "camera_angle_x": 0.5, "transform_matrix": pose(5)}, entry],
+        "test_videos": [{"file_name": "b.mp4", "camera_angle_x": 0.5, "transform_matrix": pose(9)}],
+    }
 
 
 def parse(data, frames=20, source_hw=(96, 128), name="video.mp4"):
@@ -242,18 +251,24 @@ def test_transforms_entry_without_file_name_is_named():
 
 
 def test_transforms_no_matching_entry_lists_names_found():
-    with pytest.raises(ValueError, match=r"info.json: no entry with file_name 'clip.mov' \(the scene's video\); "
-                                         r"found 3: 'a.mp4', 'video.mp4', 'b.mp4'"):
+    with pytest.raises(
+        ValueError,
+        match=r"info.json: no entry with file_name 'clip.mov' \(the scene's video\); "
+        r"found 3: 'a.mp4', 'video.mp4', 'b.mp4'",
+    ):
         parse(info(), name="clip.mov")
     with pytest.raises(ValueError, match=r"info.json: no key 'train_videos' or 'test_videos'"):
         parse({"frames": []})
 
 
-@pytest.mark.parametrize("matrix, message", [
-    ([[1, 0, 0], [0, 1, 0], [0, 0, 1]], r"transform_matrix has shape \(3, 3\), expected \(4, 4\)"),
-    ([[1, 0], [0, 1, 0, 0]], r"transform_matrix is not a 4x4 list of numbers"),
-    ("eye", r"transform_matrix is not a 4x4 list of numbers"),
-])
+@pytest.mark.parametrize(
+    "matrix, message",
+    [
+        ([[1, 0, 0], [0, 1, 0], [0, 0, 1]], r"transform_matrix has shape \(3, 3\), expected \(4, 4\)"),
+        ([[1, 0], [0, 1, 0, 0]], r"transform_matrix is not a 4x4 list of numbers"),
+        ("eye", r"transform_matrix is not a 4x4 list of numbers"),
+    ],
+)
 def test_transforms_matrix_not_4x4(matrix, message):
     with pytest.raises(ValueError, match=r"train_videos\[1\] \('video.mp4'\): " + message):
         parse(info(transform_matrix=matrix))
@@ -265,8 +280,11 @@ def test_transforms_matrix_non_finite_or_not_rigid():
     with pytest.raises(ValueError, match=r"transform_matrix holds NaN or inf: expected finite"):
         parse(info(transform_matrix=bad))  # json writes NaN, json reads it back
     scaled = [[2.0 * v for v in row[:3]] + row[3:] for row in pose()[:3]] + [pose()[3]]
-    with pytest.raises(ValueError, match=r"transform_matrix is not a rigid transform: rotation part has det 8 .*"
-                                         r"expected det 1 and R\^T R = I within 0.001 \(RIGID_TOLERANCE"):
+    with pytest.raises(
+        ValueError,
+        match=r"transform_matrix is not a rigid transform: rotation part has det 8 .*"
+        r"expected det 1 and R\^T R = I within 0.001 \(RIGID_TOLERANCE",
+    ):
         parse(info(transform_matrix=scaled))
     mirrored = [[-v for v in pose()[0][:3]] + [0.1]] + pose()[1:]
     with pytest.raises(ValueError, match=r"det -1"):
@@ -335,8 +353,10 @@ def test_sv4d_folder_good_and_input_view_allowed(tmp_path):
     write_video(folder / "000000_v000.mp4", np.zeros((21, 32, 32, 3), np.uint8))  # the input view, not read
     (folder / "README.txt").write_text("sv4d run")
     files = sv4d_files(folder, CLIPS, OFFSETS)
-    assert [[p.name for p in files[f]] for f in (0, 20)] == [["000000_v001.mp4", "000000_v002.mp4"],
-                                                              ["000020_v001.mp4", "000020_v002.mp4"]]
+    assert [[p.name for p in files[f]] for f in (0, 20)] == [
+        ["000000_v001.mp4", "000000_v002.mp4"],
+        ["000020_v001.mp4", "000020_v002.mp4"],
+    ]
 
 
 def test_sv4d_missing_folder(tmp_path):
@@ -348,10 +368,13 @@ def test_sv4d_missing_file_is_named_before_any_video_is_opened(tmp_path, monkeyp
     folder = sv4d_folder(tmp_path)
     (folder / "000020_v002.mp4").unlink()
     monkeypatch.setattr(sv4d_io, "_probe", no_call("opening a video"))
-    with pytest.raises(ValueError, match=r"sv4d: missing 1 of 4 SV4D videos, first 000020_v002.mp4: expected v001..v002 "
-                                         r"\(one per views.offsets = \[-10.0, 10.0\]\) for each clip starting at frame 0, 20 "
-                                         r"\(clips overlap by one frame\); 000020_v002.mp4 is the view at \+10 deg of the clip "
-                                         r"starting at frame 20"):
+    with pytest.raises(
+        ValueError,
+        match=r"sv4d: missing 1 of 4 SV4D videos, first 000020_v002.mp4: expected v001..v002 "
+        r"\(one per views.offsets = \[-10.0, 10.0\]\) for each clip starting at frame 0, 20 "
+        r"\(clips overlap by one frame\); 000020_v002.mp4 is the view at \+10 deg of the clip "
+        r"starting at frame 20",
+    ):
         sv4d_files(folder, CLIPS, OFFSETS)
 
 
@@ -368,8 +391,11 @@ def test_sv4d_more_views_than_offsets_is_refused(tmp_path, monkeypatch):
     folder = sv4d_folder(tmp_path)
     write_video(folder / "000000_v003.mp4", np.zeros((21, 32, 32, 3), np.uint8))
     monkeypatch.setattr(sv4d_io, "_probe", no_call("opening a video"))
-    with pytest.raises(ValueError, match=r"sv4d: unexpected SV4D videos: 000000_v003.mp4 \(view 3, but views.offsets has 2 "
-                                         r"azimuths \[-10.0, 10.0\]\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"sv4d: unexpected SV4D videos: 000000_v003.mp4 \(view 3, but views.offsets has 2 "
+        r"azimuths \[-10.0, 10.0\]\)",
+    ):
         sv4d_files(folder, CLIPS, OFFSETS)
     (folder / "000000_v003.mp4").rename(folder / "000010_v001.mp4")
     with pytest.raises(ValueError, match=r"000010_v001.mp4 \(no clip starts at frame 10; clips start at 0, 20\)"):
@@ -424,8 +450,11 @@ class Opaque:
 def test_checkpoint_with_objects_is_refused_by_weights_only(tmp_path):
     path = tmp_path / "pickled.pth"
     torch.save({"state_dict": {}, "config": Opaque()}, path)
-    with pytest.raises(ValueError, match=rf"{path}: holds a (tests.)?test_inputs.Opaque object, which weights_only loading "
-                                         rf"refuses: expected only tensors"):
+    with pytest.raises(
+        ValueError,
+        match=rf"{path}: holds a (tests.)?test_inputs.Opaque object, which weights_only loading "
+        rf"refuses: expected only tensors",
+    ):
         read_torch_checkpoint(path)
 
 
@@ -459,8 +488,11 @@ def test_checkpoint_non_finite_weights_name_the_tensor(tmp_path, official_state)
     path = tmp_path / "nan.pth"
     torch.save({"state_dict": state}, path)
     model = dehazeformer_t(seed=4)
-    with pytest.raises(ValueError, match=rf"{path}: checkpoint 1 tensors hold NaN or inf: layer1.blocks.0.attn.conv.weight "
-                                         rf"\(2 of {bad.numel()} values\): expected finite weights"):
+    with pytest.raises(
+        ValueError,
+        match=rf"{path}: checkpoint 1 tensors hold NaN or inf: layer1.blocks.0.attn.conv.weight "
+        rf"\(2 of {bad.numel()} values\): expected finite weights",
+    ):
         load_dehaze_weights(model, path)
     assert torch.isfinite(model.state_dict()["layer1.blocks.0.attn.conv.weight"]).all()
 
@@ -477,11 +509,16 @@ def gt_arrays(t=6, h=8, w=10):
     return {
         "video": rng.integers(0, 255, (t, h, w, 3), dtype=np.uint8),
         "background": rng.integers(0, 255, (t, h, w, 3), dtype=np.uint8),
-        "smoke_input": rng.random((t, h, w), dtype=np.float32), "alpha_input": rng.random((t, h, w), dtype=np.float32),
-        "smoke_novel": rng.random((t, h, w), dtype=np.float32), "alpha_novel": rng.random((t, h, w), dtype=np.float32),
-        "K": np.eye(3), "c2w": np.repeat(np.eye(4)[None], t, axis=0),
-        "density": rng.random((t, 4, 5, 6)).astype(np.float16), "grid_lo": np.zeros(3),
-        "voxel": np.float64(0.1), "sigma_scale": np.float64(9.0),
+        "smoke_input": rng.random((t, h, w), dtype=np.float32),
+        "alpha_input": rng.random((t, h, w), dtype=np.float32),
+        "smoke_novel": rng.random((t, h, w), dtype=np.float32),
+        "alpha_novel": rng.random((t, h, w), dtype=np.float32),
+        "K": np.eye(3),
+        "c2w": np.repeat(np.eye(4)[None], t, axis=0),
+        "density": rng.random((t, 4, 5, 6)).astype(np.float16),
+        "grid_lo": np.zeros(3),
+        "voxel": np.float64(0.1),
+        "sigma_scale": np.float64(9.0),
     }
 
 
@@ -522,23 +559,29 @@ def test_gt_pickled_array_is_refused(tmp_path):
 
 def test_gt_missing_array_names_it_and_the_needs(tmp_path):
     path = save_gt(tmp_path, smoke_novel=None)
-    with pytest.raises(ValueError, match=r"gt.npz: missing arrays \['smoke_novel'\]: the ablation needs "
-                                         r"\['smoke_input', 'smoke_novel'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"gt.npz: missing arrays \['smoke_novel'\]: the ablation needs "
+        r"\['smoke_input', 'smoke_novel'\]",
+    ):
         read_gt(path, ("smoke_input", "smoke_novel"), 4, "the ablation")
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("smoke_input", np.zeros((6, 8, 10, 3), np.float32), r"smoke_input has shape \(6, 8, 10, 3\), expected \(T, H, W\)"),
-    ("c2w", np.zeros((6, 3, 4)), r"c2w has shape \(6, 3, 4\), expected \(T, 4, 4\)"),
-    ("voxel", np.array([0.1]), r"voxel has shape \(1,\), expected \(\) \(a scalar\)"),
-    ("video", np.zeros((6, 8, 10, 3), np.float32), r"video is float32, expected uint8 RGB"),
-    ("alpha_input", np.full((6, 8, 10), 1.5, np.float32), r"alpha_input spans \[1.5, 1.5\], expected values in \[0, 1\]"),
-    ("smoke_input", np.full((6, 8, 10), np.nan, np.float32), r"smoke_input holds 480 NaN or inf values, expected finite"),
-    ("density", -np.ones((6, 4, 5, 6)), r"density has values down to -1, expected >= 0"),
-    ("voxel", np.float64(0.0), r"voxel = 0.0, expected > 0"),
-    ("alpha_input", np.zeros((6, 8, 12), np.float32), r"alpha_input has W = 12, expected 10 like video"),
-    ("c2w", np.repeat(np.eye(4)[None], 3, axis=0), r"c2w has 3 frames, expected at least frames.total = 4"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("smoke_input", np.zeros((6, 8, 10, 3), np.float32), r"smoke_input has shape \(6, 8, 10, 3\), expected \(T, H, W\)"),
+        ("c2w", np.zeros((6, 3, 4)), r"c2w has shape \(6, 3, 4\), expected \(T, 4, 4\)"),
+        ("voxel", np.array([0.1]), r"voxel has shape \(1,\), expected \(\) \(a scalar\)"),
+        ("video", np.zeros((6, 8, 10, 3), np.float32), r"video is float32, expected uint8 RGB"),
+        ("alpha_input", np.full((6, 8, 10), 1.5, np.float32), r"alpha_input spans \[1.5, 1.5\], expected values in \[0, 1\]"),
+        ("smoke_input", np.full((6, 8, 10), np.nan, np.float32), r"smoke_input holds 480 NaN or inf values, expected finite"),
+        ("density", -np.ones((6, 4, 5, 6)), r"density has values down to -1, expected >= 0"),
+        ("voxel", np.float64(0.0), r"voxel = 0.0, expected > 0"),
+        ("alpha_input", np.zeros((6, 8, 12), np.float32), r"alpha_input has W = 12, expected 10 like video"),
+        ("c2w", np.repeat(np.eye(4)[None], 3, axis=0), r"c2w has 3 frames, expected at least frames.total = 4"),
+    ],
+)
 def test_gt_wrong_arrays_are_named(tmp_path, name, value, message):
     path = save_gt(tmp_path, **{name: value})
     with pytest.raises(ValueError, match=rf"{path}: " + message):

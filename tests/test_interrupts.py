@@ -82,8 +82,13 @@ PARENT = textwrap.dedent("""
 @pytest.mark.parametrize("main_thread", ["unwinds", "ignore"])
 def test_a_script_ends_when_its_parent_is_killed_and_removes_its_temp_file(tmp_path, main_thread):
     output = tmp_path / "result.h5"
-    parent = subprocess.Popen([sys.executable, "-c", PARENT, CHILD, str(output), main_thread], cwd=REPO,
-                              env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.PIPE, text=True)
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT, CHILD, str(output), main_thread],
+        cwd=REPO,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     child = int(parent.stdout.readline())
     assert _alive(child) and len(stale_temporaries(output)) == 1
     parent.kill()
@@ -102,7 +107,7 @@ def _damaged(tmp_path, how: str):
         data = data[: len(data) // 2]
     elif how == "chunk bytes overwritten":
         middle = len(data) // 2
-        data[middle:middle + 512] = bytes(512)
+        data[middle : middle + 512] = bytes(512)
     elif how == "not HDF5":
         data = b"this is a text file\n" * 10
     elif how == "empty":

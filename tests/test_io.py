@@ -4,6 +4,7 @@ import pytest
 
 from tests.conftest import write_video
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.formats import FORMATS
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, read_png_text, write_png
 from wildsmoke.io.provenance import file_sha256, make_provenance
@@ -27,7 +28,7 @@ def test_h5_round_trip_with_provenance(tmp_path):
     provenance = make_provenance("stage", {"sigma": 1.5}, {"video": source})
     path = tmp_path / "out.h5"
     data = np.arange(12, dtype=np.float32).reshape(3, 4)
-    write_h5(path, {"x": data}, provenance, attrs={"fps": 24.0}, dataset_attrs={"x": {"units": "m"}})
+    write_h5(path, {"x": data}, provenance, attrs={"fps": 24.0})
     (back,) = read_h5(path, "x")
     np.testing.assert_array_equal(back, data)
     attrs = read_attrs(path)
@@ -35,9 +36,29 @@ def test_h5_round_trip_with_provenance(tmp_path):
     assert attrs["provenance"]["params"] == {"sigma": 1.5}
     assert attrs["provenance"]["inputs"]["video"]["sha256"] == file_sha256(source)
     with h5py.File(path) as f:
-        assert f["x"].attrs["units"] == "m"
+        assert dict(f["x"].attrs) == {}  # out.h5 is no stage output: nothing declared
     with pytest.raises(ValueError, match="missing dataset"):
         read_h5(path, "y")
+
+
+def test_a_stage_output_takes_units_and_shape_from_the_formats_module(tmp_path):
+    path = tmp_path / "smoke.h5"
+    smoke = np.zeros((2, 4, 4), np.float32)
+    write_h5(path, {"smoke": smoke, "alpha": smoke}, {"stage": "test"})
+    with h5py.File(path) as f:
+        assert dict(f["alpha"].attrs) == FORMATS[("smoke.h5", "alpha")].attributes()
+        assert f["smoke"].attrs["units"] == "premultiplied grey radiance on black, [0, 1]"
+    other = tmp_path / "run1.h5"  # a simulation, named after its scenario
+    write_h5(other, {"cfl": np.ones(3)}, {"stage": "test"}, kind="simulation.h5")
+    with h5py.File(other) as f:
+        assert f["cfl"].attrs["shape"] == "(steps,)"
+
+
+def test_an_undeclared_dataset_of_a_stage_output_is_refused_before_writing(tmp_path):
+    path = tmp_path / "smoke.h5"
+    with pytest.raises(ValueError, match=r"\['opacity'\] of smoke.h5 are not declared"):
+        write_h5(path, {"smoke": np.zeros(3), "opacity": np.zeros(3)}, {"stage": "test"})
+    assert not path.exists()
 
 
 def test_folder_hash_sees_content_and_names(tmp_path):
@@ -102,7 +123,9 @@ def test_mask_folder_errors(tmp_path):
 def test_mask_png_that_is_not_an_image_names_the_file(tmp_path):
     text = tmp_path / "reference_mask.png"
     text.write_text("this is not a png\n")
-    with pytest.raises(ValueError, match=r"reference_mask\.png: cannot read as an image \(not an image file.*expected a PNG mask"):
+    with pytest.raises(
+        ValueError, match=r"reference_mask\.png: cannot read as an image \(not an image file.*expected a PNG mask"
+    ):
         read_mask_png(text)
     damaged = tmp_path / "damaged.png"
     write_png(damaged, np.full((8, 8), 255, np.uint8))
@@ -156,8 +179,11 @@ def test_read_dust3r_refuses_files_that_are_not_npz_archives(tmp_path):
     text = tmp_path / "text" / "dust3r.npz"
     text.parent.mkdir()
     text.write_text("poses focals pp pts3d conf\n")
-    with pytest.raises(ValueError, match=r"text/dust3r\.npz: not an \.npz archive \(not a zip archive, or truncated; "
-                                         r"\d+ bytes\); expected DUSt3R's export, an \.npz archive of poses, focals"):
+    with pytest.raises(
+        ValueError,
+        match=r"text/dust3r\.npz: not an \.npz archive \(not a zip archive, or truncated; "
+        r"\d+ bytes\); expected DUSt3R's export, an \.npz archive of poses, focals",
+    ):
         read_dust3r(text, 4)
     empty = tmp_path / "empty.npz"
     empty.write_bytes(b"")
@@ -182,15 +208,21 @@ def test_read_dust3r_refuses_pickles_and_non_numeric_arrays(tmp_path):
 
     arrays = dust3r_arrays()
     pickled = dict(arrays, focals=np.array([50.0, "x", None, 1], dtype=object))
-    with pytest.raises(ValueError, match=r"pickled\.npz: array focals holds Python objects \(pickled data, not read\); "
-                                         r"expected a numeric array"):
+    with pytest.raises(
+        ValueError,
+        match=r"pickled\.npz: array focals holds Python objects \(pickled data, not read\); "
+        r"expected a numeric array",
+    ):
         read_dust3r(save_dust3r(tmp_path / "pickled.npz", **pickled), 4)
     text = dict(arrays, pp=np.array([["a", "b"]] * 4))
     with pytest.raises(ValueError, match=r"text\.npz: pp has dtype <U1; expected a real numeric array"):
         read_dust3r(save_dust3r(tmp_path / "text.npz", **text), 4)
     missing = {k: v for k, v in arrays.items() if k != "conf"}
-    with pytest.raises(ValueError, match=r"missing\.npz: missing arrays \['conf'\]; expected \['poses', 'focals', "
-                                         r"'pp', 'pts3d', 'conf'\].*has \['focals', 'poses', 'pp', 'pts3d'\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"missing\.npz: missing arrays \['conf'\]; expected \['poses', 'focals', "
+        r"'pp', 'pts3d', 'conf'\].*has \['focals', 'poses', 'pp', 'pts3d'\]",
+    ):
         read_dust3r(save_dust3r(tmp_path / "missing.npz", **missing), 4)
 
 
@@ -202,12 +234,18 @@ def test_read_dust3r_refuses_pickles_and_non_numeric_arrays(tmp_path):
         (lambda a: a.update(pp=a["pp"][:3]), r"pp has shape \(3, 2\); expected \(4,2\)"),
         (lambda a: a.update(pts3d=a["pts3d"][..., 0]), r"pts3d has shape \(4, 6, 8\); expected \(N,H,W,3\) = \(4,H,W,3\)"),
         (lambda a: a.update(conf=a["conf"][:, :, :5]), r"conf has shape \(4, 6, 5\); expected \(4,6,8\) like pts3d"),
-        (lambda a: a["poses"].__setitem__((2, 0, 3), np.nan), r"poses has 1 NaN or inf values \(first in frame 2\); "
-                                                               r"expected finite camera-to-world"),
+        (
+            lambda a: a["poses"].__setitem__((2, 0, 3), np.nan),
+            r"poses has 1 NaN or inf values \(first in frame 2\); "
+            r"expected finite camera-to-world",
+        ),
         (lambda a: a["focals"].__setitem__(1, 0.0), r"focals\[1\] = 0; expected focal lengths > 0 px"),
         (lambda a: a["pp"].__setitem__((3, 1), np.inf), r"pp has 1 NaN or inf values \(first in frame 3\)"),
-        (lambda a: a["conf"].__setitem__((0, 0, 0), 0.5), r"conf has 1 values below 1 \(min 0\.5\); expected DUSt3R's raw "
-                                                 r"confidence scene\.im_conf \(>= 1\)"),
+        (
+            lambda a: a["conf"].__setitem__((0, 0, 0), 0.5),
+            r"conf has 1 values below 1 \(min 0\.5\); expected DUSt3R's raw "
+            r"confidence scene\.im_conf \(>= 1\)",
+        ),
     ],
 )
 def test_read_dust3r_checks_shapes_cameras_and_conf(tmp_path, edit, message):
@@ -239,8 +277,11 @@ def test_read_dust3r_refuses_mostly_non_finite_pointmaps(tmp_path, name):
     arrays = dust3r_arrays()
     arrays[name][:] = np.nan
     path = save_dust3r(tmp_path / "dust3r.npz", **arrays)
-    with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels \(frames 0-3\); "
-                                         rf"expected at least 50% \(DUSt3R gives every pixel"):
+    with pytest.raises(
+        ValueError,
+        match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels \(frames 0-3\); "
+        rf"expected at least 50% \(DUSt3R gives every pixel",
+    ):
         read_dust3r(path, 4)
     assert DUST3R_MIN_FINITE_FRACTION == 0.5
     arrays = dust3r_arrays(n=5)
@@ -271,13 +312,16 @@ def test_read_dust3r_drops_the_invalid_pixels_of_a_partly_invalid_file(tmp_path,
     assert "dust3r.npz: pts3d finite at 80.0%, conf at 80.0% of the pixels: using the 70.0%" in caplog.text
 
 
-@pytest.mark.parametrize("name, dataset, data, message", [
-    ("smoke.h5", "alpha", np.full((2, 4, 4), 1.7, np.float32), "dataset alpha has values up to 1.7, expected at most 1"),
-    ("frames.h5", "frames", np.zeros((2, 4, 4), np.float32), r"dataset frames has shape \(2, 4, 4\), expected \(T,H,W,3\)"),
-    ("frames.h5", "frames", np.full((2, 4, 4, 3), np.nan, np.float32), "dataset frames holds 96 NaN or infinite values"),
-    ("cameras.h5", "c2w", np.zeros((2, 3, 4)), r"dataset c2w has shape \(2, 3, 4\), expected \(T,4,4\)"),
-    ("views.h5", "weights", -np.ones((2, 6), np.float32), "dataset weights has values down to -1, expected at least 0"),
-])
+@pytest.mark.parametrize(
+    "name, dataset, data, message",
+    [
+        ("smoke.h5", "alpha", np.full((2, 4, 4), 1.7, np.float32), "dataset alpha has values up to 1.7, expected at most 1"),
+        ("frames.h5", "frames", np.zeros((2, 4, 4), np.float32), r"dataset frames has shape \(2, 4, 4\), expected \(T,H,W,3\)"),
+        ("frames.h5", "frames", np.full((2, 4, 4, 3), np.nan, np.float32), "dataset frames holds 96 NaN or infinite values"),
+        ("cameras.h5", "c2w", np.zeros((2, 3, 4)), r"dataset c2w has shape \(2, 3, 4\), expected \(T,4,4\)"),
+        ("views.h5", "weights", -np.ones((2, 6), np.float32), "dataset weights has values down to -1, expected at least 0"),
+    ],
+)
 def test_a_result_holding_the_wrong_thing_names_the_file_and_dataset(tmp_path, name, dataset, data, message):
     path = tmp_path / name
     write_h5(path, {dataset: data}, {"stage": "test"})

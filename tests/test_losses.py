@@ -3,8 +3,8 @@
 import numpy as np
 import torch
 
-from wildsmoke.losses import fft_loss, photometric, ssim_map, warmup
-from wildsmoke.metrics import ssim
+from wildsmoke.core.metrics import ssim
+from wildsmoke.particles.losses import fft_loss, photometric, ssim_map, warmup
 
 
 def test_photometric_is_zero_on_identical_images_and_weighted_per_image():

@@ -13,16 +13,25 @@ import pytest
 import torch
 
 from tests.conftest import SHARED_DATA
-from wildsmoke import masks
-from wildsmoke.metrics import iou, mean_iou
+from wildsmoke.clean.masks import complete as masks_complete
+from wildsmoke.clean.masks.complete import (
+    change_evidence,
+    classify_smoke_type,
+    complete_masks,
+    masks_from_reference,
+    smoke_visibility,
+)
+from wildsmoke.clean.masks.propagate import MASK_CONFIG_RANGES, MaskConfig, propagate_masks, smooth_boundary
+from wildsmoke.core.metrics import iou, mean_iou
 
 # Fewer optimiser steps than the defaults: same method, ~10x faster, which keeps this file
 # well inside its time budget. On the tracking clip below it scores within 0.02 of the defaults.
-FAST = masks.MaskConfig(initial_steps=60, update_steps=5, refine_steps=60, batch_size=512)
+FAST = MaskConfig(initial_steps=60, update_steps=5, refine_steps=60, batch_size=512)
 
 # Where the GT opacity of the synthetic blob counts as smoke (as alpha > 0.03 does for the
 # synthetic scenes: a faint but visible edge).
 SMOKE_ALPHA = 0.05
+
 
 def synthetic_clip(n_frames=8, size=64, peak_opacity=0.6, opaque_gain=0.0, rise_px=1.5, pan_px=2.0, seed=0):
     """frames (T,S,S,3) float32 in [0,1] and opacity (T,S,S): a blurred-noise texture panning
@@ -38,7 +47,7 @@ def synthetic_clip(n_frames=8, size=64, peak_opacity=0.6, opaque_gain=0.0, rise_
     for t in range(n_frames):
         x0 = pan_px * t
         i, f = int(x0), x0 - int(x0)
-        bg = (1 - f) * tex[:, i:i + size] + f * tex[:, i + 1:i + 1 + size]
+        bg = (1 - f) * tex[:, i : i + size] + f * tex[:, i + 1 : i + 1 + size]
         g = np.exp(-((yy - (size * 0.6 - rise_px * t)) ** 2 + (xx - size * 0.5) ** 2) / (2 * radius**2))
         a = np.minimum(1.0, opaque_gain * g) if opaque_gain > 0 else peak_opacity * g
         frames.append(bg * (1 - a[..., None]) + a[..., None] * np.float32(0.85))
@@ -51,7 +60,7 @@ def tracked():
     frames, alpha = synthetic_clip()
     truth = alpha > SMOKE_ALPHA
     calls = []
-    out = masks.propagate_masks(frames, truth[0], 0, FAST, progress=calls.append)
+    out = propagate_masks(frames, truth[0], 0, FAST, progress=calls.append)
     return frames, truth, out, calls
 
 
@@ -77,7 +86,7 @@ def test_reference_frame_is_returned_unchanged():
     truth = alpha > SMOKE_ALPHA
     ref = truth[2].copy()
     ref[0, 0] = True  # a pixel no method would produce: the reference must come back as given
-    out = masks.propagate_masks(frames, ref, 2, FAST)
+    out = propagate_masks(frames, ref, 2, FAST)
     assert np.array_equal(out[2], ref)
     assert out[0].any() and out[4].any()  # both directions were propagated
     assert iou(out[0], truth[0]) > 0.7 and iou(out[4], truth[4]) > 0.7
@@ -87,8 +96,8 @@ def test_same_seed_same_masks_and_threads_restored():
     frames, alpha = synthetic_clip(n_frames=4)
     ref = alpha[0] > SMOKE_ALPHA
     threads = torch.get_num_threads()
-    a = masks.propagate_masks(frames, ref, 0, FAST)
-    b = masks.propagate_masks(frames, ref, 0, FAST)
+    a = propagate_masks(frames, ref, 0, FAST)
+    b = propagate_masks(frames, ref, 0, FAST)
     assert np.array_equal(a, b)
     assert torch.get_num_threads() == threads  # the caller's thread setting is restored
 
@@ -116,22 +125,22 @@ def _hard_cases():
 @pytest.mark.parametrize("case", list(_hard_cases()))
 def test_hard_cases_stay_finite_and_well_formed(case):
     frames, ref = _hard_cases()[case]
-    out = masks.propagate_masks(frames, ref, 0, FAST)
+    out = propagate_masks(frames, ref, 0, FAST)
     assert out.shape == frames.shape[:3] and out.dtype == bool
     assert np.array_equal(out[0], ref)
-    soft = masks.smooth_boundary(out, FAST.smoothing_sigma)
+    soft = smooth_boundary(out, FAST.smoothing_sigma)
     assert soft.dtype == np.float32 and np.isfinite(soft).all()
     assert soft.min() >= 0.0 and soft.max() <= 1.0
-    v = masks.smoke_visibility(frames, out)
+    v = smoke_visibility(frames, out)
     assert np.isfinite(v) and 0.0 <= v <= 1.0
-    assert masks.classify_smoke_type(frames, out, FAST) in ("light", "dense")
+    assert classify_smoke_type(frames, out, FAST) in ("light", "dense")
 
 
 def test_smoke_leaving_the_frame_empties_the_mask():
     frames, alpha = synthetic_clip(n_frames=10, size=48, rise_px=6.0)
     truth = alpha > SMOKE_ALPHA
     assert not truth[-1].any()
-    out = masks.propagate_masks(frames, truth[0], 0, FAST)
+    out = propagate_masks(frames, truth[0], 0, FAST)
     area = out.sum(axis=(1, 2))
     # It follows the blob out: the mask shrinks to a small fraction of its start.
     assert area[-1] < 0.2 * area[0]
@@ -141,20 +150,20 @@ def test_invalid_inputs_are_rejected():
     frames, alpha = synthetic_clip(n_frames=3, size=32)
     ref = alpha[0] > SMOKE_ALPHA
     with pytest.raises(ValueError, match="empty"):
-        masks.propagate_masks(frames, np.zeros_like(ref), 0, FAST)
+        propagate_masks(frames, np.zeros_like(ref), 0, FAST)
     with pytest.raises(ValueError, match="does not match"):
-        masks.propagate_masks(frames, ref[:-1], 0, FAST)
+        propagate_masks(frames, ref[:-1], 0, FAST)
     with pytest.raises(ValueError, match="reference_index"):
-        masks.propagate_masks(frames, ref, 3, FAST)
+        propagate_masks(frames, ref, 3, FAST)
 
 
 def test_smooth_boundary_range_and_sigma_zero():
     m = np.zeros((2, 40, 40), bool)
     m[0, 10:30, 10:30] = True
     m[1] = True
-    zero = masks.smooth_boundary(m, 0.0)
+    zero = smooth_boundary(m, 0.0)
     assert zero.dtype == np.float32 and np.array_equal(zero, m.astype(np.float32))
-    soft = masks.smooth_boundary(m, 2.0)
+    soft = smooth_boundary(m, 2.0)
     assert soft.dtype == np.float32 and soft.shape == m.shape
     assert soft.min() >= 0.0 and soft.max() <= 1.0
     # Interior stays ~1, far outside ~0, the edge is soft and the area is conserved.
@@ -164,39 +173,39 @@ def test_smooth_boundary_range_and_sigma_zero():
     # A full-frame mask stays 1 (edges replicated, no darkening at the border).
     assert np.allclose(soft[1], 1.0)
     with pytest.raises(ValueError):
-        masks.smooth_boundary(m, -1.0)
+        smooth_boundary(m, -1.0)
 
 
 def test_smoke_type_light_versus_dense():
     light, a_light = synthetic_clip(peak_opacity=0.3)
     dense, a_dense = synthetic_clip(opaque_gain=20.0)
-    v_light = masks.smoke_visibility(light, a_light > SMOKE_ALPHA)
-    v_dense = masks.smoke_visibility(dense, a_dense > SMOKE_ALPHA)
+    v_light = smoke_visibility(light, a_light > SMOKE_ALPHA)
+    v_dense = smoke_visibility(dense, a_dense > SMOKE_ALPHA)
     # Opacity 0.3 at the peak leaves the core's transmittance at 0.7-0.9: measured 0.79.
     # The opaque blob hides the texture: measured ~0.
     assert v_light > 0.6 and v_dense < 0.1
-    cfg = masks.MaskConfig()
-    assert masks.classify_smoke_type(light, a_light > SMOKE_ALPHA, cfg) == "light"
-    assert masks.classify_smoke_type(dense, a_dense > SMOKE_ALPHA, cfg) == "dense"
+    cfg = MaskConfig()
+    assert classify_smoke_type(light, a_light > SMOKE_ALPHA, cfg) == "light"
+    assert classify_smoke_type(dense, a_dense > SMOKE_ALPHA, cfg) == "dense"
 
 
 def test_visibility_without_a_measurable_frame_is_one():
     frames, alpha = synthetic_clip(n_frames=2, size=32)
-    assert masks.smoke_visibility(frames, np.zeros(alpha.shape, bool)) == 1.0
-    assert masks.smoke_visibility(np.zeros_like(frames), alpha > SMOKE_ALPHA) == 1.0
+    assert smoke_visibility(frames, np.zeros(alpha.shape, bool)) == 1.0
+    assert smoke_visibility(np.zeros_like(frames), alpha > SMOKE_ALPHA) == 1.0
 
 
 def test_config_fields_are_plain_values_with_defaults_and_ranges():
-    fields = dataclasses.fields(masks.MaskConfig)
+    fields = dataclasses.fields(MaskConfig)
     for field in fields:
         assert field.type in ("int", "float", "str", "bool"), field.name
         assert field.default is not dataclasses.MISSING, field.name
-    assert {f.name for f in fields} == set(masks.MASK_CONFIG_RANGES)
-    masks.MaskConfig()  # the defaults lie inside their ranges
+    assert {f.name for f in fields} == set(MASK_CONFIG_RANGES)
+    MaskConfig()  # the defaults lie inside their ranges
     with pytest.raises(ValueError, match="state_decay"):
-        masks.MaskConfig(state_decay=1.5)
+        MaskConfig(state_decay=1.5)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        masks.MaskConfig().seed = 1
+        MaskConfig().seed = 1
 
 
 def _read_scene(name):
@@ -229,7 +238,7 @@ def faint_rim_clip():
 
 def test_completion_adds_the_faint_rim_and_nothing_far_from_the_masks():
     frames, band, rim, cameras = faint_rim_clip()
-    completed, summary = masks.complete_masks(frames, band, 0, *cameras, masks.MaskConfig())
+    completed, summary = complete_masks(frames, band, 0, *cameras, MaskConfig())
     assert np.array_equal(completed[0], band[0])  # the annotated reference stays as drawn
     later = slice(1, None)
     assert completed[later][rim[later]].mean() > 0.85  # the rim's outer column is half-blurred away (complete_sigma_px)
@@ -237,27 +246,27 @@ def test_completion_adds_the_faint_rim_and_nothing_far_from_the_masks():
     reach[:, :, 20:40] = True  # the band, the rim and the one column each side that the smoothing blurs it into
     assert not completed[~reach].any()
     assert summary.startswith("completion added ")
-    off, line = masks.complete_masks(frames, band, 0, *cameras, masks.MaskConfig(complete_reach_px=0))
+    off, line = complete_masks(frames, band, 0, *cameras, MaskConfig(complete_reach_px=0))
     assert np.array_equal(off, band) and line == "completion off"
 
 
 def test_completion_without_a_background_or_a_depth_changes_nothing():
     frames, band, _, cameras = faint_rim_clip()
     flat = np.full_like(frames, 0.5)  # a flat frame: no colour to fit the smoke's grey against
-    completed, summary = masks.complete_masks(flat, band, 0, *cameras, masks.MaskConfig())
+    completed, summary = complete_masks(flat, band, 0, *cameras, MaskConfig())
     assert np.array_equal(completed, band) and "too uniform" in summary
     unmeasured = np.full_like(cameras.depth, np.nan)
-    completed, _ = masks.complete_masks(frames, band, 0, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig())
+    completed, _ = complete_masks(frames, band, 0, cameras.c2w, cameras.K, unmeasured, MaskConfig())
     assert np.array_equal(completed, band)  # no other frame is found: the background is the frame itself
     for edge_case in (np.zeros_like(band), np.ones_like(band)):  # empty masks: nothing near; full: nothing clean
-        completed, _ = masks.complete_masks(frames, edge_case, 0, *cameras, masks.MaskConfig())
+        completed, _ = complete_masks(frames, edge_case, 0, *cameras, MaskConfig())
         assert np.array_equal(completed, edge_case)
 
 
 def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
     frames, band, rim, cameras = faint_rim_clip()
-    config = masks.MaskConfig(change_gain=2.0)
-    evidence, summary = masks.change_evidence(frames, band, *cameras, config)
+    config = MaskConfig(change_gain=2.0)
+    evidence, summary = change_evidence(frames, band, *cameras, config)
     assert evidence.shape == band.shape and evidence.dtype == np.float32 and np.isfinite(evidence).all()
     later = slice(1, None)
     # the rim changes the background by 0.15 |0.9 - B|: mostly well above two grey levels
@@ -271,27 +280,27 @@ def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
 def test_change_evidence_is_zero_without_a_background_and_finite_on_flat_frames():
     frames, band, _, cameras = faint_rim_clip()
     unmeasured = np.full_like(cameras.depth, np.nan)
-    evidence, summary = masks.change_evidence(frames, band, cameras.c2w, cameras.K, unmeasured, masks.MaskConfig(change_gain=6.0))
+    evidence, summary = change_evidence(frames, band, cameras.c2w, cameras.K, unmeasured, MaskConfig(change_gain=6.0))
     assert not evidence.any() and "off" in summary
     for flat in (np.zeros_like(frames), np.ones_like(frames)):  # black and saturated: every change is 0
-        evidence, _ = masks.change_evidence(flat, band, *cameras, masks.MaskConfig(change_gain=20.0))
+        evidence, _ = change_evidence(flat, band, *cameras, MaskConfig(change_gain=20.0))
         assert np.isfinite(evidence).all() and (evidence <= 0.0).all()
 
 
 def test_change_evidence_grows_the_mask_where_it_is_positive_and_is_checked():
     frames, alpha = synthetic_clip()
     truth = alpha > SMOKE_ALPHA
-    plain = masks.propagate_masks(frames, truth[0], 0, FAST)
+    plain = propagate_masks(frames, truth[0], 0, FAST)
     change = np.zeros(truth.shape, np.float32)
     grown = np.stack([cv2.dilate(m.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool) for m in plain])
     change[grown] = 8.0  # strong evidence of smoke over each mask grown by 2 px
-    pushed = masks.propagate_masks(frames, truth[0], 0, FAST, change=change)
+    pushed = propagate_masks(frames, truth[0], 0, FAST, change=change)
     assert pushed[1:].sum() > plain[1:].sum()
     with pytest.raises(ValueError, match="change evidence"):
-        masks.propagate_masks(frames, truth[0], 0, FAST, change=change[:, :-1])
+        propagate_masks(frames, truth[0], 0, FAST, change=change[:, :-1])
     change[2, 5, 5] = np.nan
     with pytest.raises(ValueError, match="change evidence is not finite"):
-        masks.propagate_masks(frames, truth[0], 0, FAST, change=change)
+        propagate_masks(frames, truth[0], 0, FAST, change=change)
 
 
 def _plane_cameras(frames, pan_px):
@@ -308,15 +317,15 @@ def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_dep
     truth = alpha > SMOKE_ALPHA
     config = dataclasses.replace(FAST, max_side_px=64, change_gain=6.0)  # 96 px frames: propagated on a 64 px grid
     cameras = _plane_cameras(frames, pan_px=2.0)
-    out, lines = masks.masks_from_reference(frames, truth[3], 3, config, lambda m: cameras)
+    out, lines = masks_from_reference(frames, truth[3], 3, config, lambda m: cameras)
     assert out.shape == truth.shape and np.array_equal(out[3], truth[3])
     assert lines[0].startswith("completion") and lines[1].startswith("change evidence on") and len(lines) == 3
     assert mean_iou(out, truth) > 0.7
     unmeasured = cameras._replace(depth=np.full_like(cameras.depth, np.nan))
-    off, lines = masks.masks_from_reference(frames, truth[3], 3, config, lambda m: unmeasured)
+    off, lines = masks_from_reference(frames, truth[3], 3, config, lambda m: unmeasured)
     assert "change evidence off" in lines[1] and len(lines) == 2  # nothing seen elsewhere: one propagation
-    np.testing.assert_array_equal(off, masks.propagate_masks(frames, truth[3], 3, config))
-    plain, lines = masks.masks_from_reference(frames, truth[3], 3, config)
+    np.testing.assert_array_equal(off, propagate_masks(frames, truth[3], 3, config))
+    plain, lines = masks_from_reference(frames, truth[3], 3, config)
     assert lines == [] and np.array_equal(plain, off)
 
 
@@ -324,12 +333,12 @@ def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_dep
 @pytest.mark.skipif(not (SHARED_DATA / "toy").is_dir(), reason="shared test data not found")
 def test_toy_scene_acceptance():
     frames, ref, alpha = _read_scene("toy")
-    cfg = masks.MaskConfig()
-    out = masks.propagate_masks(frames, ref, 0, cfg)
+    cfg = MaskConfig()
+    out = propagate_masks(frames, ref, 0, cfg)
     truth = alpha > 0.03
     # Copying the reference scores 0.58 and optical-flow warping 0.27 on this scene.
     assert mean_iou(out, truth) >= 0.80
-    assert masks.classify_smoke_type(frames, out, cfg) == "light"
+    assert classify_smoke_type(frames, out, cfg) == "light"
 
 
 @pytest.mark.parametrize("name", ["pts3d", "conf"])
@@ -349,12 +358,18 @@ def test_masks_script_refuses_a_broken_dust3r_file_before_propagating(tmp_path, 
     def propagate(*args, **kwargs):
         raise AssertionError("the propagation ran before dust3r.npz was checked")
 
-    monkeypatch.setattr(masks, "propagate_masks", propagate)
+    monkeypatch.setattr(masks_complete, "propagate_masks", propagate)
     with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels"):
-        run_stage_script(monkeypatch, "masks",
-                         input={"frames": str(tmp_path / "frames.h5"), "reference": str(tmp_path / "reference_mask.png"),
-                                "dust3r": str(tmp_path / "dust3r.npz")},
-                         output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
-                         params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0, "reference_frame": 0},
-                         log={"log": str(tmp_path / "masks.log")})
+        run_stage_script(
+            monkeypatch,
+            "masks",
+            input={
+                "frames": str(tmp_path / "frames.h5"),
+                "reference": str(tmp_path / "reference_mask.png"),
+                "dust3r": str(tmp_path / "dust3r.npz"),
+            },
+            output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
+            params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0, "reference_frame": 0},
+            log={"log": str(tmp_path / "masks.log")},
+        )
     assert not (tmp_path / "masks.h5").exists()

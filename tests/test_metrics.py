@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from wildsmoke.metrics import SSIM_C1, extraction_metrics, iou, mean_iou, psnr, ssim
+from wildsmoke.core.metrics import SSIM_C1, extraction_metrics, iou, mean_iou, psnr, ssim
 
 
 def test_psnr_known_answers():
@@ -57,7 +57,7 @@ def test_ssim_known_answers():
 
 
 def test_false_smoke_over_bright_background_counts_only_bright_smoke_free_pixels():
-    from wildsmoke.metrics import false_smoke_over_bright
+    from wildsmoke.core.metrics import false_smoke_over_bright
 
     background = np.zeros((2, 20, 20, 3), np.float32)
     background[:, :, 10:] = 0.95  # the right half is bright

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from wildsmoke.particles import Supervision, Switches
-from wildsmoke.pbf import PBFConfig, step
-from wildsmoke.physical import PhysicalConfig, flow_velocity, train_physical
-from wildsmoke.splat import render
-from wildsmoke.views import orbit_pose
-from wildsmoke.visual import MIN_STRETCH, VisualConfig, axis_stretch, perturbation_offset, train_visual
+from wildsmoke.particles.gaussians import Supervision, Switches
+from wildsmoke.particles.pbf.solver import PBFConfig, step
+from wildsmoke.particles.physical import PhysicalConfig, flow_velocity, train_physical
+from wildsmoke.particles.visual import MIN_STRETCH, VisualConfig, axis_stretch, perturbation_offset, train_visual
+from wildsmoke.render.splat.tiles import render
+from wildsmoke.views.schedule import orbit_pose
 
 SIZE = 32
 FRAMES, TRAIN = 5, 4
@@ -35,13 +35,31 @@ def scene():
     images, alphas, view_images, view_alphas = [], [], [], []
     for t in range(FRAMES):
         means = torch.as_tensor(centres + np.array([0, RISE * t, 0], np.float32))
-        args = (means, torch.full((60, 3), 0.03), torch.tensor([[1.0, 0, 0, 0]]).repeat(60, 1), torch.full((60,), 0.4), torch.full((60,), 0.8))
+        args = (
+            means,
+            torch.full((60, 3), 0.03),
+            torch.tensor([[1.0, 0, 0, 0]]).repeat(60, 1),
+            torch.full((60,), 0.4),
+            torch.full((60,), 0.8),
+        )
         im, al = render(*args, torch.as_tensor(c2w[t : t + 1]), torch.as_tensor(K[None]), SIZE, SIZE)
         vim, val = render(*args, torch.as_tensor(view_c2w[t]), torch.as_tensor(np.stack([K, K])), SIZE, SIZE)
-        images.append(im[0].numpy()), alphas.append(al[0].numpy()), view_images.append(vim.numpy()), view_alphas.append(val.numpy())
-    sup = Supervision(images=np.stack(images)[:TRAIN], alphas=np.stack(alphas)[:TRAIN], c2w=c2w[:TRAIN], K=np.repeat(K[None], TRAIN, 0),
-                      view_images=np.stack(view_images)[:TRAIN], view_alphas=np.stack(view_alphas)[:TRAIN],
-                      view_c2w=view_c2w[:TRAIN], view_weights=np.ones((TRAIN, 2), np.float32))
+        (
+            images.append(im[0].numpy()),
+            alphas.append(al[0].numpy()),
+            view_images.append(vim.numpy()),
+            view_alphas.append(val.numpy()),
+        )
+    sup = Supervision(
+        images=np.stack(images)[:TRAIN],
+        alphas=np.stack(alphas)[:TRAIN],
+        c2w=c2w[:TRAIN],
+        K=np.repeat(K[None], TRAIN, 0),
+        view_images=np.stack(view_images)[:TRAIN],
+        view_alphas=np.stack(view_alphas)[:TRAIN],
+        view_c2w=view_c2w[:TRAIN],
+        view_weights=np.ones((TRAIN, 2), np.float32),
+    )
     return sup, centres[::3].copy()
 
 
@@ -67,8 +85,9 @@ def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
 
 def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
     sup, points = scene
-    rigid = train_visual(sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False),
-                         Switches(), FRAMES)
+    rigid = train_visual(
+        sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False), Switches(), FRAMES
+    )
     result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
     assert FAST_VISUAL.future_stretch  # the default
     assert len(result.frames) == FRAMES
@@ -163,10 +182,24 @@ def test_perturbation_offset_grows_from_two_to_four():
 def test_empty_smoke_frames_train_to_finite_faint_particles(scene):
     sup, points = scene
     empty = Supervision(images=np.zeros_like(sup.images), alphas=np.zeros_like(sup.alphas), c2w=sup.c2w, K=sup.K)
-    physical = train_physical(empty, points, 24.0, PhysicalConfig(copies_per_point=2, first_frame_iterations=10, iterations_per_frame=2),
-                              PBFConfig(), Switches(), FRAMES)
-    visual = train_visual(empty, points, physical.positions, physical.kernel_radius,
-                          VisualConfig(copies_per_point=2, first_frame_iterations=30, iterations_per_frame=2), Switches(), FRAMES)
+    physical = train_physical(
+        empty,
+        points,
+        24.0,
+        PhysicalConfig(copies_per_point=2, first_frame_iterations=10, iterations_per_frame=2),
+        PBFConfig(),
+        Switches(),
+        FRAMES,
+    )
+    visual = train_visual(
+        empty,
+        points,
+        physical.positions,
+        physical.kernel_radius,
+        VisualConfig(copies_per_point=2, first_frame_iterations=30, iterations_per_frame=2),
+        Switches(),
+        FRAMES,
+    )
     assert np.isfinite(physical.positions).all() and np.isfinite(visual.losses).all()
     assert visual.frames[0]["opacities"].mean() < VisualConfig().init_opacity  # fitting nothing fades the particles
 
@@ -185,8 +218,17 @@ def _cloud_frames(velocity: np.ndarray, degrees_per_frame: float) -> tuple[np.nd
     images = []
     for t in range(FLOW_FRAMES):
         means = torch.as_tensor(centres + velocity * t)
-        im, _ = render(means, torch.full((80, 3), 0.025), torch.tensor([[1.0, 0, 0, 0]]).repeat(80, 1), torch.full((80,), 0.5), colours,
-                       torch.as_tensor(c2w[t : t + 1]), torch.as_tensor(K[None]), FLOW_SIZE, FLOW_SIZE)
+        im, _ = render(
+            means,
+            torch.full((80, 3), 0.025),
+            torch.tensor([[1.0, 0, 0, 0]]).repeat(80, 1),
+            torch.full((80,), 0.5),
+            colours,
+            torch.as_tensor(c2w[t : t + 1]),
+            torch.as_tensor(K[None]),
+            FLOW_SIZE,
+            FLOW_SIZE,
+        )
         images.append(im[0].numpy())
     return np.stack(images), c2w, np.repeat(K[None], FLOW_FRAMES, 0), centres + velocity * (FLOW_FRAMES - 1)
 
@@ -217,8 +259,9 @@ def test_flow_velocity_hard_cases_give_zero_not_nan():
 def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physical):
     sup, points = scene
     fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="fitted"), PBFConfig(), Switches(), FRAMES)
-    fitted_along = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="flow_fitted_along"), PBFConfig(),
-                                  Switches(), FRAMES)
+    fitted_along = train_physical(
+        sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="flow_fitted_along"), PBFConfig(), Switches(), FRAMES
+    )
     assert np.allclose(fitted.future_start_velocity, fitted.velocities[TRAIN - 1], atol=1e-5)
     assert np.isfinite(physical.future_start_velocity).all()
     assert physical.future_start_velocity[:, 1].mean() > 0  # the cloud rises
@@ -249,8 +292,15 @@ def test_future_steps_take_the_future_pbf_settings_and_training_is_unchanged(sce
     """The future frames are PBF steps with future_unilateral / future_gas_drag; the fitted frames ignore them."""
     sup, points = scene
     pbf_config = PBFConfig()
-    as_fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_unilateral=False, future_gas_drag=pbf_config.gas_drag),
-                               pbf_config, Switches(), FRAMES)
+    as_fitted = train_physical(
+        sup,
+        points,
+        24.0,
+        replace(FAST_PHYSICAL, future_unilateral=False, future_gas_drag=pbf_config.gas_drag),
+        pbf_config,
+        Switches(),
+        FRAMES,
+    )
     assert np.array_equal(as_fitted.positions[:TRAIN], physical.positions[:TRAIN])
     scale = physical.world_scale
     for result, settings in ((physical, replace(pbf_config, unilateral=True, gas_drag=0.0)), (as_fitted, pbf_config)):

@@ -9,10 +9,10 @@ import warnings
 import numpy as np
 import pytest
 
-from wildsmoke import eulerian as E
-from wildsmoke import taichi_runtime
-
 from tests import phiflow_scheme  # phiflow is a test extra (pip install -e ".[test]"): missing, this fails
+from wildsmoke.core import taichi_runtime
+from wildsmoke.simulate.eulerian.solver import initial_state, make_setup, simulate
+from wildsmoke.simulate.eulerian.state import Effects, SolverConfig
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -26,17 +26,24 @@ def _case(n: int):
     r = x - n / 2
     envelope = np.exp(-(r**2).sum(-1) / (2 * (n / 4) ** 2))[..., None]
     velocity = (np.stack([-r[..., 1], r[..., 0], np.zeros_like(r[..., 0])], -1) * (2.0 / n) * envelope).astype(np.float32)
-    config = E.SolverConfig(boundary="closed", limiter="clamp", velocity_advection="semi_lagrangian", cg_rel_tol=1e-5,
-                            cg_abs_tol=1e-6, max_cfl=1e9, conserve_mass=False)
-    setup = E.make_setup(density.shape, E.Effects(buoyancy=0.05, reference_density=1.0), config)
-    return E.initial_state(density, velocity, setup), setup
+    config = SolverConfig(
+        boundary="closed",
+        limiter="clamp",
+        velocity_advection="semi_lagrangian",
+        cg_rel_tol=1e-5,
+        cg_abs_tol=1e-6,
+        max_cfl=1e9,
+        conserve_mass=False,
+    )
+    setup = make_setup(density.shape, Effects(buoyancy=0.05, reference_density=1.0), config)
+    return initial_state(density, velocity, setup), setup
 
 
 def _both(n: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Density (steps+1, n, n, n) from our solver and from PhiFlow, from the same start."""
     state, setup = _case(n)
     faces = [q.numpy().copy() for q in (state.u, state.v, state.w)]
-    ours = E.simulate(state, setup, steps, 1.0)[0]
+    ours = simulate(state, setup, steps, 1.0)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # PhiFlow's rank-deficiency notice for the closed box
         reference = phiflow_scheme.run(state.density.numpy(), *faces, steps, 1.0, 0.05, 1.0, 1e-5, 1e-6)

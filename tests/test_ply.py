@@ -34,8 +34,25 @@ def test_header_lists_exactly_the_standard_properties_in_order(tmp_path):
     lines = header.decode("ascii").splitlines()
     assert lines[:3] == ["ply", "format binary_little_endian 1.0", "element vertex 3"]
     assert lines[3:] == [f"property float {name}" for name in PROPERTIES]
-    assert PROPERTIES == ("x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
-                          "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3")
+    assert PROPERTIES == (
+        "x",
+        "y",
+        "z",
+        "nx",
+        "ny",
+        "nz",
+        "f_dc_0",
+        "f_dc_1",
+        "f_dc_2",
+        "opacity",
+        "scale_0",
+        "scale_1",
+        "scale_2",
+        "rot_0",
+        "rot_1",
+        "rot_2",
+        "rot_3",
+    )
     table = np.frombuffer(body, "<f4").reshape(3, len(PROPERTIES))
     assert np.all(table[:, 3:6] == 0)  # normals unused
     # a mid-grey Gaussian stores f_dc = 0 and opacity 0.5 a logit of 0 (known answers)

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from wildsmoke.cli import main
+from wildsmoke.core.preview import curve, overlay, strip
 from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.png import write_png
-from wildsmoke.preview import curve, overlay, strip
 
 
 def test_previews_are_finite_images_in_range():
@@ -30,8 +30,12 @@ def test_curve_spans_the_values_and_refuses_negative_ones():
 
 
 def test_inspect_prints_provenance_of_every_kind_of_output(tmp_path, capsys):
-    provenance = {"stage": "demo", "params": {"k": 1}, "wildsmoke_version": "0.1.0",
-                  "inputs": {"video": {"path": "v.mp4", "sha256": "ab" * 32}}}
+    provenance = {
+        "stage": "demo",
+        "params": {"k": 1},
+        "wildsmoke_version": "0.1.0",
+        "inputs": {"video": {"path": "v.mp4", "sha256": "ab" * 32}},
+    }
     write_h5(tmp_path / "a.h5", {"x": np.ones((2, 3), np.float32)}, provenance, attrs={"fps": 24.0})
     write_png(tmp_path / "a.png", np.zeros((4, 4), np.uint8), provenance)
     (tmp_path / "a.json").write_text(json.dumps({"metrics": {"psnr": 30.0}, "provenance": provenance}))

@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from tests.conftest import SHARED_DATA
-from wildsmoke.evaluation import gt_scores, render_predictions
-from wildsmoke.particles import Supervision, Switches
-from wildsmoke.pbf import PBFConfig
-from wildsmoke.physical import PhysicalConfig, train_physical
-from wildsmoke.views import ViewsConfig, builtin, frame_weights
-from wildsmoke.visual import VisualConfig, train_visual
+from wildsmoke.asset.evaluation import gt_scores, render_predictions
+from wildsmoke.particles.gaussians import Supervision, Switches
+from wildsmoke.particles.pbf.solver import PBFConfig
+from wildsmoke.particles.physical import PhysicalConfig, train_physical
+from wildsmoke.particles.visual import VisualConfig, train_visual
+from wildsmoke.views.lift import builtin
+from wildsmoke.views.schedule import ViewsConfig, frame_weights
 
 TRAIN, TOTAL = 56, 64
 
@@ -31,13 +32,24 @@ def test_particles_from_ground_truth_smoke_on_dev_light():
     rng = np.random.default_rng(0)
     density = gt["density"][0]
     cells = np.argwhere(density > 0.01 * density.max())
-    points = (gt["grid_lo"] + (cells[rng.choice(len(cells), 200, replace=False)] + rng.random((200, 3))) * float(gt["voxel"])).astype(np.float32)
+    points = (
+        gt["grid_lo"] + (cells[rng.choice(len(cells), 200, replace=False)] + rng.random((200, 3))) * float(gt["voxel"])
+    ).astype(np.float32)
     config = ViewsConfig()
     views = builtin(smoke[:TRAIN], alpha[:TRAIN], c2w[:TRAIN], gt["K"], points, config)
-    weights = np.repeat(frame_weights(TRAIN, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1)
-    sup = Supervision(images=smoke[:TRAIN], alphas=alpha[:TRAIN], c2w=c2w[:TRAIN], K=K[:TRAIN],
-                      view_images=views.images, view_alphas=views.alpha, view_c2w=views.c2w.astype(np.float32),
-                      view_weights=weights.astype(np.float32))
+    weights = np.repeat(
+        frame_weights(TRAIN, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1
+    )
+    sup = Supervision(
+        images=smoke[:TRAIN],
+        alphas=alpha[:TRAIN],
+        c2w=c2w[:TRAIN],
+        K=K[:TRAIN],
+        view_images=views.images,
+        view_alphas=views.alpha,
+        view_c2w=views.c2w.astype(np.float32),
+        view_weights=weights.astype(np.float32),
+    )
     physical = train_physical(sup, points, 24.0, PhysicalConfig(), PBFConfig(), Switches(), TOTAL)
     visual = train_visual(sup, points, physical.positions, physical.kernel_radius, VisualConfig(), Switches(), TOTAL)
     h, w = smoke.shape[1:]

@@ -1,11 +1,10 @@
-"""Tests of wildsmoke.reveal: push-pull filling, the background revealed by motion, the blend."""
+"""Tests of wildsmoke.clean.reveal: push-pull filling, the background revealed by motion, the blend."""
 
 import cv2
 import numpy as np
 import pytest
 
-from wildsmoke.metrics import psnr
-from wildsmoke.reveal import (
+from wildsmoke.clean.reveal import (
     DepthCameras,
     align_to_frames,
     combine_backgrounds,
@@ -16,6 +15,7 @@ from wildsmoke.reveal import (
     reveal_hidden,
     smoke_free,
 )
+from wildsmoke.core.metrics import psnr
 
 
 def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
@@ -27,11 +27,11 @@ def panning_scene(t=12, h=48, w=64, speed=2, band=(24, 36), margin=4, seed=0):
     rng = np.random.default_rng(seed)
     wide = rng.uniform(0, 1, (h // 4 + 1, (w + speed * t) // 4 + 2, 3)).astype(np.float32)
     wide = cv2.resize(wide, (wide.shape[1] * 4, wide.shape[0] * 4), interpolation=cv2.INTER_CUBIC)[:h]
-    background = np.stack([wide[:, speed * k: speed * k + w] for k in range(t)]).clip(0, 1)
+    background = np.stack([wide[:, speed * k : speed * k + w] for k in range(t)]).clip(0, 1)
     clean = np.ones((t, h, w), bool)
-    clean[:, :, band[0] - margin:band[1] + margin] = False
+    clean[:, :, band[0] - margin : band[1] + margin] = False
     frames = background.copy()
-    frames[:, :, band[0]:band[1]] = 0.9  # opaque smoke: the band shows nothing of the background
+    frames[:, :, band[0] : band[1]] = 0.9  # opaque smoke: the band shows nothing of the background
     return frames.astype(np.float32), clean, background.astype(np.float32)
 
 
@@ -130,8 +130,11 @@ def test_alignment_shifts_no_further_than_its_cap():
     frames, revealed, found, truth = hazy_shifted_scene(shift=(2.0, 0.0))
     capped = align_to_frames(frames, revealed, found, max_shift_px=0.5)
     # a half-pixel move at most: still far from the truth, closer than the 2 px error
-    assert psnr(revealed[found], truth[found]) < psnr(capped[found], truth[found]) < psnr(
-        align_to_frames(frames, revealed, found, 3.0)[found], truth[found])
+    assert (
+        psnr(revealed[found], truth[found])
+        < psnr(capped[found], truth[found])
+        < psnr(align_to_frames(frames, revealed, found, 3.0)[found], truth[found])
+    )
     assert np.array_equal(align_to_frames(frames, revealed, found, 0.0), revealed)
 
 
@@ -250,7 +253,7 @@ def test_reveal_hidden_by_depth_when_given_cameras():
 
 
 def test_sample_at_takes_more_points_than_remap_takes_rows():
-    from wildsmoke.reveal import sample_at
+    from wildsmoke.clean.reveal import sample_at
 
     rng = np.random.default_rng(3)
     image = rng.uniform(0, 1, (40, 50, 3)).astype(np.float32)
@@ -259,9 +262,9 @@ def test_sample_at_takes_more_points_than_remap_takes_rows():
     y = rng.uniform(0, 39, n).astype(np.float32)
     colour = sample_at(image, x, y, cv2.INTER_LINEAR)
     assert colour.shape == (n, 3)
-    chunks = [cv2.remap(image, x[i:i + 20_000, None], y[i:i + 20_000, None], cv2.INTER_LINEAR)[:, 0]
-              for i in range(0, n, 20_000)]  # one column each, as reveal_by_depth sampled before
+    chunks = [
+        cv2.remap(image, x[i : i + 20_000, None], y[i : i + 20_000, None], cv2.INTER_LINEAR)[:, 0] for i in range(0, n, 20_000)
+    ]  # one column each, as reveal_by_depth sampled before
     np.testing.assert_array_equal(colour, np.concatenate(chunks))
-    nearest = sample_at(image[..., 0], np.array([1.2, 48.7], np.float32), np.array([0.4, 38.6], np.float32),
-                        cv2.INTER_NEAREST)
+    nearest = sample_at(image[..., 0], np.array([1.2, 48.7], np.float32), np.array([0.4, 38.6], np.float32), cv2.INTER_NEAREST)
     np.testing.assert_array_equal(nearest, [image[0, 1, 0], image[39, 49, 0]])

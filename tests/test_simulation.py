@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import yaml
 
-from wildsmoke import eulerian as E
-from wildsmoke import simulation as S
-from wildsmoke import taichi_runtime
 from tests.conftest import REPO
+from wildsmoke.core import taichi_runtime
+from wildsmoke.simulate import scenarios as S
+from wildsmoke.simulate.eulerian.state import SolverConfig
 
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
@@ -24,23 +24,36 @@ def _asset_grid(shape=(10, 12, 10)):
 
 
 def test_settings_become_a_scenario():
-    scenario = S.Scenario.from_settings({"steps": 7, "dt": 0.5, "frame": 3, "padding": 2,
-                                         "effects": {"buoyancy": "asset", "wind": [0.005, 0, 0],
-                                                     "local_wind": {"force": [0, 0.01, 0]},
-                                                     "obstacle": {"centre": [5, 6, 5]}},
-                                         "solver": {"boundary": "closed", "limiter": "clamp"}})
+    scenario = S.Scenario.from_settings(
+        {
+            "steps": 7,
+            "dt": 0.5,
+            "frame": 3,
+            "padding": 2,
+            "effects": {
+                "buoyancy": "asset",
+                "wind": [0.005, 0, 0],
+                "local_wind": {"force": [0, 0.01, 0]},
+                "obstacle": {"centre": [5, 6, 5]},
+            },
+            "solver": {"boundary": "closed", "limiter": "clamp"},
+        }
+    )
     assert (scenario.steps, scenario.dt, scenario.frame, scenario.padding) == (7, 0.5, 3, 2)
     assert scenario.wind == (0.005, 0, 0) and scenario.local_wind.radius == 30.0 and scenario.obstacle.radius == 10.0
-    assert scenario.solver == E.SolverConfig(boundary="closed", limiter="clamp")
+    assert scenario.solver == SolverConfig(boundary="closed", limiter="clamp")
     effects = S.effects_for(scenario, (20, 20, 20), asset_buoyancy=0.3, reference_density=2.0)
     assert effects.buoyancy == 0.3 and effects.local_wind_region.centre == (10.0, 10.0, 10.0)
 
 
-@pytest.mark.parametrize("effects,present,absent", [
-    ({"wind": [0.01, 0, 0]}, {"advect", "wind", "project"}, {"obstacle", "buoyancy", "local_wind"}),
-    ({"obstacle": {"centre": [7, 9, 7], "radius": 2}}, {"advect", "obstacle", "project"}, {"wind", "buoyancy"}),
-    ({"buoyancy": "asset"}, {"buoyancy"}, {"wind", "obstacle", "local_wind"}),
-])
+@pytest.mark.parametrize(
+    "effects,present,absent",
+    [
+        ({"wind": [0.01, 0, 0]}, {"advect", "wind", "project"}, {"obstacle", "buoyancy", "local_wind"}),
+        ({"obstacle": {"centre": [7, 9, 7], "radius": 2}}, {"advect", "obstacle", "project"}, {"wind", "buoyancy"}),
+        ({"buoyancy": "asset"}, {"buoyancy"}, {"wind", "obstacle", "local_wind"}),
+    ],
+)
 def test_only_the_scenarios_effects_run(effects, present, absent):
     density, velocity = _asset_grid()
     scenario = S.Scenario.from_settings({"steps": 3, "padding": 2, "effects": effects})
@@ -89,7 +102,10 @@ def test_schema_scenario_defaults_match_the_dataclasses():
     with open(SCHEMA) as handle:
         scenario = yaml.safe_load(handle)["$defs"]["scenario"]["properties"]
     assert {k: scenario[k]["default"] for k in ("steps", "dt", "padding")} == {
-        "steps": S.Scenario.steps, "dt": S.Scenario.dt, "padding": S.Scenario.padding}
+        "steps": S.Scenario.steps,
+        "dt": S.Scenario.dt,
+        "padding": S.Scenario.padding,
+    }
     effects = scenario["effects"]["properties"]
     assert effects["local_wind"]["properties"]["radius"]["default"] == S.LocalWind.radius
     assert effects["obstacle"]["properties"]["radius"]["default"] == S.Obstacle.radius
@@ -100,7 +116,7 @@ def test_schema_solver_settings_match_the_solver():
 
     with open(SCHEMA) as handle:
         solver = yaml.safe_load(handle)["$defs"]["scenario"]["properties"]["solver"]["properties"]
-    fields = {f.name: f.default for f in dataclasses.fields(E.SolverConfig)}
+    fields = {f.name: f.default for f in dataclasses.fields(SolverConfig)}
     assert set(solver) == set(fields)
     for name, default in fields.items():
         assert solver[name]["default"] == default, name

@@ -1,4 +1,4 @@
-"""Gaussian splatting (wildsmoke.splat): the fast renderer against the dense float64 reference.
+"""Gaussian splatting (wildsmoke.render.splat): the fast renderer against the dense float64 reference.
 
 Scenes are made here: random Gaussians in a ball in front of OpenGL cameras that look at the
 origin from about one world unit (the world unit of wildsmoke.cameras), 32x32 and 40x24 images
@@ -20,8 +20,10 @@ import numpy as np
 import pytest
 import torch
 
-from wildsmoke import cameras
-from wildsmoke import splat
+from wildsmoke.core.geometry import project_gl
+from wildsmoke.render.splat.projection import LOWPASS_PX2, NEAR, TRANSMITTANCE_THRESHOLD, project, quat_to_rotmat
+from wildsmoke.render.splat.reference import render_reference
+from wildsmoke.render.splat.tiles import render
 
 IMAGE_ATOL = 2e-5
 GRAD_RTOL = 1e-4
@@ -80,9 +82,8 @@ def assert_finite(*tensors):
 @pytest.mark.parametrize("n, width, height, seed", [(50, 32, 32, 1), (300, 32, 32, 0), (200, 40, 24, 3)])
 def test_matches_reference(n, width, height, seed):
     gaussians, c2w, K = random_scene(n, width, height, seed=seed)
-    image, alpha, grads = forward_backward(splat.render, gaussians, c2w, K, width, height, torch.float32)
-    ref_image, ref_alpha, ref_grads = forward_backward(splat.render_reference, gaussians, c2w, K, width, height,
-                                                       torch.float64)
+    image, alpha, grads = forward_backward(render, gaussians, c2w, K, width, height, torch.float32)
+    ref_image, ref_alpha, ref_grads = forward_backward(render_reference, gaussians, c2w, K, width, height, torch.float64)
     assert image.dtype == alpha.dtype == torch.float32 and image.shape == (2, height, width)
     assert alpha.max() > 0.5  # the scene is not empty
     assert (image.double() - ref_image).abs().max() < IMAGE_ATOL
@@ -95,16 +96,16 @@ def test_matches_reference(n, width, height, seed):
 
 def test_cameras_batch_like_single_renders():
     gaussians, c2w, K = random_scene(150, 32, 32, cams=3, seed=4)
-    image, alpha = splat.render(*gaussians, c2w, K, 32, 32)
+    image, alpha = render(*gaussians, c2w, K, 32, 32)
     for c in range(3):
-        one_image, one_alpha = splat.render(*gaussians, c2w[c:c + 1], K[c:c + 1], 32, 32)
+        one_image, one_alpha = render(*gaussians, c2w[c : c + 1], K[c : c + 1], 32, 32)
         assert torch.equal(one_image[0], image[c]) and torch.equal(one_alpha[0], alpha[c])
 
 
 def test_deterministic():
     gaussians, c2w, K = random_scene(300, 32, 32, seed=0)
-    first = forward_backward(splat.render, gaussians, c2w, K, 32, 32, torch.float32)
-    second = forward_backward(splat.render, gaussians, c2w, K, 32, 32, torch.float32)
+    first = forward_backward(render, gaussians, c2w, K, 32, 32, torch.float32)
+    second = forward_backward(render, gaussians, c2w, K, 32, 32, torch.float32)
     for a, b in zip(first[:2] + tuple(first[2]), second[:2] + tuple(second[2])):
         assert torch.equal(a, b)
 
@@ -119,14 +120,19 @@ def test_isotropic_gaussian_facing_the_camera():
     alpha = opacity, and one pixel away alpha = o exp(-1/2 / s2), s2 = (f sigma / depth)^2 + low-pass.
     """
     f, size, depth, sigma, opacity, colour = 40.0, 32, 2.0, 0.05, 0.8, 0.5
-    gaussians = (torch.tensor([[0.0, 0.0, -depth]]), torch.full((1, 3), sigma), torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
-                 torch.tensor([opacity]), torch.tensor([colour]))
+    gaussians = (
+        torch.tensor([[0.0, 0.0, -depth]]),
+        torch.full((1, 3), sigma),
+        torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
+        torch.tensor([opacity]),
+        torch.tensor([colour]),
+    )
     K = torch.tensor([[[f, 0.0, 18.5], [0.0, f, 14.5], [0.0, 0.0, 1.0]]])
-    image, alpha = splat.render(*gaussians, torch.eye(4)[None], K, size, size)
+    image, alpha = render(*gaussians, torch.eye(4)[None], K, size, size)
     assert divmod(int(alpha[0].argmax()), size) == (14, 18)
     assert alpha[0, 14, 18].item() == pytest.approx(opacity, abs=1e-6)
     assert image[0, 14, 18].item() == pytest.approx(opacity * colour, abs=1e-6)
-    s2 = (f * sigma / depth) ** 2 + splat.LOWPASS_PX2
+    s2 = (f * sigma / depth) ** 2 + LOWPASS_PX2
     for i, j in [(13, 18), (15, 18), (14, 17), (14, 19)]:
         assert alpha[0, i, j].item() == pytest.approx(opacity * math.exp(-0.5 / s2), rel=1e-5)
     assert alpha[0, 0, 0] == 0 and image.min() >= 0
@@ -138,32 +144,40 @@ def test_image_axes_follow_the_camera():
     K = torch.tensor([[[f, 0.0, 16.0], [0.0, f, 16.0], [0.0, 0.0, 1.0]]])
     # u = f x / depth + cx = 22.5, v = cy - f y / depth = 11.5: the centre of pixel (row 11, col 22).
     mean = torch.tensor([[6.5 * depth / f, 4.5 * depth / f, -depth]])
-    _, alpha = splat.render(mean, torch.full((1, 3), 0.05), torch.tensor([[1.0, 0.0, 0.0, 0.0]]), torch.tensor([0.8]),
-                            torch.ones(1), torch.eye(4)[None], K, 32, 32)
+    _, alpha = render(
+        mean,
+        torch.full((1, 3), 0.05),
+        torch.tensor([[1.0, 0.0, 0.0, 0.0]]),
+        torch.tensor([0.8]),
+        torch.ones(1),
+        torch.eye(4)[None],
+        K,
+        32,
+        32,
+    )
     assert divmod(int(alpha[0].argmax()), 32) == (11, 22)
     assert alpha[0, 11, 22].item() == pytest.approx(0.8, abs=1e-6)
 
 
 def test_projection_matches_cameras_and_sampled_covariance():
-    """2D means against cameras.project_gl; Sigma2D against projected samples of a small Gaussian."""
+    """2D means against project_gl; Sigma2D against projected samples of a small Gaussian."""
     c2w = look_at_gl((0.6, 0.3, 0.9))
     K = intrinsics(64, 48, 1)[0]
     mean = torch.tensor([0.05, -0.03, 0.02])
     scales = torch.tensor([0.004, 0.002, 0.001])
     quat = torch.tensor([0.9, 0.2, -0.3, 0.1])
-    proj = splat.project(mean[None].double(), scales[None].double(), quat[None].double(), c2w[None].double(),
-                         K[None].double(), 64, 48)
-    uv, depth = cameras.project_gl(mean[None].numpy().astype(float), c2w.numpy().astype(float), K.numpy().astype(float))
+    proj = project(mean[None].double(), scales[None].double(), quat[None].double(), c2w[None].double(), K[None].double(), 64, 48)
+    uv, depth = project_gl(mean[None].numpy().astype(float), c2w.numpy().astype(float), K.numpy().astype(float))
     np.testing.assert_allclose(proj.means2d[0, 0].numpy(), uv[0], atol=1e-9)
     np.testing.assert_allclose(proj.depths[0, 0].item(), depth[0], atol=1e-12)
 
-    rot = splat.quat_to_rotmat(quat[None].double())[0].numpy()
+    rot = quat_to_rotmat(quat[None].double())[0].numpy()
     rng = np.random.default_rng(0)
     samples = mean.numpy() + (rng.standard_normal((200_000, 3)) * scales.numpy()) @ rot.T
-    uv_s, _ = cameras.project_gl(samples, c2w.numpy().astype(float), K.numpy().astype(float))
+    uv_s, _ = project_gl(samples, c2w.numpy().astype(float), K.numpy().astype(float))
     cov = np.cov(uv_s.T)
     a, b, c = proj.cov2d[0, 0].numpy()
-    ewa = np.array([[a - splat.LOWPASS_PX2, b], [b, c - splat.LOWPASS_PX2]])
+    ewa = np.array([[a - LOWPASS_PX2, b], [b, c - LOWPASS_PX2]])
     # Sampling error of a covariance from 2e5 samples ~ sqrt(2/2e5) = 0.3%; linearisation is exact to ~1e-3.
     np.testing.assert_allclose(cov, ewa, rtol=0.02, atol=0.02 * np.abs(ewa).max())
 
@@ -179,9 +193,9 @@ def _one_camera(width=32, height=32):
 def test_extreme_scales(scale):
     gaussians, c2w, K = random_scene(20, 32, 32, seed=5)
     gaussians = (gaussians[0], torch.full_like(gaussians[1], scale), gaussians[2], torch.full((20,), 0.1), gaussians[4])
-    image, alpha, grads = forward_backward(splat.render, gaussians, c2w, K, 32, 32, torch.float32)
+    image, alpha, grads = forward_backward(render, gaussians, c2w, K, 32, 32, torch.float32)
     assert_finite(image, alpha, *grads)
-    ref_image, ref_alpha, _ = forward_backward(splat.render_reference, gaussians, c2w, K, 32, 32, torch.float64)
+    ref_image, ref_alpha, _ = forward_backward(render_reference, gaussians, c2w, K, 32, 32, torch.float64)
     assert (alpha.double() - ref_alpha).abs().max() < 1e-4
     if scale > 1:  # each Gaussian covers every pixel almost uniformly: alpha = 1 - 0.9^20
         expected = 1 - 0.9**20
@@ -192,12 +206,12 @@ def test_zero_quaternion_is_identity():
     gaussians, c2w, K = random_scene(30, 32, 32, seed=6)
     zero = (gaussians[0], gaussians[1], torch.zeros(30, 4)) + gaussians[3:]
     identity = (gaussians[0], gaussians[1], torch.tensor([[1.0, 0, 0, 0]]).repeat(30, 1)) + gaussians[3:]
-    image, alpha, grads = forward_backward(splat.render, zero, c2w, K, 32, 32, torch.float32)
+    image, alpha, grads = forward_backward(render, zero, c2w, K, 32, 32, torch.float32)
     assert_finite(image, alpha, *grads)
     assert (grads[2] == 0).all()  # the rotation is quadratic in q: flat at q = 0
-    image_id, alpha_id = splat.render(*identity, c2w, K, 32, 32)
+    image_id, alpha_id = render(*identity, c2w, K, 32, 32)
     assert torch.allclose(image, image_id, atol=1e-6) and torch.allclose(alpha, alpha_id, atol=1e-6)
-    _, _, ref_grads = forward_backward(splat.render_reference, zero, c2w, K, 32, 32, torch.float64)
+    _, _, ref_grads = forward_backward(render_reference, zero, c2w, K, 32, 32, torch.float64)
     assert_finite(*ref_grads)
 
 
@@ -205,9 +219,9 @@ def test_points_behind_or_on_the_camera_plane():
     c2w, K = _one_camera()
     # Camera at z = 1 looking down -z: depth = 1 - z. Behind (z = 2), on the plane (z = 1),
     # inside NEAR (z = 1 - NEAR/2), and one visible Gaussian at the origin.
-    means = torch.tensor([[0.0, 0.0, 2.0], [0.01, 0.0, 1.0], [0.0, 0.01, 1.0 - splat.NEAR / 2], [0.0, 0.0, 0.0]])
+    means = torch.tensor([[0.0, 0.0, 2.0], [0.01, 0.0, 1.0], [0.0, 0.01, 1.0 - NEAR / 2], [0.0, 0.0, 0.0]])
     gaussians = (means, torch.full((4, 3), 0.05), torch.randn(4, 4), torch.full((4,), 0.5), torch.ones(4))
-    for fn, dtype in [(splat.render, torch.float32), (splat.render_reference, torch.float64)]:
+    for fn, dtype in [(render, torch.float32), (render_reference, torch.float64)]:
         image, alpha, grads = forward_backward(fn, gaussians, c2w, K, 32, 32, dtype)
         assert_finite(image, alpha, *grads)
         for g in grads:
@@ -222,18 +236,18 @@ def test_stacked_opaque_gaussians():
     n = 60
     means = torch.zeros(n, 3) + torch.linspace(0, 0.01, n)[:, None] * torch.tensor([0.0, 0.0, 1.0])
     gaussians = (means, torch.full((n, 3), 0.1), torch.randn(n, 4), torch.full((n,), 0.999), torch.rand(n))
-    for fn, dtype in [(splat.render, torch.float32), (splat.render_reference, torch.float64)]:
+    for fn, dtype in [(render, torch.float32), (render_reference, torch.float64)]:
         image, alpha, grads = forward_backward(fn, gaussians, c2w, K, 32, 32, dtype)
         assert_finite(image, alpha, *grads)
         centre = alpha[0, 16, 16].item()
-        assert 0.99 <= centre <= 1.0 - splat.TRANSMITTANCE_THRESHOLD * 0.5
+        assert 0.99 <= centre <= 1.0 - TRANSMITTANCE_THRESHOLD * 0.5
         assert (alpha <= 1).all() and (alpha >= 0).all() and (image >= 0).all()
 
 
 def test_empty_scene():
     c2w, K = _one_camera(24, 16)
     empty = (torch.zeros(0, 3), torch.zeros(0, 3), torch.zeros(0, 4), torch.zeros(0), torch.zeros(0))
-    for fn, dtype in [(splat.render, torch.float32), (splat.render_reference, torch.float64)]:
+    for fn, dtype in [(render, torch.float32), (render_reference, torch.float64)]:
         image, alpha, grads = forward_backward(fn, empty, c2w, K, 24, 16, dtype)
         assert image.shape == alpha.shape == (1, 16, 24)
         assert (image == 0).all() and (alpha == 0).all()
@@ -242,9 +256,8 @@ def test_empty_scene():
 
 def test_all_culled_scene():
     c2w, K = _one_camera()
-    behind = (torch.tensor([[0.0, 0.0, 3.0]]), torch.full((1, 3), 0.1), torch.randn(1, 4), torch.ones(1) * 0.5,
-              torch.ones(1))
-    image, alpha, grads = forward_backward(splat.render, behind, c2w, K, 32, 32, torch.float32)
+    behind = (torch.tensor([[0.0, 0.0, 3.0]]), torch.full((1, 3), 0.1), torch.randn(1, 4), torch.ones(1) * 0.5, torch.ones(1))
+    image, alpha, grads = forward_backward(render, behind, c2w, K, 32, 32, torch.float32)
     assert (image == 0).all() and (alpha == 0).all()
     assert all((g == 0).all() for g in grads)
 
@@ -252,19 +265,29 @@ def test_all_culled_scene():
 # ---------------------------------------------------------------------------------------------
 # Input checks
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("fn", [splat.render, splat.render_reference])
-@pytest.mark.parametrize("index, bad, name", [
-    (0, torch.zeros(5, 2), "means"),
-    (1, torch.zeros(5, 2), "scales"),
-    (2, torch.zeros(5, 3), "quats"),
-    (3, torch.zeros(4), "opacities"),
-    (4, torch.zeros(5, 1), "colors"),
-    (5, torch.zeros(2, 3, 4), "c2w"),
-    (6, torch.zeros(1, 3, 3), "K"),
-])
+@pytest.mark.parametrize("fn", [render, render_reference])
+@pytest.mark.parametrize(
+    "index, bad, name",
+    [
+        (0, torch.zeros(5, 2), "means"),
+        (1, torch.zeros(5, 2), "scales"),
+        (2, torch.zeros(5, 3), "quats"),
+        (3, torch.zeros(4), "opacities"),
+        (4, torch.zeros(5, 1), "colors"),
+        (5, torch.zeros(2, 3, 4), "c2w"),
+        (6, torch.zeros(1, 3, 3), "K"),
+    ],
+)
 def test_bad_shapes_name_the_tensor(fn, index, bad, name):
-    args = [torch.zeros(5, 3), torch.ones(5, 3), torch.zeros(5, 4), torch.ones(5), torch.ones(5),
-            torch.eye(4).expand(2, 4, 4), intrinsics(8, 8, 2)]
+    args = [
+        torch.zeros(5, 3),
+        torch.ones(5, 3),
+        torch.zeros(5, 4),
+        torch.ones(5),
+        torch.ones(5),
+        torch.eye(4).expand(2, 4, 4),
+        intrinsics(8, 8, 2),
+    ]
     args[index] = bad
     with pytest.raises(ValueError, match=rf"\b{name}\b.*{tuple(bad.shape)}".replace("(", r"\(").replace(")", r"\)")):
         fn(*args, 8, 8)
@@ -273,4 +296,4 @@ def test_bad_shapes_name_the_tensor(fn, index, bad, name):
 def test_bad_size():
     c2w, K = _one_camera()
     with pytest.raises(ValueError, match="width"):
-        splat.render(torch.zeros(1, 3), torch.ones(1, 3), torch.zeros(1, 4), torch.ones(1), torch.ones(1), c2w, K, 0, 8)
+        render(torch.zeros(1, 3), torch.ones(1, 3), torch.zeros(1, 4), torch.ones(1), torch.ones(1), c2w, K, 0, 8)

@@ -2,13 +2,15 @@
 
 import math
 
-from wildsmoke.suite import figure, markdown, quarter_ious, table
+from wildsmoke.suite.report import figure, markdown, quarter_ious, table
 
 
 def _scene(iou, rot, views):
-    return {"extraction": {"mask_iou": iou, "opacity_psnr": 20.0, "mask_iou_per_frame": [iou] * 8},
-            "cameras": {"rot_err_median_deg": rot},
-            "views": {"views": {"-10": {"smoke_psnr": views}, "10": {"smoke_psnr": views + 2}}}}
+    return {
+        "extraction": {"mask_iou": iou, "opacity_psnr": 20.0, "mask_iou_per_frame": [iou] * 8},
+        "cameras": {"rot_err_median_deg": rot},
+        "views": {"views": {"-10": {"smoke_psnr": views}, "10": {"smoke_psnr": views + 2}}},
+    }
 
 
 def test_mean_and_worst_follow_each_columns_direction():

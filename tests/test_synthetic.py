@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO
-from wildsmoke import synthetic as S
-from wildsmoke.cameras import F_FLIP
+from wildsmoke.core.geometry import F_FLIP
 from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.gt import GT_SHAPES, read_gt
+from wildsmoke.suite import synthetic as S
 
 FRAMES, SIZE = 8, 48
 PREROLL = -10  # a short pre-roll keeps the tiny scenes fast (the suite's default is 30 frames)
@@ -31,12 +31,24 @@ def scene() -> S.Scene:
 
 def test_every_array_has_the_provided_scenes_shape_and_dtype(scene, tmp_path):
     t, h, w = FRAMES, SIZE, SIZE
-    gt_expected = {"video": ((t, h, w, 3), np.uint8), "background": ((t, h, w, 3), np.uint8),
-                   **{n: ((t, h, w), np.float16) for n in ("smoke_input", "alpha_input", "smoke_novel", "alpha_novel")},
-                   "K": ((3, 3), np.float64), "c2w": ((t, 4, 4), np.float64), "density": ((t,) + S.GRID_SHAPE, np.float16),
-                   "grid_lo": ((3,), np.float64), "voxel": ((), np.float64), "sigma_scale": ((), np.float64)}
-    dust3r_expected = {"poses": ((t, 4, 4), np.float32), "focals": ((t,), np.float32), "pp": ((t, 2), np.float32),
-                       "pts3d": ((t, h, w, 3), np.float16), "conf": ((t, h, w), np.float16)}
+    gt_expected = {
+        "video": ((t, h, w, 3), np.uint8),
+        "background": ((t, h, w, 3), np.uint8),
+        **{n: ((t, h, w), np.float16) for n in ("smoke_input", "alpha_input", "smoke_novel", "alpha_novel")},
+        "K": ((3, 3), np.float64),
+        "c2w": ((t, 4, 4), np.float64),
+        "density": ((t,) + S.GRID_SHAPE, np.float16),
+        "grid_lo": ((3,), np.float64),
+        "voxel": ((), np.float64),
+        "sigma_scale": ((), np.float64),
+    }
+    dust3r_expected = {
+        "poses": ((t, 4, 4), np.float32),
+        "focals": ((t,), np.float32),
+        "pp": ((t, 2), np.float32),
+        "pts3d": ((t, h, w, 3), np.float16),
+        "conf": ((t, h, w), np.float16),
+    }
     for arrays, expected in ((scene.gt, gt_expected), (scene.dust3r, dust3r_expected)):
         assert set(arrays) == set(expected)
         for name, (shape, dtype) in expected.items():
@@ -110,8 +122,9 @@ def test_same_seed_same_arrays_other_seed_differs(scene):
 def test_camera_paths(camera):
     spec = tiny(camera=camera, pitch_deg=(5.0, 25.0), radius=(2.4, 1.8))
     c2w = S.camera_path(spec, np.random.default_rng(0))
-    np.testing.assert_allclose(c2w[:, :3, :3] @ c2w[:, :3, :3].transpose(0, 2, 1), np.broadcast_to(np.eye(3), (FRAMES, 3, 3)),
-                               atol=1e-9)  # rotations
+    np.testing.assert_allclose(
+        c2w[:, :3, :3] @ c2w[:, :3, :3].transpose(0, 2, 1), np.broadcast_to(np.eye(3), (FRAMES, 3, 3)), atol=1e-9
+    )  # rotations
     moved = np.abs(c2w - c2w[0]).max()
     if camera == "static":
         assert moved == 0.0
@@ -141,7 +154,7 @@ def test_smoke_absent_at_first_has_no_opacity_before_the_source_starts():
 def _blobs(density: np.ndarray) -> int:
     """8-connected blobs of the density's side projection (sum over x: as the default cameras see it) above a
     tenth of its maximum, in a band above the sources (at the floor the two sources' spread joins them)."""
-    front = density.sum(axis=0)[S.GRID_SHAPE[1] // 6: S.GRID_SHAPE[1] // 2]
+    front = density.sum(axis=0)[S.GRID_SHAPE[1] // 6 : S.GRID_SHAPE[1] // 2]
     _, labels = cv2.connectedComponents((front > 0.1 * front.max()).astype(np.uint8), connectivity=8)
     return int(labels.max())
 
@@ -155,8 +168,25 @@ def test_plumes_make_as_many_blobs(plumes):
 def test_suite_extraction_target_plans():
     """A dry run of the suite's light target: the config merges and validates, every suite scene plans."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "TI_SKIP_VERSION_CHECK": "ON"}
-    result = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--cores", "1", "--nolock", "results/suite/extraction.md",
-                             "--configfile", "config.yaml", "bench/suite.yaml"],
-                            cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "snakemake",
+            "-n",
+            "--cores",
+            "1",
+            "--nolock",
+            "results/suite/extraction.md",
+            "--configfile",
+            "config.yaml",
+            "bench/suite.yaml",
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr[-2000:] + result.stdout[-2000:]
     assert "suite_extraction_report" in result.stdout and "synthesize" in result.stdout

@@ -12,8 +12,16 @@ import zlib
 import numpy as np
 import pytest
 
-from wildsmoke.io.vdb import (COMPRESS_ACTIVE_MASK, COMPRESS_ZIP, NO_MASK_OR_INACTIVE_VALS, SYSTEM_PYTHON, _Stream,
-                               _Tree, read_vdb, write_vdb_sequence)
+from wildsmoke.io.vdb import (
+    COMPRESS_ACTIVE_MASK,
+    COMPRESS_ZIP,
+    NO_MASK_OR_INACTIVE_VALS,
+    SYSTEM_PYTHON,
+    _Stream,
+    _Tree,
+    read_vdb,
+    write_vdb_sequence,
+)
 
 SHAPE = (12, 10, 9)
 ORIGIN = np.array([-0.3, 0.1, 0.25])
@@ -109,15 +117,18 @@ def test_reads_pyopenvdb_level_sets_half_floats_tiles_and_scale_maps(tmp_path):
     assert np.array_equal(odd.values[odd.active], [1, 2, 3, 4]) and np.all(odd.values[~odd.active] == 0)
 
 
-@pytest.mark.parametrize("argument, change", [
-    ("density", lambda d, v, o, s: (d[0], v, o, s)),
-    ("density", lambda d, v, o, s: (np.where(d > 0.5, np.nan, d), v, o, s)),
-    ("velocity", lambda d, v, o, s: (d, v[..., :2], o, s)),
-    ("origin", lambda d, v, o, s: (d, v, o[:2], s)),
-    ("voxel_size", lambda d, v, o, s: (d, v, o, float("nan"))),
-    ("voxel_size", lambda d, v, o, s: (d, v, o, float("inf"))),
-    ("voxel_size", lambda d, v, o, s: (d, v, o, 0.0)),
-])
+@pytest.mark.parametrize(
+    "argument, change",
+    [
+        ("density", lambda d, v, o, s: (d[0], v, o, s)),
+        ("density", lambda d, v, o, s: (np.where(d > 0.5, np.nan, d), v, o, s)),
+        ("velocity", lambda d, v, o, s: (d, v[..., :2], o, s)),
+        ("origin", lambda d, v, o, s: (d, v, o[:2], s)),
+        ("voxel_size", lambda d, v, o, s: (d, v, o, float("nan"))),
+        ("voxel_size", lambda d, v, o, s: (d, v, o, float("inf"))),
+        ("voxel_size", lambda d, v, o, s: (d, v, o, 0.0)),
+    ],
+)
 def test_bad_input_raises_value_error_naming_the_argument(tmp_path, argument, change):
     with pytest.raises(ValueError, match=f"^{argument}:"):
         write_vdb_sequence(tmp_path, *change(*_fields(), ORIGIN, VOXEL))
@@ -151,11 +162,13 @@ def test_zip_and_uncompressed_value_blocks(tmp_path):
     values[active] = [1.5, -2.0, 7.25]
     raw, zipped = values.tobytes(), zlib.compress(values.tobytes())
     sparse = values[active].tobytes()
-    for compression, block in ((0, raw), (COMPRESS_ZIP, struct.pack("<q", len(zipped)) + zipped),
-                               (COMPRESS_ZIP | COMPRESS_ACTIVE_MASK, struct.pack("<q", -len(sparse)) + sparse)):
+    for compression, block in (
+        (0, raw),
+        (COMPRESS_ZIP, struct.pack("<q", len(zipped)) + zipped),
+        (COMPRESS_ZIP | COMPRESS_ACTIVE_MASK, struct.pack("<q", -len(sparse)) + sparse),
+    ):
         (tmp_path / "block").write_bytes(struct.pack("<b", NO_MASK_OR_INACTIVE_VALS) + block)
-        tree = _Tree(_Stream(tmp_path / "block"), "g", compression, np.dtype("<f4"), np.dtype("<f4"),
-                     np.float32(0), [], [])
+        tree = _Tree(_Stream(tmp_path / "block"), "g", compression, np.dtype("<f4"), np.dtype("<f4"), np.float32(0), [], [])
         assert np.array_equal(tree.values(64, active), values)
 
 

@@ -2,29 +2,19 @@
 the density ray marcher and the scores. Synthetic data made here; ``slow`` tests read ../shared/data."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from scipy.ndimage import map_coordinates
 
-from tests.conftest import REPO, SHARED_DATA
-from wildsmoke import views
-from wildsmoke.metrics import psnr
-from wildsmoke.views import (
-    ViewsConfig,
-    builtin,
-    clips,
-    contact_sheet,
-    fit_shading,
-    frame_weights,
-    import_sv4d,
-    light_transmittance,
-    orbit_pose,
-    render_density,
-    view_scores,
-)
+from tests.conftest import SHARED_DATA
+from wildsmoke.core.imaging import resize_stack
+from wildsmoke.core.metrics import psnr
+from wildsmoke.render.volume import SHADING_AMBIENT, SHADING_LIGHT, fit_shading, light_transmittance, render_density
+from wildsmoke.views.lift import MIN_FRAME_POINTS, builtin
+from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights, orbit_pose
+from wildsmoke.views.scores import contact_sheet, view_scores
+from wildsmoke.views.sv4d import import_sv4d
 
 
 # ---------------------------------------------------------------------------------------------
@@ -233,9 +223,7 @@ def test_fit_shading_recovers_coefficients():
 # ---------------------------------------------------------------------------------------------
 def test_builtin_beats_unchanged_input_on_non_symmetric_blobs():
     # A blob at the centre and one nearer the camera and to the side: turning the camera moves them apart.
-    density = blob_density(
-        ([0.0, 0.0, -0.05], 0.09, 2.0), ([0.15, 0.12, 0.2], 0.06, 3.0), ([-0.12, -0.15, 0.0], 0.05, 2.5)
-    )
+    density = blob_density(([0.0, 0.0, -0.05], 0.09, 2.0), ([0.15, 0.12, 0.2], 0.06, 3.0), ([-0.12, -0.15, 0.0], 0.05, 2.5))
     frames = [orbit_pose(CAMERA, np.zeros(3), a) for a in (0.0, -15.0)]
     smoke, alpha = render_all(density, frames)
     points = sample_points(density)
@@ -316,7 +304,7 @@ def test_builtin_frame_points_fall_back_to_the_initial_points():
     smoke, alpha = render_all(density, [CAMERA, CAMERA])
     points = sample_points(density)
     plain = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points)
-    few = points[: views.MIN_FRAME_POINTS - 1] + 0.3  # too few to trust: ignored
+    few = points[: MIN_FRAME_POINTS - 1] + 0.3  # too few to trust: ignored
     same = builtin(smoke, alpha, np.stack([CAMERA, CAMERA]), K, points, frame_points=[points[:0], few])
     np.testing.assert_array_equal(same.images, plain.images)
     np.testing.assert_array_equal(same.alpha, plain.alpha)
@@ -368,7 +356,7 @@ def test_import_sv4d_recovers_opacity_and_pads_to_working_size():
     videos = {o: white_clip(alpha * (1 - 0.1 * j), 0.3) for j, o in enumerate(offsets)}
     images, opacity = import_sv4d(videos, (32, 48), offsets, smoke_colour=0.3)
     assert images.shape == opacity.shape == (t, 4, 32, 48)
-    expected = views.resize_stack(alpha.astype(np.float32), (32, 32))
+    expected = resize_stack(alpha.astype(np.float32), (32, 32))
     np.testing.assert_allclose(opacity[:, 0, :, 8:40], expected, atol=1e-5)
     np.testing.assert_allclose(opacity[:, 1, :, 8:40], 0.9 * expected, atol=1e-5)
     np.testing.assert_allclose(images, 0.3 * opacity, atol=1e-6)
@@ -398,16 +386,6 @@ def test_contact_sheet_layout():
     assert not sheet[:, :12].any()  # first column: the input
 
 
-def test_views_imports_no_io():
-    code = (
-        "import sys, wildsmoke.views; "
-        "bad = [m for m in sys.modules if m.startswith(('wildsmoke.io', 'h5py', 'snakemake', 'wildsmoke.cli'))]; "
-        "print(bad); sys.exit(1 if bad else 0)"
-    )
-    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout + result.stderr[-500:]
-
-
 # ---------------------------------------------------------------------------------------------
 # Acceptance on the development scene (slow: reads ../shared/data)
 # ---------------------------------------------------------------------------------------------
@@ -433,13 +411,12 @@ def test_render_density_reproduces_dev_light_input(dev_light):
     frames = range(0, len(gt["c2w"]), 8)
     h, w = gt["alpha_input"].shape[1:]
     args = (gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"]))
-    renders = [render_density(gt["density"][t], *args, gt["c2w"][t], gt["K"], h, w, light=1.0, ambient=0.0)
-               for t in frames]
+    renders = [render_density(gt["density"][t], *args, gt["c2w"][t], gt["K"], h, w, light=1.0, ambient=0.0) for t in frames]
     key, alpha = np.array([r[0] for r in renders]), np.array([r[1] for r in renders])
     light, ambient = fit_shading(key, alpha, gt["smoke_input"][frames].astype(np.float32))
     assert psnr(alpha, gt["alpha_input"][frames].astype(np.float32)) > 50.0
     assert psnr(light * key + ambient * alpha, gt["smoke_input"][frames].astype(np.float32)) > 45.0
-    assert (light, ambient) == pytest.approx((views.SHADING_LIGHT, views.SHADING_AMBIENT), abs=0.02)
+    assert (light, ambient) == pytest.approx((SHADING_LIGHT, SHADING_AMBIENT), abs=0.02)
 
 
 @pytest.mark.slow
@@ -452,8 +429,7 @@ def test_builtin_beats_unchanged_input_on_dev_light(dev_light):
     config = ViewsConfig()
     out = builtin(smoke, alpha, gt["c2w"][frames], gt["K"], points, config)
     args = (gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"]))
-    truth = [[render_density(gt["density"][t], *args, pose, gt["K"], h, w) for pose in out.c2w[i]]
-             for i, t in enumerate(frames)]
+    truth = [[render_density(gt["density"][t], *args, pose, gt["K"], h, w) for pose in out.c2w[i]] for i, t in enumerate(frames)]
     true_smoke = np.array([[v[0] for v in row] for row in truth])
     true_alpha = np.array([[v[1] for v in row] for row in truth])
     count = len(config.offsets)

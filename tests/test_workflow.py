@@ -22,8 +22,20 @@ VIEWS = "results/toy/views.h5"
 ASSET_METRICS = "results/toy/metrics.json"
 EXPORT = "results/toy/export.done"
 SCENARIOS = ("wind", "obstacle")  # config.yaml's toy scenarios
-ALL_STAGES = {"ingest", "annotate", "masks", "dehaze", "extract", "evaluate_extraction", "cameras", "views", "physical", "visual",
-              "asset", "evaluate"}
+ALL_STAGES = {
+    "ingest",
+    "annotate",
+    "masks",
+    "dehaze",
+    "extract",
+    "evaluate_extraction",
+    "cameras",
+    "views",
+    "physical",
+    "visual",
+    "asset",
+    "evaluate",
+}
 
 
 def checkout(root):
@@ -75,8 +87,21 @@ def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
     for stage in ALL_STAGES:
         assert (built / "logs" / "toy" / f"{stage}.log").exists(), stage
         assert (built / "benchmarks" / "toy" / f"{stage}.tsv").exists(), stage
-    for preview in ["frames.png", "reference_overlay.png", "masks.png", "background.png", "smoke.png", "dehaze/loss.png",
-                    "cameras.png", "views.png", "physical.png", "visual.png", "asset.png", "input_view.mp4", "novel_view.mp4"]:
+    for preview in [
+        "frames.png",
+        "reference_overlay.png",
+        "masks.png",
+        "background.png",
+        "smoke.png",
+        "dehaze/loss.png",
+        "cameras.png",
+        "views.png",
+        "physical.png",
+        "visual.png",
+        "asset.png",
+        "input_view.mp4",
+        "novel_view.mp4",
+    ]:
         assert (built / "results" / "toy" / preview).stat().st_size > 0, preview
     metrics = json.loads((built / TARGET).read_text())["metrics"]
     assert 0.0 <= metrics["mask_iou"] <= 1.0
@@ -114,8 +139,14 @@ def test_scenarios_run_only_their_effects_and_export_reads_back(built):
     done = json.loads((toy / "export.done").read_text())
     assert set(done["vdb"]) == {"reconstruction", *SCENARIOS} and done["vdb"]["reconstruction"]["files"] == 32
     env = dict(os.environ, PYTHONPATH=str(built))
-    shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", str(files[-1])], cwd=built, env=env,
-                           capture_output=True, text=True, check=True).stdout
+    shown = subprocess.run(
+        [sys.executable, "-m", "wildsmoke.cli", "inspect", str(files[-1])],
+        cwd=built,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "grid density (float)" in shown and "grid vel (vec3s)" in shown
     plys = sorted((toy / "ply").glob("frame.*.ply"))
     assert len(plys) == 32 and len(read_splat_ply(plys[0])["positions"]) == done["ply"]["splats"][0]
@@ -155,8 +186,14 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     override.write_text("views: {offsets: [-10, 10]}\n")
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
     override.write_text("cameras: {conf_threshold: 3.0}\n")  # the depth that completes the masks and reveals the background
-    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"masks": 1, "cameras": 1, "dehaze": 1, "extract": 1,
-                                                                              "evaluate_extraction": 1, "views": 1}
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {
+        "masks": 1,
+        "cameras": 1,
+        "dehaze": 1,
+        "extract": 1,
+        "evaluate_extraction": 1,
+        "views": 1,
+    }
     override.write_text("visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 3}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
     override.write_text("asset: {grid_resolution: 20}\n")
@@ -164,14 +201,22 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     override.write_text("scenes: {toy: {simulate: {wind: {steps: 5}}}}\n")
     assert planned(snakemake(built, EXPORT, "-n", configs=configs)) == {"simulate": 1, "export": 1}
     override.write_text("ablation: {perturbation: false}\n")
-    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"physical": 1, "visual": 1, "asset": 1, "evaluate": 1}
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {
+        "physical": 1,
+        "visual": 1,
+        "asset": 1,
+        "evaluate": 1,
+    }
 
 
-@pytest.mark.parametrize("path, stages", [
-    # the masks' completion fits the haze model too: masks and all after them
-    ("wildsmoke/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
-    ("scripts/extract.py", {"extract", "evaluate_extraction"}),
-])
+@pytest.mark.parametrize(
+    "path, stages",
+    [
+        # the masks' completion fits the haze model too: masks and all after them
+        ("wildsmoke/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
+        ("scripts/extract.py", {"extract", "evaluate_extraction"}),
+    ],
+)
 def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, path, stages):
     code = built / path
     original = code.read_text()
@@ -185,11 +230,35 @@ def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, pat
 
 def test_every_output_carries_provenance(built):
     env = dict(os.environ, PYTHONPATH=str(built))
-    for name in ["frames.h5", "reference_mask.png", "masks.h5", "background.h5", "dehaze/model.pt", "smoke.h5",
-                 "extraction_metrics.json", "smoke.png", "cameras.h5", "points.h5", "views.h5", "physical.h5", "visual.h5",
-                 "asset.h5", "predictions.h5", "metrics.json", "sim/wind.h5", "sim/obstacle.png", "export.done"]:
-        shown = subprocess.run([sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
-                               cwd=built, env=env, capture_output=True, text=True, check=True).stdout
+    for name in [
+        "frames.h5",
+        "reference_mask.png",
+        "masks.h5",
+        "background.h5",
+        "dehaze/model.pt",
+        "smoke.h5",
+        "extraction_metrics.json",
+        "smoke.png",
+        "cameras.h5",
+        "points.h5",
+        "views.h5",
+        "physical.h5",
+        "visual.h5",
+        "asset.h5",
+        "predictions.h5",
+        "metrics.json",
+        "sim/wind.h5",
+        "sim/obstacle.png",
+        "export.done",
+    ]:
+        shown = subprocess.run(
+            [sys.executable, "-m", "wildsmoke.cli", "inspect", f"results/toy/{name}"],
+            cwd=built,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         assert "stage: " in shown and "wildsmoke version: 0.1.0" in shown and "params: " in shown, name
         assert re.search(r"input \w+: \S+ sha256 [0-9a-f]{16}", shown), name
 
@@ -210,8 +279,12 @@ def test_between_workflow_cache_serves_another_scene_in_another_checkout(tmp_pat
 
 
 def _scene_yaml(name, **entry):
-    base = {"video": "data/toy/video.mp4", "reference_mask": "data/toy/reference_mask.png", "smoke": "light",
-            "frames": {"total": 32, "train": 28}}
+    base = {
+        "video": "data/toy/video.mp4",
+        "reference_mask": "data/toy/reference_mask.png",
+        "smoke": "light",
+        "frames": {"total": 32, "train": 28},
+    }
     base.update(entry)
     return json.dumps({"scenes": {name: base}})
 
@@ -220,7 +293,11 @@ def _scene_yaml(name, **entry):
     "entry, stage, message",
     [
         ({"video": "bad/corrupt.mp4"}, "ingest", r"bad/corrupt.mp4: (cannot open as a video|no frame could be decoded)"),
-        ({"frames": {"total": 40, "train": 36}}, "ingest", r"data/toy/video.mp4: decoded 32 frames, expected at least frames.total = 40"),
+        (
+            {"frames": {"total": 40, "train": 36}},
+            "ingest",
+            r"data/toy/video.mp4: decoded 32 frames, expected at least frames.total = 40",
+        ),
         ({"reference_mask": "bad/small.png"}, "annotate", r"bad/small.png: mask is 10x10 \(WxH\), expected the video's 96x96"),
         ({"reference_mask": "bad/empty.png"}, "annotate", r"bad/empty.png: the reference mask marks no smoke"),
         ({"masks": "bad/masks"}, "masks", r"bad/masks: holds 1 mask PNGs, expected one a frame, frames.total = 32"),
@@ -262,7 +339,7 @@ def test_a_corrupt_result_stops_the_run_with_one_line_and_loses_nothing(built, t
         lines = [line for line in output.splitlines() if line.startswith("wildsmoke: error:")]
         assert len(lines) == 1, output[-3000:]
         assert "results/toy/masks.h5 is unreadable (not a readable HDF5 file" in lines[0]
-        assert "rule masks makes it: rebuild it with --forcerun masks, or delete it" in lines[0]
+        assert "rule masks makes it; rebuild it with --forcerun masks, or delete it" in lines[0]
         assert others == {p: p.stat().st_mtime_ns for p in others if p.exists()} and all(p.exists() for p in others)
     snakemake(root, TARGET, "--forcerun", "masks")
     assert h5_problem(masks) is None
@@ -281,8 +358,13 @@ def test_ablation_table_has_every_row_and_finite_scores(built):
     snakemake(built, "results/toy/ablation.md")
     table = (built / "results" / "toy" / "ablation.md").read_text()
     rows = json.loads((built / "results" / "toy" / "ablation.json").read_text())["rows"]
-    assert [r["row"] for r in rows] == ["baseline", "+ smoke extraction", "+ point initialisation", "+ local pose perturbation",
-                                        "+ multi-view supervision"]
+    assert [r["row"] for r in rows] == [
+        "baseline",
+        "+ smoke extraction",
+        "+ point initialisation",
+        "+ local pose perturbation",
+        "+ multi-view supervision",
+    ]
     for row in rows:
         for key in ("novel_view", "future_input_view", "future_novel_view"):
             assert 0 < row["scores"][key]["psnr"] < 100, (row["row"], key)
@@ -292,16 +374,22 @@ def test_ablation_table_has_every_row_and_finite_scores(built):
 def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, tmp_path):
     import h5py
 
-    from wildsmoke.extract import masked_smoke
-    from wildsmoke.metrics import psnr
+    from wildsmoke.clean.extract import masked_smoke
+    from wildsmoke.core.metrics import psnr
 
     override = tmp_path / "dense.yaml"
     override.write_text(_scene_yaml("toy_dense", smoke="dense", gt="data/toy/gt.npz"))
     configs = ("config.yaml", "tests/fast.yaml", str(override))
     target = "results/toy_dense/extraction_metrics.json"
     # no dehaze; the cameras (builtin here: the scene has no dust3r.npz) would give the depth that reveals the background
-    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {"ingest", "annotate", "masks", "cameras", "extract",
-                                                                             "evaluate_extraction"}
+    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {
+        "ingest",
+        "annotate",
+        "masks",
+        "cameras",
+        "extract",
+        "evaluate_extraction",
+    }
     snakemake(built, target, configs=configs)
     results = built / "results" / "toy_dense"
     with h5py.File(results / "smoke.h5") as f:

@@ -1,8 +1,7 @@
 """wildsmoke: a dynamic 3D smoke asset from a single video in the wild.
 
-Layers (see ``wildsmoke/README.md``): pure numerics (``imaging``, ``metrics``,
-``masks``, ``dehaze``, ``extract``) <- formats and configs (``io``, ``config``)
-<- the thin Snakemake scripts and the ``wildsmoke`` CLI.
+One subpackage per phase of the paper (``wildsmoke/README.md`` maps them); ``io`` and ``config``
+read and write, the numerics do not; the thin Snakemake scripts and the ``wildsmoke`` CLI call them.
 """
 
 __version__ = "0.1.0"

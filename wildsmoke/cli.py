@@ -154,8 +154,9 @@ def _report_lines(path: Path) -> tuple[list[str], dict | None]:
     lines = [f"{k}: {v}" for k, v in sorted(_object(content.get("metrics", {}), "metrics").items())]
     for name, v in _object(content.get("vdb", {}), "vdb").items():
         v = _object(v, f"vdb {name}", "files", "first", "max_value_error")
-        lines.append(f"vdb {name}: {v['files']} files from {v['first']}, read back with largest value error "
-                     f"{v['max_value_error']}")
+        lines.append(
+            f"vdb {name}: {v['files']} files from {v['first']}, read back with largest value error {v['max_value_error']}"
+        )
     if "ply" in content:
         ply = _object(content["ply"], "ply", "files", "first")
         lines.append(f"ply: {ply['files']} files from {ply['first']}")
@@ -167,10 +168,12 @@ def _vdb_lines(path: Path) -> tuple[list[str], dict | None]:
 
     lines = []
     for name, grid in read_vdb(path).items():
-        lines.append(f"grid {name} ({grid.value_type}): {int(grid.active.sum()) if grid.values.size else 0} active voxels "
-                     f"from index {grid.index_min.tolist()}, voxel size {grid.voxel_size.tolist()}, "
-                     f"translation {np.round(grid.translation, 6).tolist()}, metadata "
-                     f"{ {k: v for k, v in grid.metadata.items() if isinstance(v, str)} }")
+        lines.append(
+            f"grid {name} ({grid.value_type}): {int(grid.active.sum()) if grid.values.size else 0} active voxels "
+            f"from index {grid.index_min.tolist()}, voxel size {grid.voxel_size.tolist()}, "
+            f"translation {np.round(grid.translation, 6).tolist()}, metadata "
+            f"{ {k: v for k, v in grid.metadata.items() if isinstance(v, str)} }"
+        )
     return lines, None
 
 
@@ -190,7 +193,9 @@ def _pt_lines(path: Path) -> tuple[list[str], dict | None]:
             with zipfile.ZipFile(file) as archive:
                 damaged = archive.testzip()
         except ZIP_ERRORS as error:
-            raise ValueError(f"{path}: not a readable zip archive, as torch.save writes ({error or type(error).__name__})") from error
+            raise ValueError(
+                f"{path}: not a readable zip archive, as torch.save writes ({error or type(error).__name__})"
+            ) from error
     if damaged is not None:
         raise ValueError(f"{path}: corrupt: archive member {damaged!r} fails its CRC")
     content = _object(read_torch_checkpoint(path), "the checkpoint")
@@ -201,8 +206,15 @@ def _pt_lines(path: Path) -> tuple[list[str], dict | None]:
     return lines, content.get("provenance")
 
 
-READERS = {".h5": _h5_lines, ".png": _png_lines, ".json": _report_lines, ".done": _report_lines,
-           ".pt": _pt_lines, ".vdb": _vdb_lines, ".ply": _ply_lines}
+READERS = {
+    ".h5": _h5_lines,
+    ".png": _png_lines,
+    ".json": _report_lines,
+    ".done": _report_lines,
+    ".pt": _pt_lines,
+    ".vdb": _vdb_lines,
+    ".ply": _ply_lines,
+}
 
 
 def inspect(path: Path) -> str:

@@ -65,8 +65,11 @@ def check_prompts(config: dict) -> None:
             continue
         given = [k for k in PROMPTS if k in scene]
         if len(given) != 1:
-            detail = ("has both: " + ", ".join(f"{k} = {scene[k]!r}" for k in PROMPTS) if given
-                      else "has neither: reference_mask is a png of the reference frame (nonzero = smoke), box is " + BOX_FORM)
+            detail = (
+                "has both: " + ", ".join(f"{k} = {scene[k]!r}" for k in PROMPTS)
+                if given
+                else "has neither: reference_mask is a png of the reference frame (nonzero = smoke), box is " + BOX_FORM
+            )
             raise ConfigError(f"config: scenes.{name}: give exactly one of `box` or `reference_mask` ({detail})")
         if "box" in scene:
             problem = _box_problem(scene["box"])
@@ -75,8 +78,10 @@ def check_prompts(config: dict) -> None:
         reference, frames = reference_frame(scene), scene.get("frames")
         total = frames.get("total") if isinstance(frames, dict) else None
         if isinstance(reference, int) and isinstance(total, int) and reference >= total > 0:  # total < 2: the schema's error
-            raise ConfigError(f"config: scenes.{name}.reference_frame = {reference}: the clip keeps frames 0..{total - 1} "
-                              f"(frames.total = {total}); expected the frame that {given[0]} annotates")
+            raise ConfigError(
+                f"config: scenes.{name}.reference_frame = {reference}: the clip keeps frames 0..{total - 1} "
+                f"(frames.total = {total}); expected the frame that {given[0]} annotates"
+            )
 
 
 def schema_errors(config: dict, schema_path: str | os.PathLike) -> None:
@@ -107,14 +112,15 @@ def check_scenes(config: dict) -> None:
         frames = scene["frames"]
         if frames["train"] > frames["total"]:
             raise ConfigError(
-                f"config: scenes.{name}.frames.train = {frames['train']}: expected at most "
-                f"frames.total = {frames['total']}"
+                f"config: scenes.{name}.frames.train = {frames['train']}: expected at most frames.total = {frames['total']}"
             )
         for scenario, settings in scene.get("simulate", {}).items():
             start = settings.get("frame")
             if start is not None and start >= frames["total"]:
-                raise ConfigError(f"config: scenes.{name}.simulate.{scenario}.frame = {start}: expected a frame of the "
-                                  f"asset, below frames.total = {frames['total']}")
+                raise ConfigError(
+                    f"config: scenes.{name}.simulate.{scenario}.frame = {start}: expected a frame of the "
+                    f"asset, below frames.total = {frames['total']}"
+                )
 
 
 def stage_config(cls, section: dict, key: str):
@@ -142,8 +148,12 @@ def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:
 # and the entry becomes a scene of ``scenes`` that reads them.
 SUITE_FILE = "results/synthetic/{name}/{file}"
 # Each stage's metrics file in results/{scene}/ that the suite's report reads.
-SUITE_STAGE_FILES = {"extraction": "extraction_metrics.json", "cameras": "camera_metrics.json",
-                     "views": "view_metrics.json", "asset": "metrics.json"}
+SUITE_STAGE_FILES = {
+    "extraction": "extraction_metrics.json",
+    "cameras": "camera_metrics.json",
+    "views": "view_metrics.json",
+    "asset": "metrics.json",
+}
 SUITE_INPUTS = {"video": "video.mp4", "reference_mask": "reference_mask.png", "dust3r": "dust3r.npz", "gt": "gt.npz"}
 TRAIN_FRACTION = 0.89  # training frames of a clip (DESIGN.md: train = round(0.89 * frames))
 
@@ -161,5 +171,9 @@ def add_suite_scenes(config: dict) -> None:
             raise ConfigError(f"config: suite.{name}: a scene of that name exists already in `scenes`; rename one")
         entry = {key: SUITE_FILE.format(name=name, file=file) for key, file in SUITE_INPUTS.items()}
         total = settings["frames"]
-        scenes[name] = {**entry, "smoke": settings["smoke"], "frames": {"total": total, "train": train_frames(total)},
-                        "reference_frame": reference_frame(settings)}
+        scenes[name] = {
+            **entry,
+            "smoke": settings["smoke"],
+            "frames": {"total": total, "train": train_frames(total)},
+            "reference_frame": reference_frame(settings),
+        }

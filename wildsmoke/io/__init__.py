@@ -1,1 +1,0 @@
-"""Formats: reading inputs and writing stage outputs atomically, with provenance."""

@@ -7,6 +7,7 @@ provenance. Every dataset carries ``units`` and ``shape`` attributes.
 """
 
 import os
+from typing import NamedTuple
 
 import h5py
 import numpy as np
@@ -29,13 +30,68 @@ PHYSICAL_FIELDS = {
 UNIT_NORM_TOLERANCE = 1e-3  # |q| of a stored rotation must be 1 within this
 
 
+class AssetCameras(NamedTuple):
+    """``/cameras`` of an asset: c2w (T,4,4) OpenGL, K (T,3,3) px; width, height (px), fps; the root's train_frames."""
+
+    c2w: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+    fps: float
+    train_frames: int
+
+
+class Grid(NamedTuple):
+    """Density (T,X,Y,Z) and velocity (T,X,Y,Z,3, world units / s) on cells of ``voxel_size`` from ``origin`` (3,)."""
+
+    density: np.ndarray
+    velocity: np.ndarray
+    origin: np.ndarray
+    voxel_size: float
+
+
+def read_cameras(path: str | os.PathLike) -> AssetCameras:
+    """The asset's cameras (a missing group or attribute raises ValueError naming the file)."""
+    with open_h5(path) as f:
+        try:
+            cameras = f["cameras"]
+            return AssetCameras(
+                cameras["c2w"][()],
+                cameras["K"][()],
+                int(cameras.attrs["width"]),
+                int(cameras.attrs["height"]),
+                float(cameras.attrs["fps"]),
+                int(f.attrs["train_frames"]),
+            )
+        except KeyError as error:
+            raise ValueError(f"{path}: not an asset ({error}); see docs/asset.md") from None
+
+
+def read_grid(path: str | os.PathLike, frames: slice | int = slice(None)) -> Grid:
+    """The asset's ``/grid`` at ``frames`` (an int reads one frame: density (X,Y,Z), velocity (X,Y,Z,3))."""
+    with open_h5(path) as f:
+        if "grid" not in f:
+            raise ValueError(f"{path}: not an asset (no /grid); see docs/asset.md")
+        grid = f["grid"]
+        return Grid(
+            grid["density"][frames], grid["velocity"][frames], np.asarray(grid.attrs["origin"]), float(grid.attrs["voxel_size"])
+        )
+
+
+def read_simulation(path: str | os.PathLike) -> Grid:
+    """A simulation's states, ``sim/{scenario}.h5`` (the simulate stage's output): density (S,X,Y,Z), velocity (S,X,Y,Z,3)."""
+    with open_h5(path) as f:
+        return Grid(f["density"][()], f["velocity"][()], np.asarray(f.attrs["origin"]), float(f.attrs["voxel_size"]))
+
+
 def _concat(frames: list[dict[str, np.ndarray]], fields: dict) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     offsets = row_offsets([len(f["positions"]) for f in frames])
     return offsets, {name: np.concatenate([f[name] for f in frames]).astype(np.float32) for name in fields}
 
 
-def write_asset(path: str | os.PathLike, cameras: dict, visual: list[dict], physical: list[dict], grid: dict,
-                attrs: dict, provenance: dict) -> None:
+def write_asset(
+    path: str | os.PathLike, cameras: dict, visual: list[dict], physical: list[dict], grid: dict, attrs: dict, provenance: dict
+) -> None:
     """Write asset.h5 atomically.
 
     ``cameras``: c2w (T,4,4), K (T,3,3), width, height, fps. ``visual``/``physical``: one dict of
@@ -45,11 +101,16 @@ def write_asset(path: str | os.PathLike, cameras: dict, visual: list[dict], phys
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             group = f.create_group("cameras")
-            _dataset(group, "c2w", cameras["c2w"], "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "(T, 4, 4)")
+            _dataset(
+                group, "c2w", cameras["c2w"], "camera-to-world, OpenGL (x right, y up, looks along -z), world units", "(T, 4, 4)"
+            )
             _dataset(group, "K", cameras["K"], "intrinsics, pixels of width x height", "(T, 3, 3)")
             for key in ("width", "height", "fps"):
                 group.attrs[key] = cameras[key]
-            for name, frames, fields, count in (("visual", visual, VISUAL_FIELDS, "N"), ("physical", physical, PHYSICAL_FIELDS, "M")):
+            for name, frames, fields, count in (
+                ("visual", visual, VISUAL_FIELDS, "N"),
+                ("physical", physical, PHYSICAL_FIELDS, "M"),
+            ):
                 group = f.create_group(name)
                 offsets, arrays = _concat(frames, fields)
                 _dataset(group, "offsets", offsets, "frame t holds rows offsets[t]:offsets[t+1]", "(T+1,)")
@@ -57,7 +118,9 @@ def write_asset(path: str | os.PathLike, cameras: dict, visual: list[dict], phys
                     shape = f"({count}{''.join(', ' + str(s) for s in trailing)})"
                     _dataset(group, field, arrays[field], units, shape)
             group = f.create_group("grid")
-            _dataset(group, "density", grid["density"], "sum of o_i phi_i(x) over visual particles (opacity units)", "(T, X, Y, Z)")
+            _dataset(
+                group, "density", grid["density"], "sum of o_i phi_i(x) over visual particles (opacity units)", "(T, X, Y, Z)"
+            )
             _dataset(group, "velocity", grid["velocity"], "world units per second, components (x, y, z)", "(T, X, Y, Z, 3)")
             group.attrs["origin"] = np.asarray(grid["origin"], np.float32)
             group.attrs["voxel_size"] = float(grid["voxel_size"])

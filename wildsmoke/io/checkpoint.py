@@ -32,29 +32,37 @@ def read_torch_checkpoint(path: str | os.PathLike) -> object:
     with open(path, "rb") as handle:
         head = handle.read(4)
     if not head.startswith(TORCH_SIGNATURES):
-        raise ValueError(f"{path}: not a torch checkpoint (starts with {head!r}, expected a zip archive {ZIP_SIGNATURE!r} "
-                         "as torch.save writes, or a legacy pickle)")
+        raise ValueError(
+            f"{path}: not a torch checkpoint (starts with {head!r}, expected a zip archive {ZIP_SIGNATURE!r} "
+            "as torch.save writes, or a legacy pickle)"
+        )
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as error:
         refused = re.search(r"Unsupported global: GLOBAL (\S+)", str(error))
         if refused:
-            raise ValueError(f"{path}: holds a {refused.group(1)} object, which weights_only loading refuses: "
-                             "expected only tensors in plain containers (a state dict)") from None
-        raise ValueError(f"{path}: cannot read as a torch checkpoint (truncated or not a torch file: "
-                         f"{_first_line(error)}): expected a file written by torch.save") from None
+            raise ValueError(
+                f"{path}: holds a {refused.group(1)} object, which weights_only loading refuses: "
+                "expected only tensors in plain containers (a state dict)"
+            ) from None
+        raise ValueError(
+            f"{path}: cannot read as a torch checkpoint (truncated or not a torch file: "
+            f"{_first_line(error)}): expected a file written by torch.save"
+        ) from None
     except Exception as error:  # zip and pickle errors of a truncated or foreign file
-        raise ValueError(f"{path}: cannot read as a torch checkpoint (truncated or not a torch file: "
-                         f"{type(error).__name__}: {_first_line(error)}): expected a file written by torch.save") from None
+        raise ValueError(
+            f"{path}: cannot read as a torch checkpoint (truncated or not a torch file: "
+            f"{type(error).__name__}: {_first_line(error)}): expected a file written by torch.save"
+        ) from None
 
 
 def load_dehaze_weights(model: torch.nn.Module, path: str | os.PathLike) -> None:
     """Read the official DehazeFormer checkpoint at ``path`` into ``model``, checked first.
 
     Errors (not a torch file, wrong keys or shapes, non-finite tensors:
-    :func:`wildsmoke.dehaze.load_official_weights`) name the file; the model is untouched then.
+    :func:`wildsmoke.clean.dehaze.network.load_official_weights`) name the file; the model is untouched then.
     """
-    from wildsmoke.dehaze import load_official_weights
+    from wildsmoke.clean.dehaze.network import load_official_weights
 
     raw = read_torch_checkpoint(path)
     try:

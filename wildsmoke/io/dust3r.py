@@ -17,7 +17,8 @@ import zlib
 
 import numpy as np
 
-from wildsmoke.cameras import DUST3R_MIN_CONF, MIN_FOCAL_PX
+from wildsmoke.cameras.dust3r import DUST3R_MIN_CONF
+from wildsmoke.core.geometry import MIN_FOCAL_PX
 
 DUST3R_ARRAYS = ("poses", "focals", "pp", "pts3d", "conf")  # dust3r.npz (DESIGN.md)
 
@@ -70,21 +71,23 @@ def _read_arrays(path) -> dict[str, np.ndarray]:
     with _open(path) as npz:
         missing = [k for k in DUST3R_ARRAYS if k not in npz.files]
         if missing:
-            raise ValueError(f"{path}: missing arrays {missing}; expected {list(DUST3R_ARRAYS)} (DESIGN.md), "
-                             f"has {sorted(npz.files)}")
+            raise ValueError(
+                f"{path}: missing arrays {missing}; expected {list(DUST3R_ARRAYS)} (DESIGN.md), has {sorted(npz.files)}"
+            )
         arrays = {}
         for k in DUST3R_ARRAYS:
             try:
                 arrays[k] = npz[k]
             except ValueError as error:
                 if "allow_pickle" in str(error):
-                    raise ValueError(f"{path}: array {k} holds Python objects (pickled data, not read); "
-                                     f"expected a numeric array") from None
-                raise ValueError(f"{path}: cannot read array {k} ({error}); expected a numeric array "
-                                 f"as np.savez writes") from None
+                    raise ValueError(
+                        f"{path}: array {k} holds Python objects (pickled data, not read); expected a numeric array"
+                    ) from None
+                raise ValueError(
+                    f"{path}: cannot read array {k} ({error}); expected a numeric array as np.savez writes"
+                ) from None
             except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as error:
-                raise ValueError(f"{path}: cannot read array {k} ({error}); the archive is damaged or "
-                                 f"truncated") from None
+                raise ValueError(f"{path}: cannot read array {k} ({error}); the archive is damaged or truncated") from None
     for k, a in arrays.items():
         if not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
             raise ValueError(f"{path}: {k} has dtype {a.dtype}; expected a real numeric array (float or int)")
@@ -100,8 +103,7 @@ def _check_shapes(path, arrays: dict[str, np.ndarray], frames: int) -> None:
         raise ValueError(f"{path}: poses has {n} frames, expected at least frames.total = {frames}")
     pts3d = arrays["pts3d"]
     if pts3d.ndim != 4 or pts3d.shape[0] != n or pts3d.shape[-1] != 3 or min(pts3d.shape[1:3]) < 1:
-        raise ValueError(f"{path}: pts3d has shape {pts3d.shape}; expected (N,H,W,3) = ({n},H,W,3), "
-                         f"N = {n} poses, H, W >= 1")
+        raise ValueError(f"{path}: pts3d has shape {pts3d.shape}; expected (N,H,W,3) = ({n},H,W,3), N = {n} poses, H, W >= 1")
     h, w = pts3d.shape[1:3]
     for k, shapes, wanted in (
         ("focals", [(n,), (n, 1)], f"({n},) or ({n},1)"),
@@ -118,17 +120,17 @@ def _first_bad(array: np.ndarray) -> int:
 
 
 def _check_cameras(path, arrays: dict[str, np.ndarray]) -> None:
-    for k, what in (("poses", "camera-to-world matrices"), ("focals", "focal lengths in px"),
-                    ("pp", "principal points in px")):
+    for k, what in (("poses", "camera-to-world matrices"), ("focals", "focal lengths in px"), ("pp", "principal points in px")):
         bad = ~np.isfinite(arrays[k])
         if bad.any():
-            raise ValueError(f"{path}: {k} has {int(bad.sum())} NaN or inf values (first in frame "
-                             f"{_first_bad(arrays[k])}); expected finite {what}")
+            raise ValueError(
+                f"{path}: {k} has {int(bad.sum())} NaN or inf values (first in frame "
+                f"{_first_bad(arrays[k])}); expected finite {what}"
+            )
     focals = arrays["focals"].reshape(-1)
     if np.any(focals <= MIN_FOCAL_PX):
         t = int(np.argmin(focals))
-        raise ValueError(f"{path}: focals[{t}] = {float(focals[t]):.6g}; expected focal lengths > 0 px "
-                         f"(at least {MIN_FOCAL_PX})")
+        raise ValueError(f"{path}: focals[{t}] = {float(focals[t]):.6g}; expected focal lengths > 0 px (at least {MIN_FOCAL_PX})")
 
 
 def _check_pointmaps(path, arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, dict[str, float]]:
@@ -141,12 +143,15 @@ def _check_pointmaps(path, arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, d
             raise ValueError(
                 f"{path}: {k} is finite at {fraction:.1%} of its pixels (frames 0-{len(finite_pts) - 1}); "
                 f"expected at least {DUST3R_MIN_FINITE_FRACTION:.0%} (DUSt3R gives every pixel a "
-                f"{'point' if k == 'pts3d' else 'confidence'}: the export is broken; save it again)")
+                f"{'point' if k == 'pts3d' else 'confidence'}: the export is broken; save it again)"
+            )
     low = finite_conf & (arrays["conf"] < DUST3R_MIN_CONF)
     if low.any():
-        raise ValueError(f"{path}: conf has {int(low.sum())} values below {DUST3R_MIN_CONF:g} (min "
-                         f"{float(arrays['conf'][low].min()):.4g}); expected DUSt3R's raw confidence "
-                         f"scene.im_conf (>= {DUST3R_MIN_CONF:g}), not a normalised or log confidence")
+        raise ValueError(
+            f"{path}: conf has {int(low.sum())} values below {DUST3R_MIN_CONF:g} (min "
+            f"{float(arrays['conf'][low].min()):.4g}); expected DUSt3R's raw confidence "
+            f"scene.im_conf (>= {DUST3R_MIN_CONF:g}), not a normalised or log confidence"
+        )
     return finite_pts & finite_conf, fractions
 
 
@@ -160,7 +165,7 @@ def read_dust3r(path: str | os.PathLike, frames: int) -> Dust3rArrays:
     confidences below 1, and pts3d or conf finite at fewer than DUST3R_MIN_FINITE_FRACTION of
     the clip's pixels. Above that, a pixel whose point or confidence is not finite is dropped:
     its point is NaN and its confidence DUST3R_MIN_CONF, which no confidence threshold keeps
-    (:func:`wildsmoke.cameras.from_dust3r`). The fractions are logged and returned (attributes
+    (:func:`wildsmoke.cameras.dust3r.from_dust3r`). The fractions are logged and returned (attributes
     of the result, :class:`Dust3rArrays`).
     """
     arrays = _read_arrays(path)
@@ -175,10 +180,16 @@ def read_dust3r(path: str | os.PathLike, frames: int) -> Dust3rArrays:
         pts_dtype = arrays["pts3d"].dtype if np.issubdtype(arrays["pts3d"].dtype, np.floating) else np.float32
         result["pts3d"] = np.where(valid[..., None], arrays["pts3d"], np.nan).astype(pts_dtype)
         result["conf"] = np.where(valid, arrays["conf"], DUST3R_MIN_CONF).astype(arrays["conf"].dtype)
-        log.warning("%s: pts3d finite at %.1f%%, conf at %.1f%% of the pixels: using the %.1f%% where both are "
-                    "(the rest count as not confident)", path, 100 * fractions["pts3d"], 100 * fractions["conf"],
-                    100 * result.valid_fraction)
+        log.warning(
+            "%s: pts3d finite at %.1f%%, conf at %.1f%% of the pixels: using the %.1f%% where both are "
+            "(the rest count as not confident)",
+            path,
+            100 * fractions["pts3d"],
+            100 * fractions["conf"],
+            100 * result.valid_fraction,
+        )
     else:
-        log.info("%s: %d frames, pointmaps %dx%d, every pixel finite", path, frames, arrays["pts3d"].shape[2],
-                 arrays["pts3d"].shape[1])
+        log.info(
+            "%s: %d frames, pointmaps %dx%d, every pixel finite", path, frames, arrays["pts3d"].shape[2], arrays["pts3d"].shape[1]
+        )
     return result

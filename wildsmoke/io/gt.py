@@ -68,8 +68,9 @@ def _check(path: Path, name: str, array: np.ndarray, frames: int | None, sizes: 
         raise ValueError(f"{path}: {name} = {float(array)!r}, expected > 0")
 
 
-def read_gt(path: str | os.PathLike, names: tuple[str, ...], frames: int | None = None,
-            purpose: str = "the evaluation") -> dict[str, np.ndarray]:
+def read_gt(
+    path: str | os.PathLike, names: tuple[str, ...], frames: int | None = None, purpose: str = "the evaluation"
+) -> dict[str, np.ndarray]:
     """The arrays ``names`` of the ``gt.npz`` at ``path``, checked; per-frame ones cut to ``frames``.
 
     frames: frames.total, or None to take every frame. purpose: who needs the arrays, for the
@@ -84,23 +85,29 @@ def read_gt(path: str | os.PathLike, names: tuple[str, ...], frames: int | None 
     try:
         npz = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as error:
-        raise ValueError(f"{path}: cannot read as an npz archive ({type(error).__name__}: "
-                         f"{str(error).splitlines()[0] if str(error) else ''}): expected gt.npz written by numpy.savez") from None
+        raise ValueError(
+            f"{path}: cannot read as an npz archive ({type(error).__name__}: "
+            f"{str(error).splitlines()[0] if str(error) else ''}): expected gt.npz written by numpy.savez"
+        ) from None
     if not isinstance(npz, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path}: holds a single array {getattr(npz, 'shape', '')}, expected an npz archive of named "
-                         "arrays (DESIGN.md)")
+        raise ValueError(
+            f"{path}: holds a single array {getattr(npz, 'shape', '')}, expected an npz archive of named arrays (DESIGN.md)"
+        )
     out, sizes = {}, {}
     with npz:
         missing = [n for n in names if n not in npz.files]
         if missing:
-            raise ValueError(f"{path}: missing arrays {missing}: {purpose} needs {list(names)} "
-                             f"(has {sorted(npz.files)}; format in DESIGN.md)")
+            raise ValueError(
+                f"{path}: missing arrays {missing}: {purpose} needs {list(names)} (has {sorted(npz.files)}; format in DESIGN.md)"
+            )
         for name in names:
             try:
                 array = npz[name]
             except (ValueError, OSError, EOFError, zipfile.BadZipFile) as error:
-                raise ValueError(f"{path}: array {name} cannot be read ({type(error).__name__}: "
-                                 f"{str(error).splitlines()[0] if str(error) else ''}): expected a plain numeric array") from None
+                raise ValueError(
+                    f"{path}: array {name} cannot be read ({type(error).__name__}: "
+                    f"{str(error).splitlines()[0] if str(error) else ''}): expected a plain numeric array"
+                ) from None
             _check(path, name, array, frames, sizes)
             if GT_SHAPES[name][:1] == ("T",) and frames is not None:
                 array = array[:frames]

@@ -3,12 +3,13 @@
 import contextlib
 import json
 import os
+from pathlib import Path
 
 import h5py
 import numpy as np
 
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.formats import check_dataset
+from wildsmoke.io.formats import KINDS, check_dataset, dataset_format
 from wildsmoke.io.provenance import dumps
 
 COMPRESSION = "gzip"
@@ -19,20 +20,26 @@ def write_h5(
     datasets: dict[str, np.ndarray],
     provenance: dict,
     attrs: dict | None = None,
-    dataset_attrs: dict[str, dict] | None = None,
+    kind: str | None = None,
 ) -> None:
     """Write ``datasets`` to ``path`` atomically; ``attrs`` go on the root, beside ``provenance``.
 
-    ``dataset_attrs[name]`` (for example ``{"units": ..., "shape": ...}``) go on each dataset.
+    Each dataset gets its ``units`` and ``shape`` attributes from ``wildsmoke/io/formats.py``,
+    for a file of ``kind`` (default: the file's name). A stage output (a kind listed there) may
+    hold only declared datasets: an undeclared one raises ValueError before anything is written.
     """
-    dataset_attrs = dataset_attrs or {}
+    kind = kind or Path(path).name
+    formats = {name: dataset_format(path, name, kind) for name in datasets}
+    undeclared = [name for name, found in formats.items() if found is None]
+    if kind in KINDS and undeclared:
+        raise ValueError(f"{path}: datasets {undeclared} of {kind} are not declared in wildsmoke/io/formats.py")
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for name, data in datasets.items():
                 data = np.asarray(data)
                 ds = f.create_dataset(name, data=data, compression=COMPRESSION if data.size > 1 else None)
-                for key, value in dataset_attrs.get(name, {}).items():
-                    ds.attrs[key] = value
+                if formats[name] is not None:
+                    ds.attrs.update(formats[name].attributes())
             for key, value in (attrs or {}).items():
                 f.attrs[key] = value
             f.attrs["provenance"] = dumps(provenance)
@@ -45,8 +52,10 @@ def open_h5(path: str | os.PathLike):
         with h5py.File(path, "r") as f:
             yield f
     except OSError as error:
-        raise ValueError(f"{path}: not a readable HDF5 file ({str(error).strip()}); rebuild it: delete it, or rerun "
-                         "the rule that makes it with --forcerun RULE") from None
+        raise ValueError(
+            f"{path}: not a readable HDF5 file ({str(error).strip()}); rebuild it: delete it, or rerun "
+            "the rule that makes it with --forcerun RULE"
+        ) from None
 
 
 def read_h5(path: str | os.PathLike, *names: str) -> tuple:
@@ -65,7 +74,7 @@ def row_offsets(counts) -> np.ndarray:
 
 def split_rows(values: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
     """Concatenated rows (P,...) and their ``row_offsets`` (T+1,) -> T arrays, frame by frame."""
-    return [values[offsets[t]:offsets[t + 1]] for t in range(len(offsets) - 1)]
+    return [values[offsets[t] : offsets[t + 1]] for t in range(len(offsets) - 1)]
 
 
 def dataset_names(path: str | os.PathLike) -> set[str]:

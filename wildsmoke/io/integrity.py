@@ -51,7 +51,7 @@ def _read_through(dataset) -> None:
     row_bytes = max(1, dataset.dtype.itemsize * int(np.prod(dataset.shape[1:], dtype=np.int64)))
     step = max(1, READ_SLAB_BYTES // row_bytes)
     for first in range(0, dataset.shape[0], step):
-        dataset[first:first + step]
+        dataset[first : first + step]
 
 
 def png_problem(path: str | os.PathLike) -> str | None:

@@ -13,22 +13,50 @@ import numpy as np
 from wildsmoke.io.atomic import atomic_path
 
 SH_C0 = 0.28209479177387814  # band-0 real spherical harmonic, 1 / (2 sqrt(pi)): colour = 0.5 + SH_C0 * f_dc
-PROPERTIES = ("x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
-              "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3")
+PROPERTIES = (
+    "x",
+    "y",
+    "z",
+    "nx",
+    "ny",
+    "nz",
+    "f_dc_0",
+    "f_dc_1",
+    "f_dc_2",
+    "opacity",
+    "scale_0",
+    "scale_1",
+    "scale_2",
+    "rot_0",
+    "rot_1",
+    "rot_2",
+    "rot_3",
+)
 OPACITY_EPS = 1e-6  # opacities clipped to [eps, 1 - eps] so the stored logit is finite (|logit| <= 13.8)
 MIN_SCALE = 1e-12  # std-devs floored here so the stored log is finite (log >= -27.6)
 MIN_QUAT_NORM = 1e-12  # a shorter quaternion carries no rotation: stored as the identity
 HEADER_END = b"end_header\n"
 
 
-def write_splat_ply(path: str | os.PathLike, positions: np.ndarray, colors: np.ndarray, scales: np.ndarray,
-                    opacities: np.ndarray, rotations: np.ndarray) -> None:
+def write_splat_ply(
+    path: str | os.PathLike,
+    positions: np.ndarray,
+    colors: np.ndarray,
+    scales: np.ndarray,
+    opacities: np.ndarray,
+    rotations: np.ndarray,
+) -> None:
     """Write N Gaussians atomically: positions (N,3), colors (N,) grey in [0,1], scales (N,3) std-devs
     (world units), opacities (N,) in [0,1], rotations (N,4) quaternions (w, x, y, z), normalised here."""
     n = len(np.asarray(positions))
     arrays = {}
-    for name, value, trailing in (("positions", positions, (3,)), ("colors", colors, ()), ("scales", scales, (3,)),
-                                  ("opacities", opacities, ()), ("rotations", rotations, (4,))):
+    for name, value, trailing in (
+        ("positions", positions, (3,)),
+        ("colors", colors, ()),
+        ("scales", scales, (3,)),
+        ("opacities", opacities, ()),
+        ("rotations", rotations, (4,)),
+    ):
         value = np.asarray(value, np.float64)
         if value.shape != (n, *trailing):
             raise ValueError(f"{name}: expected shape {(n, *trailing)}, got {value.shape}")
@@ -38,8 +66,14 @@ def write_splat_ply(path: str | os.PathLike, positions: np.ndarray, colors: np.n
     opacity = np.clip(arrays["opacities"], OPACITY_EPS, 1 - OPACITY_EPS)
     norm = np.linalg.norm(arrays["rotations"], axis=1, keepdims=True)
     rotations = np.where(norm > MIN_QUAT_NORM, arrays["rotations"] / np.maximum(norm, MIN_QUAT_NORM), [1, 0, 0, 0])
-    columns = [arrays["positions"], np.zeros((n, 3)), np.repeat((arrays["colors"][:, None] - 0.5) / SH_C0, 3, axis=1),
-               np.log(opacity / (1 - opacity))[:, None], np.log(np.maximum(arrays["scales"], MIN_SCALE)), rotations]
+    columns = [
+        arrays["positions"],
+        np.zeros((n, 3)),
+        np.repeat((arrays["colors"][:, None] - 0.5) / SH_C0, 3, axis=1),
+        np.log(opacity / (1 - opacity))[:, None],
+        np.log(np.maximum(arrays["scales"], MIN_SCALE)),
+        rotations,
+    ]
     header = ["ply", "format binary_little_endian 1.0", f"element vertex {n}"]
     header += [f"property float {name}" for name in PROPERTIES]
     data = np.concatenate(columns, axis=1).astype("<f4")

@@ -106,8 +106,7 @@ def png_size(path: str | os.PathLike) -> tuple[int, int]:
     return height, width
 
 
-def read_mask_folder(folder: str | os.PathLike, count: int,
-                     sizes: tuple[tuple[int, int], ...] | None = None) -> list[np.ndarray]:
+def read_mask_folder(folder: str | os.PathLike, count: int, sizes: tuple[tuple[int, int], ...] | None = None) -> list[np.ndarray]:
     """The first ``count`` mask PNGs of ``folder`` in name order -> list of (h,w) bool.
 
     Before any is decoded, every one of them must be a PNG (by its first bytes), all of one
@@ -129,11 +128,14 @@ def read_mask_folder(folder: str | os.PathLike, count: int,
     first = png_size(files[0])
     if sizes is not None and first not in [tuple(s) for s in sizes]:
         expected = " or ".join(f"{w}x{h}" for h, w in sizes)
-        raise ValueError(f"{files[0]}: mask is {first[1]}x{first[0]} px (WxH), expected {expected} "
-                         "(the video's source or working size)")
+        raise ValueError(
+            f"{files[0]}: mask is {first[1]}x{first[0]} px (WxH), expected {expected} (the video's source or working size)"
+        )
     for file in files[1:]:
         size = png_size(file)
         if size != first:
-            raise ValueError(f"{file}: mask is {size[1]}x{size[0]} px (WxH), expected {first[1]}x{first[0]} "
-                             f"like the first mask {files[0].name}")
+            raise ValueError(
+                f"{file}: mask is {size[1]}x{size[0]} px (WxH), expected {first[1]}x{first[0]} "
+                f"like the first mask {files[0].name}"
+            )
     return [read_mask_png(f) for f in files]

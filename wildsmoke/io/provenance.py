@@ -50,16 +50,25 @@ def measurement_origin(repo: str | os.PathLike) -> dict[str, str]:
     cores and platform, "date": UTC, to the minute}``.
     """
     try:
-        done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True,
-                              timeout=GIT_TIMEOUT_S)
+        done = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=GIT_TIMEOUT_S
+        )
         commit = done.stdout.strip() if done.returncode == 0 else ""
     except (OSError, subprocess.TimeoutExpired):
         commit = ""
     try:
-        cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                    if line.startswith("model name")), "")
+        cpu = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")
+            ),
+            "",
+        )
     except OSError:  # no /proc (not Linux)
         cpu = ""
-    return {"commit": commit or "unknown",
-            "machine": f"{cpu or platform.processor() or 'unknown CPU'}, {os.cpu_count()} cores, {platform.platform()}",
-            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
+    return {
+        "commit": commit or "unknown",
+        "machine": f"{cpu or platform.processor() or 'unknown CPU'}, {os.cpu_count()} cores, {platform.platform()}",
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    }

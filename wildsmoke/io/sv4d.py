@@ -44,14 +44,13 @@ def _probe(path: Path, frames: int) -> None:
     if height < MIN_FRAME_SIDE_PX:
         raise ValueError(f"{path}: frames are {width}x{height} px: expected at least {MIN_FRAME_SIDE_PX} px a side")
     if 0 < reported < frames:  # the container's count; 0 where it does not say (then decoding checks it)
-        raise ValueError(f"{path}: holds {reported} frames, expected at least {frames} "
-                         f"(its clip's length; SV4D 2.0 writes 21)")
+        raise ValueError(f"{path}: holds {reported} frames, expected at least {frames} (its clip's length; SV4D 2.0 writes 21)")
 
 
 def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets: tuple[float, ...]) -> dict[int, list[Path]]:
     """Every SV4D video the import needs -> {clip start: [path per offset, in ``offsets`` order]}.
 
-    clips: ``(first, last)`` frames (``wildsmoke.views.clips``); offsets: ``views.offsets`` (deg),
+    clips: ``(first, last)`` frames (``wildsmoke.views.schedule.clips``); offsets: ``views.offsets`` (deg),
     view ``v{i:03d}`` generated at ``offsets[i-1]``. Checked before any video is decoded: the
     folder exists; no expected file is missing; no file of SV4D's naming is there that the
     clips and offsets do not expect (a view past ``len(offsets)``, a clip start off the clips'
@@ -62,8 +61,10 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
     folder = Path(folder)
     if not folder.is_dir():
         kind = "a file" if folder.exists() else "no such folder"
-        raise ValueError(f"{folder}: {kind}, not a folder: expected the folder of SV4D videos "
-                         f"{{clip_start:06d}}_v001.mp4 ... (views: in the scene)")
+        raise ValueError(
+            f"{folder}: {kind}, not a folder: expected the folder of SV4D videos "
+            f"{{clip_start:06d}}_v001.mp4 ... (views: in the scene)"
+        )
     views = len(offsets)
     starts = [first for first, _ in clips]
     expected = {sv4d_name(first, v) for first in starts for v in range(1, views + 1)}
@@ -80,7 +81,8 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
         raise ValueError(
             f"{folder}: missing {len(missing)} of {len(expected)} SV4D videos, first {few(missing)}: expected "
             f"v001..v{views:03d} (one per views.offsets = {list(offsets)}) for each clip starting at frame {grid} "
-            f"(clips overlap by one frame); {what}{seen}")
+            f"(clips overlap by one frame); {what}{seen}"
+        )
     extra = []
     for name, match in sorted(found.items()):
         first, view = int(match.group(1)), int(match.group(2))
@@ -91,8 +93,10 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
         elif step and first % step:
             extra.append(f"{name} (no clip starts at frame {first}; clips start at {grid})")
     if extra:
-        raise ValueError(f"{folder}: unexpected SV4D videos: {few(extra)}: expected one video per offset of "
-                         f"views.offsets, v001..v{views:03d}, for each clip (generate the views with the same offsets)")
+        raise ValueError(
+            f"{folder}: unexpected SV4D videos: {few(extra)}: expected one video per offset of "
+            f"views.offsets, v001..v{views:03d}, for each clip (generate the views with the same offsets)"
+        )
     out = {}
     for first, last in clips:
         paths = [folder / sv4d_name(first, v) for v in range(1, views + 1)]

@@ -45,12 +45,13 @@ def _matrix(value, where: str, frames: int) -> np.ndarray:
         raise ValueError(f"{where}: transform_matrix is not a 4x4 list of numbers") from None
     if matrix.ndim == 3 and matrix.shape[1:] == (4, 4):
         if len(matrix) < frames:
-            raise ValueError(f"{where}: transform_matrix has {len(matrix)} per-frame matrices, "
-                             f"expected at least frames.total = {frames} (or one 4x4 for a static camera)")
+            raise ValueError(
+                f"{where}: transform_matrix has {len(matrix)} per-frame matrices, "
+                f"expected at least frames.total = {frames} (or one 4x4 for a static camera)"
+            )
         matrix = matrix[:frames]
     elif matrix.shape != (4, 4):
-        raise ValueError(f"{where}: transform_matrix has shape {matrix.shape}, expected (4, 4) "
-                         "(or (T, 4, 4), one a frame)")
+        raise ValueError(f"{where}: transform_matrix has shape {matrix.shape}, expected (4, 4) (or (T, 4, 4), one a frame)")
     stack = matrix.reshape(-1, 4, 4)
     bad = ~np.isfinite(stack).all(axis=(1, 2))
     if bad.any():
@@ -65,9 +66,11 @@ def _matrix(value, where: str, frames: int) -> np.ndarray:
     bad = (np.abs(det - 1.0) > RIGID_TOLERANCE) | (off > RIGID_TOLERANCE)
     if bad.any():
         i = np.flatnonzero(bad)[0]
-        raise ValueError(f"{where}: transform_matrix{_index(matrix, bad)} is not a rigid transform: rotation part has "
-                         f"det {det[i]:.6g} and max |R^T R - I| {off[i]:.3g}, expected det 1 and R^T R = I within "
-                         f"{RIGID_TOLERANCE:g} (RIGID_TOLERANCE; a camera-to-world matrix without scale)")
+        raise ValueError(
+            f"{where}: transform_matrix{_index(matrix, bad)} is not a rigid transform: rotation part has "
+            f"det {det[i]:.6g} and max |R^T R - I| {off[i]:.3g}, expected det 1 and R^T R = I within "
+            f"{RIGID_TOLERANCE:g} (RIGID_TOLERANCE; a camera-to-world matrix without scale)"
+        )
     return matrix
 
 
@@ -76,8 +79,9 @@ def _index(matrix: np.ndarray, bad: np.ndarray) -> str:
     return f" [{int(np.flatnonzero(bad)[0])}]" if matrix.ndim == 3 else ""
 
 
-def parse_transforms(text: str, name: str, video_name: str, frames: int,
-                     source_hw: tuple[int, int] | None = None) -> CalibratedView:
+def parse_transforms(
+    text: str, name: str, video_name: str, frames: int, source_hw: tuple[int, int] | None = None
+) -> CalibratedView:
     """The checked entry of ``video_name`` in the JSON ``text`` (read from file ``name``).
 
     frames: frames.total (per-frame matrices and ``frame_num`` must cover it); source_hw:
@@ -91,11 +95,12 @@ def parse_transforms(text: str, name: str, video_name: str, frames: int,
     except json.JSONDecodeError as error:
         raise ValueError(f"{name}: invalid JSON at line {error.lineno}, column {error.colno}: {error.msg}") from None
     if not isinstance(info, dict):
-        raise ValueError(f"{name}: top level is a JSON {type(info).__name__}, expected an object with "
-                         f"{' / '.join(ENTRY_LISTS)}")
+        raise ValueError(f"{name}: top level is a JSON {type(info).__name__}, expected an object with {' / '.join(ENTRY_LISTS)}")
     if not any(k in info for k in ENTRY_LISTS):
-        raise ValueError(f"{name}: no key {' or '.join(repr(k) for k in ENTRY_LISTS)}: expected lists of video "
-                         f"entries (file_name, transform_matrix, camera_angle_x); has keys {sorted(info)[:10]}")
+        raise ValueError(
+            f"{name}: no key {' or '.join(repr(k) for k in ENTRY_LISTS)}: expected lists of video "
+            f"entries (file_name, transform_matrix, camera_angle_x); has keys {sorted(info)[:10]}"
+        )
     entries = []  # (label, entry)
     for key in ENTRY_LISTS:
         listed = info.get(key, [])
@@ -112,11 +117,14 @@ def parse_transforms(text: str, name: str, video_name: str, frames: int,
     if not chosen:
         names = [e["file_name"] for _, e in entries]
         shown = few([repr(n) for n in names])
-        raise ValueError(f"{name}: no entry with file_name {video_name!r} (the scene's video); "
-                         f"found {len(names)}: {shown or 'none'}")
+        raise ValueError(
+            f"{name}: no entry with file_name {video_name!r} (the scene's video); found {len(names)}: {shown or 'none'}"
+        )
     if len(chosen) > 1:
-        raise ValueError(f"{name}: {len(chosen)} entries with file_name {video_name!r} "
-                         f"({', '.join(label for label, _ in chosen)}): expected one")
+        raise ValueError(
+            f"{name}: {len(chosen)} entries with file_name {video_name!r} "
+            f"({', '.join(label for label, _ in chosen)}): expected one"
+        )
     label, entry = chosen[0]
     where = f"{name}: {label} ({video_name!r})"
     for key in REQUIRED_KEYS:
@@ -124,19 +132,23 @@ def parse_transforms(text: str, name: str, video_name: str, frames: int,
             raise ValueError(f"{where}: missing key {key!r}: expected {', '.join(REQUIRED_KEYS)}")
     angle = entry["camera_angle_x"]
     if isinstance(angle, bool) or not isinstance(angle, (int, float)) or not 0.0 < angle < math.pi:
-        raise ValueError(f"{where}: camera_angle_x = {angle!r}: expected a number in (0, pi) rad "
-                         "(the horizontal field of view)")
+        raise ValueError(f"{where}: camera_angle_x = {angle!r}: expected a number in (0, pi) rad (the horizontal field of view)")
     hw = entry.get("camera_hw")
     if hw is not None:
-        if (not isinstance(hw, list) or len(hw) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in hw)):
+        if (
+            not isinstance(hw, list)
+            or len(hw) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in hw)
+        ):
             raise ValueError(f"{where}: camera_hw = {hw!r}: expected [H, W], two positive integers (px)")
         if source_hw is not None:
             aspect, video_aspect = hw[1] / hw[0], source_hw[1] / source_hw[0]
             if abs(aspect / video_aspect - 1.0) > ASPECT_TOLERANCE:
-                raise ValueError(f"{where}: camera_hw = {hw} (HxW, aspect {aspect:.4g}) does not match the video's "
-                                 f"{source_hw[0]}x{source_hw[1]} (HxW, aspect {video_aspect:.4g}): expected the same "
-                                 f"aspect within {ASPECT_TOLERANCE:.0%} (ASPECT_TOLERANCE)")
+                raise ValueError(
+                    f"{where}: camera_hw = {hw} (HxW, aspect {aspect:.4g}) does not match the video's "
+                    f"{source_hw[0]}x{source_hw[1]} (HxW, aspect {video_aspect:.4g}): expected the same "
+                    f"aspect within {ASPECT_TOLERANCE:.0%} (ASPECT_TOLERANCE)"
+                )
         hw = (hw[0], hw[1])
     count = entry.get("frame_num")
     if count is not None:
@@ -148,8 +160,9 @@ def parse_transforms(text: str, name: str, video_name: str, frames: int,
     return CalibratedView(video_name, matrix, float(angle), hw)
 
 
-def read_transforms(path: str | os.PathLike, video_name: str, frames: int,
-                    source_hw: tuple[int, int] | None = None) -> CalibratedView:
+def read_transforms(
+    path: str | os.PathLike, video_name: str, frames: int, source_hw: tuple[int, int] | None = None
+) -> CalibratedView:
     """:func:`parse_transforms` of the file at ``path``; errors name the file."""
     path = Path(path)
     if not path.is_file():

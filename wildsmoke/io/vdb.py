@@ -37,14 +37,35 @@ NODE_LOG2 = (5, 4, 3)  # log2 of the edge, in children, of the two internal node
 LEAF_SIZE = 1 << 3 * NODE_LOG2[-1]  # voxels in a leaf, 8^3
 MAX_DENSE_VOXELS = 1 << 28  # active bounding boxes larger than this are refused (1 GiB of float32)
 COMPRESS_ZIP, COMPRESS_ACTIVE_MASK, COMPRESS_BLOSC = 0x1, 0x2, 0x4
-(NO_MASK_OR_INACTIVE_VALS, NO_MASK_AND_MINUS_BG, NO_MASK_AND_ONE_INACTIVE_VAL, MASK_AND_NO_INACTIVE_VALS,
- MASK_AND_ONE_INACTIVE_VAL, MASK_AND_TWO_INACTIVE_VALS, NO_MASK_AND_ALL_VALS) = range(7)  # per-node byte
-META_FORMATS = {"bool": "<?", "int32": "<i", "int64": "<q", "float": "<f", "double": "<d",
-                "vec3i": "<3i", "vec3s": "<3f", "vec3d": "<3d"}  # other metadata types are kept as bytes
+(
+    NO_MASK_OR_INACTIVE_VALS,
+    NO_MASK_AND_MINUS_BG,
+    NO_MASK_AND_ONE_INACTIVE_VAL,
+    MASK_AND_NO_INACTIVE_VALS,
+    MASK_AND_ONE_INACTIVE_VAL,
+    MASK_AND_TWO_INACTIVE_VALS,
+    NO_MASK_AND_ALL_VALS,
+) = range(7)  # per-node byte
+META_FORMATS = {
+    "bool": "<?",
+    "int32": "<i",
+    "int64": "<q",
+    "float": "<f",
+    "double": "<d",
+    "vec3i": "<3i",
+    "vec3s": "<3f",
+    "vec3d": "<3d",
+}  # other metadata types are kept as bytes
 
 
-def write_vdb_sequence(folder: str | os.PathLike, density: np.ndarray, velocity: np.ndarray, origin: np.ndarray,
-                       voxel_size: float, python: str = SYSTEM_PYTHON) -> list[Path]:
+def write_vdb_sequence(
+    folder: str | os.PathLike,
+    density: np.ndarray,
+    velocity: np.ndarray,
+    origin: np.ndarray,
+    voxel_size: float,
+    python: str = SYSTEM_PYTHON,
+) -> list[Path]:
     """Write ``folder/density.0001.vdb``, ``density.0002.vdb``, ... (one a frame) and return their paths.
 
     ``density`` (S,X,Y,Z) and ``velocity`` (S,X,Y,Z,3) on the asset grid: array axes (X, Y, Z) are
@@ -73,17 +94,24 @@ def write_vdb_sequence(folder: str | os.PathLike, density: np.ndarray, velocity:
     script = Path(vdb_system_writer.__file__)
     with tempfile.TemporaryDirectory(prefix=".vdb_arrays.", dir=folder) as tmp:
         arrays = Path(tmp) / "grids.npz"
-        np.savez(arrays, density=density, velocity=velocity, translation=origin + 0.5 * voxel_size,
-                 voxel_size=np.float64(voxel_size), paths=np.array([str(p) for p in paths]),
-                 metadata=np.array(json.dumps(GRID_METADATA)))
+        np.savez(
+            arrays,
+            density=density,
+            velocity=velocity,
+            translation=origin + 0.5 * voxel_size,
+            voxel_size=np.float64(voxel_size),
+            paths=np.array([str(p) for p in paths]),
+            metadata=np.array(json.dumps(GRID_METADATA)),
+        )
         try:
             run = subprocess.run([python, "-I", str(script), str(arrays)], capture_output=True, text=True)
         except OSError as error:
-            raise RuntimeError(f"cannot run {python!r} to write .vdb files ({error}); it must be a Python "
-                               f"interpreter with pyopenvdb: {INSTALL_HINT}") from error
+            raise RuntimeError(
+                f"cannot run {python!r} to write .vdb files ({error}); it must be a Python "
+                f"interpreter with pyopenvdb: {INSTALL_HINT}"
+            ) from error
     if run.returncode == vdb_system_writer.MISSING_BINDING_EXIT:
-        raise RuntimeError(f"{python} cannot import pyopenvdb, needed to write .vdb files: "
-                           f"{INSTALL_HINT}\n{run.stderr}")
+        raise RuntimeError(f"{python} cannot import pyopenvdb, needed to write .vdb files: {INSTALL_HINT}\n{run.stderr}")
     if run.returncode != 0:
         raise RuntimeError(f"{python} {script} failed (exit status {run.returncode}) writing {folder}:\n{run.stderr}")
     return paths
@@ -92,8 +120,9 @@ def write_vdb_sequence(folder: str | os.PathLike, density: np.ndarray, velocity:
 VERIFY_TOLERANCE = 1e-6  # float32 values go through the file unchanged; this allows rounding of the transform only
 
 
-def verify_vdb_file(path: str | os.PathLike, density: np.ndarray, velocity: np.ndarray, origin: np.ndarray,
-                    voxel_size: float) -> dict:
+def verify_vdb_file(
+    path: str | os.PathLike, density: np.ndarray, velocity: np.ndarray, origin: np.ndarray, voxel_size: float
+) -> dict:
     """Read ``path`` back with :func:`read_vdb` (not libopenvdb) and compare it with what was written.
 
     Checks the grid names ``density`` and ``vel``, the voxel size, the translation (voxel (0,0,0)'s
@@ -113,14 +142,20 @@ def verify_vdb_file(path: str | os.PathLike, density: np.ndarray, velocity: np.n
             lo = grid.index_min
             hi = lo + np.array(grid.values.shape[:3])
             if (lo < 0).any() or (hi > np.array(expected.shape[:3])).any():
-                raise ValueError(f"{path}: grid {name} has active voxels {lo.tolist()}..{hi.tolist()} outside {expected.shape[:3]}")
-            dense[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = np.where(
-                grid.active.reshape(grid.active.shape + (1,) * (expected.ndim - 3)), grid.values, 0.0)
+                raise ValueError(
+                    f"{path}: grid {name} has active voxels {lo.tolist()}..{hi.tolist()} outside {expected.shape[:3]}"
+                )
+            dense[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = np.where(
+                grid.active.reshape(grid.active.shape + (1,) * (expected.ndim - 3)), grid.values, 0.0
+            )
         value_error = float(np.abs(dense - expected).max()) if expected.size else 0.0
         if geometry > VERIFY_TOLERANCE * max(1.0, abs(voxel_size)) or value_error > VERIFY_TOLERANCE:
             raise ValueError(f"{path}: grid {name} read back differs: transform by {geometry:.3g}, values by {value_error:.3g}")
-        report[name] = {"transform_error": geometry, "value_error": value_error,
-                        "active_voxels": int(grid.active.sum()) if grid.values.size else 0}
+        report[name] = {
+            "transform_error": geometry,
+            "value_error": value_error,
+            "active_voxels": int(grid.active.sum()) if grid.values.size else 0,
+        }
     return report
 
 
@@ -295,12 +330,16 @@ class _Tree:
                 try:
                     raw = blosc.decompress(block)
                 except blosc.blosc_extension.error as error:
-                    raise stream.error(f"grid {self.grid!r}: the Blosc block at offset {stream.pos - size} is corrupt ({error})") from error
+                    raise stream.error(
+                        f"grid {self.grid!r}: the Blosc block at offset {stream.pos - size} is corrupt ({error})"
+                    ) from error
             else:
                 try:
                     raw = zlib.decompress(stream.take(size))
                 except zlib.error as error:
-                    raise stream.error(f"grid {self.grid!r}: the zip block at offset {stream.pos - size} is corrupt ({error})") from error
+                    raise stream.error(
+                        f"grid {self.grid!r}: the zip block at offset {stream.pos - size} is corrupt ({error})"
+                    ) from error
             if len(raw) != nbytes:
                 raise stream.error(f"grid {self.grid!r}: a value block holds {len(raw)} bytes, expected {nbytes}")
         return np.frombuffer(raw, self.stored, count).astype(np.float32)
@@ -335,8 +374,7 @@ def _read_grid(stream: _Stream, name: str, tree_type: str, half: bool, block_pos
     if stream.unpack("<i") != 1:
         raise stream.error(f"grid {name!r}: multi-buffer trees unsupported")
     background = stream.array(value, 1)[0].astype(np.float32)
-    tree = _Tree(stream, name, compression, value, np.dtype((np.dtype("<f2"), shape)) if half else value,
-                 background, [], [])
+    tree = _Tree(stream, name, compression, value, np.dtype((np.dtype("<f2"), shape)) if half else value, background, [], [])
     root_edge = 1 << sum(NODE_LOG2)
     tile_count, child_count = stream.unpack("<II")
     for _ in range(tile_count):

@@ -33,8 +33,10 @@ def _check_count(source: Path, count: int) -> None:
 
 def _check_size(where: Path, height: int, width: int) -> None:
     if min(height, width) < MIN_FRAME_SIDE_PX:
-        raise ValueError(f"{where}: frames are {width}x{height} px (WxH): expected at least "
-                         f"{MIN_FRAME_SIDE_PX} px on each side (MIN_FRAME_SIDE_PX)")
+        raise ValueError(
+            f"{where}: frames are {width}x{height} px (WxH): expected at least "
+            f"{MIN_FRAME_SIDE_PX} px on each side (MIN_FRAME_SIDE_PX)"
+        )
 
 
 def _check_frame_file(file: Path) -> None:
@@ -72,8 +74,10 @@ def _decode_frame(file: Path) -> np.ndarray:
         opaque = OPAQUE_8BIT if image.dtype == np.uint8 else OPAQUE_16BIT
         clear = float(np.mean(image[..., 3] < opaque))
         if clear > 0.0:
-            raise ValueError(f"{file}: alpha channel with {100.0 * clear:.3g}% of the pixels not opaque: expected "
-                             "opaque frames (flatten the frames onto their background first)")
+            raise ValueError(
+                f"{file}: alpha channel with {100.0 * clear:.3g}% of the pixels not opaque: expected "
+                "opaque frames (flatten the frames onto their background first)"
+            )
         image = image[..., :3]
     if image.dtype == np.uint16:
         image = np.round(image / UINT16_TO_UINT8).astype(np.uint8)
@@ -85,8 +89,9 @@ def _read_folder(source: Path, count: int) -> np.ndarray:
     if len(files) < count:
         others = sorted(p.name for p in source.iterdir() if p.suffix.lower() not in FRAME_SUFFIXES)
         found = f"; other files: {few(others)}" if others else ""
-        raise ValueError(f"{source}: holds {len(files)} frames ({'/'.join(FRAME_SUFFIXES)}){found}; "
-                         f"expected at least frames.total = {count}")
+        raise ValueError(
+            f"{source}: holds {len(files)} frames ({'/'.join(FRAME_SUFFIXES)}){found}; expected at least frames.total = {count}"
+        )
     files = files[:count]
     for file in files:  # every file's type before decoding any
         _check_frame_file(file)
@@ -94,8 +99,10 @@ def _read_folder(source: Path, count: int) -> np.ndarray:
     for file in files:
         image = _decode_frame(file)
         if frames and image.shape != frames[0].shape:
-            raise ValueError(f"{file}: size {image.shape[1]}x{image.shape[0]} px (WxH) differs from the first frame's "
-                             f"{frames[0].shape[1]}x{frames[0].shape[0]} ({files[0].name}): expected one size for all frames")
+            raise ValueError(
+                f"{file}: size {image.shape[1]}x{image.shape[0]} px (WxH) differs from the first frame's "
+                f"{frames[0].shape[1]}x{frames[0].shape[0]} ({files[0].name}): expected one size for all frames"
+            )
         if not frames:
             _check_size(file, *image.shape[:2])
         frames.append(image)

@@ -1,0 +1,77 @@
+"""Scores of the asset's renders (paper Sec. 4): reconstruction, novel view, future prediction.
+
+Pure numpy; images (T,H,W) in [0,1]. PSNR and SSIM are the means over frames of the per-frame
+values (as the paper's tables); beside each score, the PSNR of an all-black prediction gives
+the scale (smoke is sparse: black already scores high).
+"""
+
+import numpy as np
+
+from wildsmoke.core.metrics import psnr, ssim
+
+
+def score(prediction: np.ndarray, target: np.ndarray) -> dict:
+    """Mean per-frame PSNR and SSIM of (T,H,W) stacks, the black frame's PSNR, and the frame count."""
+    if len(prediction) == 0:
+        return {"frames": 0}
+    black = np.zeros_like(target[0])
+    return {
+        "psnr": float(np.mean([psnr(p, t) for p, t in zip(prediction, target)])),
+        "ssim": float(np.mean([ssim(p, t) for p, t in zip(prediction, target)])),
+        "black_psnr": float(np.mean([psnr(black, t) for t in target])),
+        "frames": int(len(prediction)),
+    }
+
+
+def composite(radiance: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """Premultiplied grey smoke (T,H,W) over an RGB background (T,H,W,3): ``L + (1 - a) B``."""
+    return np.clip(radiance[..., None] + (1.0 - alpha[..., None]) * background, 0.0, 1.0)
+
+
+def side_by_side(*stacks: np.ndarray) -> np.ndarray:
+    """Stacks (T,H,W) or (T,H,W,3) placed left to right, as (T,H,sum W,3)."""
+    rgb = [s if s.ndim == 4 else np.repeat(s[..., None], 3, axis=-1) for s in stacks]
+    return np.concatenate(rgb, axis=2)
+
+
+PARTICLE_FIELDS = ("positions", "scales", "rotations", "opacities", "colors")
+
+
+def render_predictions(
+    frames: list[dict[str, np.ndarray]], c2w: np.ndarray, K: np.ndarray, width: int, height: int, on_frame=None
+) -> dict[str, np.ndarray]:
+    """Render every frame's visual particles at its own camera and at frame 0's camera.
+
+    Returns predictions.h5's arrays: input_view, input_alpha, novel_view, novel_alpha (T,H,W).
+    """
+    import torch
+
+    from wildsmoke.render.splat.tiles import render
+
+    total = len(frames)
+    out = {
+        name: np.zeros((total, height, width), np.float32) for name in ("input_view", "input_alpha", "novel_view", "novel_alpha")
+    }
+    with torch.no_grad():
+        for t, f in enumerate(frames):
+            particles = [torch.as_tensor(np.asarray(f[k], np.float32)) for k in PARTICLE_FIELDS]
+            cams = torch.as_tensor(np.stack([c2w[t], c2w[0]]), dtype=torch.float32)
+            intr = torch.as_tensor(np.stack([K[t], K[0]]), dtype=torch.float32)
+            image, alpha = render(*particles, cams, intr, width, height)
+            out["input_view"][t], out["novel_view"][t] = image[0].numpy(), image[1].numpy()
+            out["input_alpha"][t], out["novel_alpha"][t] = alpha[0].numpy(), alpha[1].numpy()
+            if on_frame is not None:
+                on_frame(t)
+    return out
+
+
+def gt_scores(predictions: dict[str, np.ndarray], smoke_input: np.ndarray, smoke_novel: np.ndarray, train: int) -> dict:
+    """The paper's four scores against ground truth (T,H,W): reconstruction and novel view on the
+    training frames, future prediction at the input and at the novel view on the rest."""
+    past, future = slice(0, train), slice(train, len(smoke_input))
+    return {
+        "reconstruction": score(predictions["input_view"][past], smoke_input[past]),
+        "novel_view": score(predictions["novel_view"][past], smoke_novel[past]),
+        "future_input_view": score(predictions["input_view"][future], smoke_input[future]),
+        "future_novel_view": score(predictions["novel_view"][future], smoke_novel[future]),
+    }

@@ -1,0 +1,136 @@
+"""Cameras and initial smoke points for every frame of a clip (paper Sec. 3.2, App. A.2-A.3).
+
+Pure numpy / scipy / OpenCV, no file I/O: the caller loads ``dust3r.npz`` or ``info.json``.
+
+Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the OpenGL convention
+(x right, y up, the camera looks along -z), ``K (T,3,3)`` in pixels of the working size
+``(W,H)`` with pixel ``(col j, row i)`` covering ``[j, j+1) x [i, i+1)`` (so its centre is at
+``j + 0.5``, and ``cx = W/2`` is the image centre; DUSt3R's pointmaps and the ground truth use
+the same convention), and initial smoke points ``points (N,3)``, ``min_points <= N <= max_points``
+(100-300 by default); the DUSt3R backend also gives ``frame_points``, each frame's own smoke
+surface points from its pointmap (the views stage takes its depths from them). Project a world
+point ``X`` with ``x_c = R^T (X - C)``, ``u = fx x_c/(-z_c) + cx``, ``v = cy - fy y_c/(-z_c)``.
+
+World unit (every backend): the world is translated so that the smoke points' centroid is the
+origin, rotated so that +y is up, and scaled so that the mean distance from the camera centres
+to the origin is 1.0. "Up" is the direction perpendicular to all the cameras' x axes (exact
+for cameras without roll that pan or orbit, like a person filming or a drone); when the x
+axes span less than ~10 deg (static or almost static camera) or ``level_world`` is off, the
+input world's up is kept (DUSt3R / builtin: the up of camera 0 after the ``F`` flip;
+transforms: the calibrated world's +y). Camera 0 is then turned about y to look towards -z.
+The similarity applied is returned as ``Cameras.source_to_world``.
+
+Backends: :func:`from_dust3r` (import a DUSt3R global alignment), :func:`from_transforms`
+(calibrated NeRF-style cameras), :func:`builtin` (structure from motion on the background,
+then the smoke from its masks). :func:`evaluate_cameras` and :func:`plot_cameras`
+report and draw the result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Settings of the camera stage. Units and ranges in the comment of each field."""
+
+    # -- points (all backends)
+    min_points: int = 100  # fewest initial smoke points, [1, max_points]
+    max_points: int = 300  # most initial smoke points, [min_points, 10^5]
+    target_points: int = 200  # what the voxel-size bisection aims for, [min_points, max_points]
+    mask_threshold: float = 0.5  # a mask value above this is smoke, (0, 1)
+    point_frames: int = 1  # points describe the first n frames (the smoke at t = 0 by default:
+    #                        frame 0 holds the reference mask); 0 = all frames, [0, T]
+    min_occupancy: float = 0.5  # downsampling drops voxels with fewer points than this x the
+    #                              median voxel count, [0, 1]
+    outlier_factor: float = 3.0  # drop points farther than this x the 90th-percentile distance
+    #                              from the median point (background seen through a mask), [1, inf)
+    consistency_vote: float = 0.9  # keep a point that projects inside the (dilated) smoke masks
+    #                                in at least this fraction of the frames that see it (relaxed
+    #                                to 0.5 while fewer than min_points remain); 0 = off, [0, 1]
+    consistency_dilate: float = 0.0  # mask dilation for that check, fraction of max(W,H), [0, 0.5]
+    level_world: bool = True  # level "up" from the cameras' x axes (see module docstring)
+    seed: int = 0  # random generator seed (subsampling, jitter), any int
+
+    # -- from_dust3r
+    conf_threshold: float = 2.0  # keep pixels with raw DUSt3R confidence above this, [1, inf)
+    conf_steps: int = 6  # fallback: halve (threshold - 1) this many times, [0, 20]
+    frame_points: int = 400  # most surface points kept per frame (random subset), [0, 10^5]; 0 = none
+
+    # -- from_transforms / single-view fallback
+    single_view_depth: float = 0.0  # depth of the smoke (source world units) when one view
+    #                                 cannot triangulate it; 0 = automatic (see docs), [0, inf)
+
+    # -- builtin: features and matching
+    max_keyframes: int = 64  # frames used for structure from motion (evenly spaced), [3, T]
+    feature_size: int = 256  # long side (px) frames are upscaled to for SIFT, [64, 4096]
+    sift_features: int = 1500  # SIFT features per keyframe, [50, 20000]
+    sift_contrast: float = 0.02  # SIFT contrast threshold, (0, 0.1]
+    mask_dilate: float = 0.03  # smoke mask dilation before detection, fraction of max(W,H), [0, 0.5]
+    border: float = 0.02  # keypoints nearer the image border are dropped, fraction of max(W,H)
+    ratio_test: float = 0.8  # Lowe's ratio, (0, 1)
+    match_window: int = 8  # match each keyframe with the next n keyframes, [1, 64]
+    ransac_px: float = 1.0  # fundamental-matrix RANSAC threshold, px of the working size, > 0
+    min_matches: int = 15  # fewest verified matches for a keyframe pair to count, [8, inf)
+    min_parallax_px: float = 0.75  # 75th-percentile homography residual showing a baseline, px, > 0
+    # -- builtin: focal search and bundle adjustment
+    focal_min: float = 0.5  # smallest focal tried, x max(W,H), > 0
+    focal_max: float = 3.0  # largest focal tried, x max(W,H), > focal_min
+    focal_steps: int = 6  # focals tried (log-spaced, plus the prior) by the search, [1, 50]
+    focal_prior: float = 1.2  # prior focal, x max(W,H) (COLMAP's default guess), > 0
+    focal_prior_sigma: float = 0.25  # prior width (log units), [0, inf); 0 = focal fixed at the
+    #                                  search result
+    focal_tolerance: float = 1.0  # keep the prior unless another focal's median error times
+    #                               (1 + this) is below the prior's, [0, inf)
+    search_keyframes: int = 32  # keyframes used by the focal search, [3, max_keyframes]
+    fallback_focal: float = 1.2  # focal when it cannot be observed (static camera), x max(W,H)
+    pnp_px: float = 3.0  # PnP RANSAC threshold, px, > 0
+    min_pnp_points: int = 12  # fewest 2D-3D matches to register a keyframe, [6, inf)
+    huber_px: float = 1.0  # Huber scale of the bundle adjustment, px, > 0
+    ba_iterations: int = 60  # Levenberg-Marquardt iterations of the final adjustment, [1, 1000]
+    search_iterations: int = 12  # ... of the adjustments inside each reconstruction, [1, 1000]
+    max_tracks: int = 4000  # tracks kept for bundle adjustment (longest first), [50, inf)
+    # -- builtin / transforms: smoke points from the masks
+    axis_views: int = 32  # most views used to triangulate the smoke's axis (evenly spaced), [2, T]
+    silhouette_shrink: float = 0.5  # fill only this inner fraction of each silhouette chord, (0, 1]
+    strict: bool = False  # builtin: raise ValueError on degenerate motion instead of the fallback
+
+
+@dataclass
+class Cameras:
+    """Per-frame cameras and the initial smoke points, in the normalised world (module docs).
+
+    c2w (T,4,4) OpenGL camera-to-world; K (T,3,3) px of the working size; points (N,3);
+    width, height: the working size (px); backend: "dust3r" | "transforms" | "builtin";
+    notes: warnings and fallbacks taken, in words; source_to_world (4,4): the similarity
+    ``x_world = s R x_source + t`` applied to the backend's own world (after the F flip for
+    DUSt3R); frame_points: per frame (P_t,3) smoke surface points measured in that frame
+    (DUSt3R pointmaps), or None when the backend measures no per-frame depth; depth: (T,H,W)
+    float32 each working pixel's depth along its camera's view axis (world units) from the
+    pointmaps (smoke surface or background, whichever DUSt3R saw), NaN where not confident, or
+    None likewise.
+    """
+
+    c2w: np.ndarray
+    K: np.ndarray
+    points: np.ndarray
+    width: int
+    height: int
+    backend: str
+    notes: list[str] = field(default_factory=list)
+    source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    frame_points: list[np.ndarray] | None = None
+    depth: np.ndarray | None = None
+
+
+def check_config(config: CameraConfig) -> None:
+    if not 1 <= config.min_points <= config.target_points <= config.max_points:
+        raise ValueError(
+            f"need 1 <= min_points <= target_points <= max_points, got "
+            f"{config.min_points}, {config.target_points}, {config.max_points}"
+        )
+    if not 0 <= config.frame_points <= 100_000:
+        raise ValueError(f"frame_points = {config.frame_points}: expected 0..100000")

@@ -1,0 +1,373 @@
+"""Dehazing for background removal under light smoke (paper sec. 3.1 (b)). No file I/O.
+
+Pipeline: atmospheric light ``A`` by the dark channel prior inside the smoke masks ->
+a DehazeFormer-T fine-tuned per video on synthetic blends ``I~ = I_clean (1 - S~) + A S~``
+made from the video's own smoke-free pixels -> the clean background behind the smoke.
+
+Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; masks are soft, ``(T, H, W)`` in [0, 1]
+(> 0.5 = smoke). The network works in the official [-1, 1] range (``2 I - 1``) so that
+official checkpoints apply unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from wildsmoke.clean.dehaze.network import PAD_MULTIPLE, pad_reflect
+from wildsmoke.clean.reveal import REVEAL_METHODS, smoke_free
+from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
+
+# --- named constants (thresholds and guards) -------------------------------------------
+# Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
+CROP_SMOKE_FRACTION = 0.5
+
+# Atmospheric light floor (per channel) in the dark channel of I / A: black frames give A = 0.
+ATMOSPHERIC_FLOOR = 1e-3
+
+# Floor of the loss normaliser (number of weighted pixel-channels); a batch without any
+# smoke-free pixel then contributes zero loss instead of 0/0.
+LOSS_WEIGHT_FLOOR = 1.0
+
+# Tries to find a training crop with enough smoke-free pixels before taking the last one.
+CROP_TRIES = 20
+
+
+@dataclass(frozen=True)
+class DehazeConfig:
+    """Per-video dehazing settings (unit and range of each field in its comment)."""
+
+    # atmospheric light by the dark channel prior
+    dark_patch: int = 5  # px, odd, 1..63: min-filter size of the dark channel
+    dark_top_fraction: float = 0.001  # fraction of in-mask pixels, 1e-5..0.1: brightest dark-channel pixels averaged into A
+    # coarse smoke opacity S~ for the synthetic blends
+    dcp_omega: float = 0.95  # 0..1: He's haze-keeping factor, S~ = omega * dark(I / A) inside the masks
+    coarse_blur_px: float = 1.5  # px, 0..16: Gaussian sigma that smooths S~ (the prior's patch blockiness)
+    opacity_gain_min: float = 0.6  # 0..4: lowest random gain on a pasted S~
+    opacity_gain_max: float = 1.4  # 0..4: highest random gain on a pasted S~
+    max_opacity: float = 0.95  # 0..0.99: S~ is clipped here (the background must stay visible)
+    scale_min: float = 0.8  # 0.25..4: lowest random zoom of a pasted S~
+    scale_max: float = 1.25  # 0.25..4: highest random zoom of a pasted S~
+    smoke_shading: float = 0.1  # 0..0.5: relative amplitude of smooth smoke-colour variation (self-shadowing)
+    clean_margin_px: int = 3  # px, 0..32: masks grow by this before their complement counts as smoke-free
+    smokes_per_crop: int = 2  # 1..8: coarse-opacity crops composited (over each other) per training crop
+    min_clean_fraction: float = 0.25  # 0..1: a training crop needs at least this share of smoke-free pixels
+    # fine-tuning
+    iterations: int = 300  # optimiser steps, 0..100000
+    batch: int = 4  # crops per step, 1..256
+    crop: int = 64  # px, 8..1024: training crop side (smaller frames use the whole frame)
+    lr: float = 4e-3  # AdamW peak learning rate, 1e-6..1e-1
+    weight_decay: float = 0.01  # AdamW decoupled weight decay, 0..1
+    grad_clip: float = 1.0  # 1e-3..1e3: gradient norm clip (guards the high learning rate)
+    warmup: int = 20  # steps of linear learning-rate warm-up, 0..10000 (cosine decay after)
+    seed: int = 0  # 0..2**31-1: seeds the crop/smoke sampling
+    # recovery
+    inference_batch: int = 4  # frames per forward pass, 1..256
+    flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
+    # the background revealed by motion in other frames (wildsmoke/reveal.py)
+    reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
+    # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off). On
+    # toy / dev_light (at reveal_weight 0.8) it lifts the background in the smoke from 23.0 / 22.6
+    # to 23.7 / 23.4 dB, opacity after extraction from 26.6 / 25.1 to 27.2 / 25.7 dB
+    # (bench/measure_extraction.py, with reveal_weight moved from 0.7 to 0.8 in the same change).
+    reveal_align_px: float = 3.0
+    # 0..1: its share in the blend with the network's background. The network's smoke residue
+    # biases S, the revealed background's misalignment is noise that the extraction's window
+    # averages out; aligned, 0.8 gives the best background on toy and dev_light and, within
+    # 0.1 dB of 0.85, the best opacity (0.5 / 0.7 / 0.8 / 1.0: opacity 21.8 / 24.8 / 25.7 / 24.0
+    # dB on dev_light).
+    reveal_weight: float = 0.8
+    # "depth": where the cameras carry a per-pixel depth (DUSt3R), the background is found by it
+    # (reveal.reveal_by_depth: no flow, no drift, no alignment needed); else, and with "flow",
+    # by the chained flow above.
+    reveal_method: str = "depth"
+    # 0..1: the depth-revealed background's share in the blend with the network's. It is not
+    # misaligned, so the network adds only its smoke residue: 1.0 gives the best smoke and opacity
+    # on toy and dev_light (0.8 / 1.0: smoke 29.5 / 31.0, opacity 24.9 / 26.6 dB on dev_light,
+    # the smoke's grey fitted to each).
+    depth_reveal_weight: float = 1.0
+
+    def __post_init__(self):
+        for name, (low, high) in CONFIG_RANGES.items():
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ValueError(f"DehazeConfig.{name} = {value} is outside [{low}, {high}]")
+        if self.reveal_method not in REVEAL_METHODS:
+            raise ValueError(f"DehazeConfig.reveal_method = {self.reveal_method!r}: expected one of {REVEAL_METHODS}")
+        if self.dark_patch % 2 == 0:
+            raise ValueError(f"DehazeConfig.dark_patch must be odd, got {self.dark_patch}")
+        for low, high in (("opacity_gain_min", "opacity_gain_max"), ("scale_min", "scale_max")):
+            if getattr(self, low) > getattr(self, high):
+                raise ValueError(f"DehazeConfig.{low} must not exceed {high}")
+
+
+# Inclusive ranges of the numeric DehazeConfig fields (the JSON schema mirrors them).
+CONFIG_RANGES = {
+    "dark_patch": (1, 63),
+    "dark_top_fraction": (1e-5, 0.1),
+    "dcp_omega": (0.0, 1.0),
+    "coarse_blur_px": (0.0, 16.0),
+    "opacity_gain_min": (0.0, 4.0),
+    "opacity_gain_max": (0.0, 4.0),
+    "max_opacity": (0.0, 0.99),
+    "scale_min": (0.25, 4.0),
+    "scale_max": (0.25, 4.0),
+    "smoke_shading": (0.0, 0.5),
+    "clean_margin_px": (0, 32),
+    "smokes_per_crop": (1, 8),
+    "min_clean_fraction": (0.0, 1.0),
+    "iterations": (0, 100_000),
+    "batch": (1, 256),
+    "crop": (8, 1024),
+    "lr": (1e-6, 0.1),
+    "weight_decay": (0.0, 1.0),
+    "grad_clip": (1e-3, 1e3),
+    "warmup": (0, 10_000),
+    "seed": (0, 2**31 - 1),
+    "inference_batch": (1, 256),
+    "reveal_window": (0, 10_000),
+    "reveal_align_px": (0.0, 16.0),
+    "reveal_weight": (0.0, 1.0),
+    "depth_reveal_weight": (0.0, 1.0),
+}
+
+
+# --- atmospheric light and the coarse opacity ------------------------------------------------
+def _check_video(frames: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validate ``frames (T, H, W, 3)`` and ``masks (T, H, W)``; return float32 copies clipped to [0, 1]."""
+    frames = np.asarray(frames, np.float32)
+    masks = np.asarray(masks, np.float32)
+    if frames.ndim != 4 or frames.shape[-1] != 3:
+        raise ValueError(f"frames must be (T, H, W, 3), got {frames.shape}")
+    if masks.shape != frames.shape[:3]:
+        raise ValueError(f"masks must be (T, H, W) = {frames.shape[:3]}, got {masks.shape}")
+    if not (np.isfinite(frames).all() and np.isfinite(masks).all()):
+        raise ValueError("frames and masks must be finite")
+    return np.clip(frames, 0.0, 1.0), np.clip(masks, 0.0, 1.0)
+
+
+def dark_channel(image: np.ndarray, patch: int) -> np.ndarray:
+    """Dark channel ``min over a patch x patch window of min over RGB``: ``(H, W, 3)`` -> ``(H, W)``."""
+    return cv2.erode(np.ascontiguousarray(image.min(axis=-1)), np.ones((patch, patch), np.uint8), borderType=cv2.BORDER_REPLICATE)
+
+
+def atmospheric_light(frames: np.ndarray, masks: np.ndarray, config: DehazeConfig = DehazeConfig()) -> np.ndarray:
+    """Atmospheric light ``A (3,)`` (float32, [0, 1]) by the dark channel prior, inside the smoke.
+
+    He et al. 2009: the brightest ``dark_top_fraction`` of the dark channel marks the most
+    haze-opaque pixels; their mean colour (more robust to video noise than He's single
+    brightest pixel) is A. Candidates are restricted to the smoke masks (> 0.5) because A
+    must be the smoke's own colour: sky, lamps or white walls in the background would
+    otherwise win the brightest-dark-channel contest. With empty masks (no smoke, so A
+    multiplies nothing) the whole frames are used.
+    """
+    frames, masks = _check_video(frames, masks)
+    dark = np.stack([dark_channel(f, config.dark_patch) for f in frames])
+    inside = masks > SMOKE_MASK_LEVEL
+    if not inside.any():
+        inside = np.ones_like(inside)
+    values = dark[inside]
+    count = max(1, int(round(config.dark_top_fraction * values.size)))
+    top = np.argpartition(values, values.size - count)[values.size - count :]
+    return frames[inside][top].mean(axis=0).astype(np.float32)
+
+
+def coarse_opacity(frames: np.ndarray, masks: np.ndarray, A: np.ndarray, config: DehazeConfig) -> np.ndarray:
+    """Coarse smoke opacity ``S~ (T, H, W)`` in [0, max_opacity] from the dark channel prior.
+
+    ``S~ = omega * dark(I / A)`` (He's transmission ``1 - S~``), kept inside the soft masks
+    and smoothed. It overestimates over bright backgrounds, which only widens the range of
+    opacities the network is trained on; only its shapes and texture are reused.
+    """
+    A = np.maximum(np.asarray(A, np.float32), ATMOSPHERIC_FLOOR)  # guard I / A
+    out = np.empty(masks.shape, np.float32)
+    for t, (frame, mask) in enumerate(zip(frames, masks)):
+        s = config.dcp_omega * dark_channel(frame / A, config.dark_patch) * mask
+        if config.coarse_blur_px > 0:
+            s = cv2.GaussianBlur(s, (0, 0), config.coarse_blur_px)
+        out[t] = np.clip(s, 0.0, config.max_opacity)
+    return out
+
+
+# --- fine-tuning on synthetic blends ------------------------------------------------------------------
+def _to_net(images: np.ndarray, device: torch.device) -> torch.Tensor:
+    """``(B, H, W, 3)`` in [0, 1] -> ``(B, 3, H, W)`` in the network's [-1, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(images)).to(device).permute(0, 3, 1, 2) * 2.0 - 1.0
+
+
+def _from_net(x: torch.Tensor) -> np.ndarray:
+    """``(B, 3, H, W)`` in [-1, 1] -> ``(B, H, W, 3)`` float32 in [0, 1] (clipped)."""
+    return ((x.detach().float().clamp(-1.0, 1.0) + 1.0) * 0.5).permute(0, 2, 3, 1).cpu().numpy()
+
+
+def _run(model: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """Network on ``(B, 3, H, W)`` of any size: reflect-pad to ``PAD_MULTIPLE``, crop back."""
+    h, w = x.shape[2:]
+    return model(pad_reflect(x, PAD_MULTIPLE))[:, :, :h, :w]
+
+
+def _smooth_noise(rng: np.random.Generator, size: int) -> np.ndarray:
+    """Smooth random field ``(size, size)`` in [-1, 1] (a 3x3 grid of uniforms, bicubic up-sampled)."""
+    grid = rng.uniform(-1.0, 1.0, (3, 3)).astype(np.float32)
+    return np.clip(cv2.resize(grid, (size, size), interpolation=cv2.INTER_CUBIC), -1.0, 1.0)
+
+
+class _BlendSampler:
+    """Draws synthetic training pairs ``(I~, I_clean, weight)`` from one video.
+
+    ``I_clean``: a crop of a frame; ``weight``: 1 where that crop is smoke-free (loss only there);
+    ``I~ = I_clean (1 - S~) + A (1 + shading) S~`` with ``S~`` a crop of another frame's coarse
+    opacity, flipped, zoomed, shifted onto the crop and scaled by a random gain.
+    """
+
+    def __init__(self, frames, clean, coarse, A, config: DehazeConfig):
+        self.frames, self.clean, self.coarse, self.A, self.cfg = frames, clean, coarse, A, config
+        self.rng = np.random.default_rng(config.seed)
+        _, h, w, _ = frames.shape
+        self.crop_h, self.crop_w = min(config.crop, h), min(config.crop, w)
+        self.targets = np.flatnonzero(clean.any(axis=(1, 2)))
+        # frames whose coarse opacity has any smoke (none in black frames: then blends are clean)
+        self.sources = np.flatnonzero(coarse.max(axis=(1, 2)) > 0.0)
+
+    def _target(self) -> tuple[np.ndarray, np.ndarray]:
+        """A crop of a frame with (if possible) at least ``min_clean_fraction`` smoke-free pixels."""
+        _, h, w, _ = self.frames.shape
+        ch, cw = self.crop_h, self.crop_w
+        for _ in range(CROP_TRIES):
+            t = self.rng.choice(self.targets)
+            y, x = self.rng.integers(0, h - ch + 1), self.rng.integers(0, w - cw + 1)
+            weight = self.clean[t, y : y + ch, x : x + cw]
+            if weight.mean() >= self.cfg.min_clean_fraction:
+                break
+        return self.frames[t, y : y + ch, x : x + cw], weight.astype(np.float32)
+
+    def _opacity(self) -> np.ndarray:
+        """A coarse-opacity crop ``(ch, cw)``: flipped, zoomed, a smoke pixel moved to a random spot."""
+        cfg, rng = self.cfg, self.rng
+        ch, cw = self.crop_h, self.crop_w
+        if len(self.sources) == 0:
+            return np.zeros((ch, cw), np.float32)
+        s = self.coarse[rng.choice(self.sources)]
+        if rng.random() < 0.5:
+            s = s[:, ::-1]
+        zoom = float(np.exp(rng.uniform(np.log(cfg.scale_min), np.log(cfg.scale_max))))
+        s = cv2.resize(np.ascontiguousarray(s), None, fx=zoom, fy=zoom, interpolation=cv2.INTER_LINEAR)
+        ys, xs = np.nonzero(s > CROP_SMOKE_FRACTION * s.max())
+        k = rng.integers(len(ys))
+        y0 = ys[k] - rng.integers(0, ch)  # the chosen smoke pixel lands at a random crop position
+        x0 = xs[k] - rng.integers(0, cw)
+        out = np.zeros((ch, cw), np.float32)
+        sy, sx = max(y0, 0), max(x0, 0)
+        ey, ex = min(y0 + ch, s.shape[0]), min(x0 + cw, s.shape[1])
+        out[sy - y0 : ey - y0, sx - x0 : ex - x0] = s[sy:ey, sx:ex]
+        gain = rng.uniform(cfg.opacity_gain_min, cfg.opacity_gain_max)
+        return np.clip(out * gain, 0.0, cfg.max_opacity)
+
+    def sample(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One pair: ``I~ (ch, cw, 3)``, ``I_clean (ch, cw, 3)``, ``weight (ch, cw)``."""
+        clean, weight = self._target()
+        s = 1.0 - np.prod([1.0 - self._opacity() for _ in range(self.cfg.smokes_per_crop)], axis=0)[..., None]
+        shading = 1.0 + self.cfg.smoke_shading * _smooth_noise(self.rng, max(self.crop_h, self.crop_w))
+        colour = self.A * shading[: self.crop_h, : self.crop_w, None]
+        hazy = np.clip(clean * (1.0 - s) + colour * s, 0.0, 1.0)
+        if self.rng.random() < 0.5:
+            hazy, clean, weight = hazy[:, ::-1], clean[:, ::-1], weight[:, ::-1]
+        return hazy, clean, weight
+
+    def batch(self, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``size`` pairs stacked: ``(B, ch, cw, 3)``, ``(B, ch, cw, 3)``, ``(B, ch, cw)``."""
+        hazy, clean, weight = zip(*(self.sample() for _ in range(size)))
+        return np.stack(hazy), np.stack(clean), np.stack(weight)
+
+
+def fine_tune(
+    model: nn.Module,
+    frames: np.ndarray,
+    masks: np.ndarray,
+    A: np.ndarray,
+    config: DehazeConfig = DehazeConfig(),
+    device: str | torch.device = "cpu",
+    progress: Callable[[int], object] | None = None,
+) -> list[float]:
+    """Fine-tune ``model`` in place on synthetic blends from this video; return the loss per step.
+
+    ``frames (T, H, W, 3)``, ``masks (T, H, W)`` soft, ``A (3,)``. The loss is the L1 error
+    (in the network's [-1, 1] units) over smoke-free pixels only. Raises ValueError when no
+    pixel is smoke-free (full-frame masks); with empty masks there is no smoke to imitate, the
+    model is left as it is and the curve is empty. ``progress(n)`` is called after each step.
+    """
+    frames, masks = _check_video(frames, masks)
+    A = np.clip(np.asarray(A, np.float32).reshape(3), 0.0, 1.0)
+    clean = smoke_free(masks, config.clean_margin_px)
+    if not clean.any():
+        raise ValueError(
+            "fine_tune: no smoke-free pixels (the masks cover every frame): "
+            "there is no clean background to build training blends from"
+        )
+    if not (masks > SMOKE_MASK_LEVEL).any() or config.iterations == 0:
+        return []
+    device = torch.device(device)
+    sampler = _BlendSampler(frames, clean, coarse_opacity(frames, masks, A, config), A, config)
+    model.to(device).train()
+    optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+
+    def schedule(step: int) -> float:
+        if step < config.warmup:
+            return (step + 1) / (config.warmup + 1)
+        progress_ = (step - config.warmup) / max(config.iterations - config.warmup, 1)
+        return 0.5 * (1.0 + math.cos(math.pi * progress_))
+
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, schedule)
+    losses = []
+    for _ in range(config.iterations):
+        hazy, target, weight = sampler.batch(config.batch)
+        prediction = _run(model, _to_net(hazy, device))
+        w = torch.from_numpy(np.ascontiguousarray(weight)).to(device)[:, None]
+        error = (prediction - _to_net(target, device)).abs() * w
+        loss = error.sum() / (3.0 * w.sum()).clamp_min(LOSS_WEIGHT_FLOOR)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+        optimiser.step()
+        scheduler.step()
+        losses.append(float(loss.detach()))
+        if progress is not None:
+            progress(1)
+    model.eval()
+    return losses
+
+
+def recover_background(
+    model: nn.Module,
+    frames: np.ndarray,
+    masks: np.ndarray,
+    config: DehazeConfig = DehazeConfig(),
+    device: str | torch.device = "cpu",
+) -> np.ndarray:
+    """Clean background ``(T, H, W, 3)`` float32 in [0, 1] behind the smoke.
+
+    The network output is blended in by the soft mask: ``m * net(I) + (1 - m) * I``, so
+    outside the masks the result is the input frame itself; frames without smoke are not run.
+    """
+    frames, masks = _check_video(frames, masks)
+    device = torch.device(device)
+    model.to(device).eval()
+    out = frames.copy()
+    todo = np.flatnonzero(masks.max(axis=(1, 2)) > 0.0)
+    with torch.no_grad():
+        for start in range(0, len(todo), config.inference_batch):
+            idx = todo[start : start + config.inference_batch]
+            x = _to_net(frames[idx], device)
+            y = _run(model, x)
+            if config.flip_average:
+                y = 0.5 * (y + _run(model, x.flip(3)).flip(3))
+            net = _from_net(y)
+            m = masks[idx][..., None]
+            out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
+    return out

@@ -1,0 +1,47 @@
+"""What a person looks at beside a simulation: its states rendered from the camera of frame 0 and from the top.
+
+Pure numpy / torch (the renders are :func:`wildsmoke.render.volume.render_density`).
+"""
+
+from collections.abc import Callable
+
+import numpy as np
+
+from wildsmoke.render.volume import render_density
+
+PREVIEW_FRAMES = 48  # states shown in each MP4
+PREVIEW_LONG_SIDE = 256  # px of the camera render's long side
+PREVIEW_PEAK_OPTICAL_DEPTH = 3.0  # the start state's densest column is this opaque in the preview
+DEPTH_FLOOR = 1e-8  # an empty start state renders with this column depth instead of 0
+BRIGHTNESS_FLOOR = 1e-6  # camera renders are divided by their maximum, floored here (an empty render stays black)
+
+
+def camera_previews(
+    density: np.ndarray,
+    origin: np.ndarray,
+    voxel: float,
+    c2w: np.ndarray,
+    k: np.ndarray,
+    width: int,
+    height: int,
+    shown: np.ndarray,
+    progress: Callable[[int], object] | None = None,
+) -> np.ndarray:
+    """The states ``density[shown]`` (S,X,Y,Z) rendered from camera ``c2w`` (4,4), ``k`` (3,3) px of ``width`` x ``height``.
+
+    Rendered at PREVIEW_LONG_SIDE px on the long side, with an extinction that makes the start
+    state's densest column PREVIEW_PEAK_OPTICAL_DEPTH deep, then divided by the renders' maximum:
+    (len(shown), h, w) in [0, 1]. ``progress(1)`` is called after each render.
+    """
+    scale = PREVIEW_LONG_SIDE / max(width, height)
+    size = max(1, round(width * scale)), max(1, round(height * scale))
+    k_preview = np.diag([size[0] / width, size[1] / height, 1.0]) @ k
+    column = float(density[0].sum(axis=2).max()) * voxel
+    sigma = PREVIEW_PEAK_OPTICAL_DEPTH / max(column, DEPTH_FLOOR)
+    renders = []
+    for s in shown:
+        renders.append(render_density(density[s], origin, voxel, sigma, c2w, k_preview, size[1], size[0])[0])
+        if progress is not None:
+            progress(1)
+    renders = np.stack(renders)
+    return renders / max(float(renders.max()), BRIGHTNESS_FLOOR)

@@ -1,0 +1,150 @@
+"""Multi-view supervision from a single video (paper Sec. 3.3, App. A.4-A.5). Pure numerics, no I/O.
+
+The paper asks SV4D 2.0 for novel views of every clip at azimuth offsets [-10, 10, 20, 30] deg
+relative to each frame's camera, about the centre of the initial point cloud. Here:
+
+- :func:`orbit_pose` turns a camera about a pivot (App. A.4); :func:`clips` splits a video into
+  clips that share one frame; :func:`frame_weights` down-weights late generated frames (App. A.5).
+- :func:`builtin` makes the novel views without downloaded weights: each image row's smoke run
+  is a radially symmetric cross-section whose centre sits at a depth proxy (the points' depths
+  over a vertical plane through their centre); each offset camera sees it with its centre
+  moved, composited as an emission-absorption medium and averaged over a range of centre depths.
+- :func:`import_sv4d` converts real SV4D 2.0 outputs (white background, 576x576) to smoke on black.
+- :func:`render_density` ray-marches a density volume (the ground truth of the synthetic scenes)
+  so that views can be scored; :func:`view_scores` (SSIM from ``metrics``) and :func:`contact_sheet` score
+  and show them.
+
+Conventions: cameras are OpenGL camera-to-world 4x4 (x right, y up, looking along -z), ``K`` 3x3
+in pixels, pixel (col j, row i) covers [j, j+1) x [i, i+1); a world point ``X`` projects with
+``x_c = R^T (X - C)``, ``u = fx x_c / (-z_c) + cx``, ``v = cy - fy y_c / (-z_c)``. Smoke images are
+premultiplied grey radiance on black ``smoke (H,W)`` with opacity ``alpha (H,W)``, both in [0, 1].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ViewsConfig:
+    """Settings of the views stage (units and ranges in the comments)."""
+
+    # deg, azimuth offsets, each in [-180, 180]: three each side of the input path, so that a novel
+    # camera on either side is near some. The paper asks SV4D 2.0 for -10, 10, 20, 30; set those
+    # (or whatever was generated) when importing SV4D videos. Against the paper's four, the
+    # asset bench's dev_light / dev_dense / toy scored novel view 27.75 / 22.17 / 30.67 dB against
+    # 27.55 / 22.06 / 30.47, future at the input view 23.63 / 23.95 / 29.70 against 23.50 / 23.96 /
+    # 29.56 and at the novel view 23.10 / 19.27 / 24.29 against 22.49 / 18.69 / 23.94 (3a1151c);
+    # the visual stage takes about 1.5x as long.
+    offsets: tuple[float, ...] = (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0)
+    elevation_deg: float = 0.0  # deg, pitch offset of every view, [-90, 90]
+    clip_length: int = 21  # frames per generated clip (SV4D 2.0: 21), >= 2
+    decay: float = 0.02  # k, 1/frame, >= 0
+    min_weight: float = 0.0  # w_min, [0, 1]
+    silhouette_alpha: float = 0.01  # opacity above which a (blurred) pixel is inside the silhouette, (0, 1)
+    silhouette_blur: float = 1.0  # px, Gaussian sigma applied to alpha before thresholding, >= 0
+    depth_spread: float = 0.5  # half-range of a cross-section centre's depth / its half-width, >= 0
+    sample_spacing: float = 2.0  # px, target-image spacing of the depth hypotheses, (0, 4]
+    max_samples: int = 8  # depth hypotheses per view at most, >= 1
+    # Gaussian radius of the point-depth interpolation, fraction of max(H, W), > 0, where a frame
+    # has its own surface points. 0.05 follows the plume's relief better than 0.1 there: smoke
+    # PSNR of the views at -10/10/20/30 deg +0.2/+0.1/+0.4/+0.7 dB on toy, +0.3/+0.1/+0.4/+0.5
+    # on dev_light, -0.0/+0.3/+0.4/+0.3 on dev_dense (against the ground truth rendered at the
+    # same cameras).
+    depth_radius: float = 0.05
+    # The same radius where the depths come from the initial points (frame 0's smoke, 100-300
+    # points): 0.05 there cost ScalarFlow's novel view at train02 0.9 dB (21.64 -> 20.75).
+    initial_depth_radius: float = 0.1
+    depth_prior: float = 1.0  # weight of the centre's depth against the points (sum of Gaussian weights), > 0
+
+
+@dataclass(frozen=True)
+class Views:
+    """Novel views: ``images``, ``alpha`` (T,V,H,W) in [0,1]; cameras ``c2w`` (T,V,4,4); ``offsets`` (V,) deg."""
+
+    images: np.ndarray
+    alpha: np.ndarray
+    c2w: np.ndarray
+    offsets: np.ndarray
+
+
+def check_config(config: ViewsConfig) -> None:
+    """Raise ValueError naming the first setting outside its range."""
+    checks = [
+        ("offsets", len(config.offsets) >= 1 and all(-180 <= o <= 180 for o in config.offsets), "1+ values in [-180, 180]"),
+        ("elevation_deg", -90 <= config.elevation_deg <= 90, "in [-90, 90]"),
+        ("clip_length", config.clip_length >= 2, ">= 2"),
+        ("decay", config.decay >= 0, ">= 0"),
+        ("min_weight", 0 <= config.min_weight <= 1, "in [0, 1]"),
+        ("silhouette_alpha", 0 < config.silhouette_alpha < 1, "in (0, 1)"),
+        ("silhouette_blur", config.silhouette_blur >= 0, ">= 0"),
+        ("depth_spread", config.depth_spread >= 0, ">= 0"),
+        ("sample_spacing", 0 < config.sample_spacing <= 4, "in (0, 4]"),
+        ("max_samples", config.max_samples >= 1, ">= 1"),
+        ("depth_radius", config.depth_radius > 0, "> 0"),
+        ("initial_depth_radius", config.initial_depth_radius > 0, "> 0"),
+        ("depth_prior", config.depth_prior > 0, "> 0"),
+    ]
+    for name, ok, expected in checks:
+        if not ok:
+            raise ValueError(f"views: {name} = {getattr(config, name)!r}: expected {expected}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Poses, clips, weights (App. A.4-A.5)
+# ---------------------------------------------------------------------------------------------
+def orbit_pose(c2w: np.ndarray, centre: np.ndarray, azimuth_deg: float, elevation_deg: float = 0.0) -> np.ndarray:
+    """Camera ``c2w`` (4,4) turned about the world point ``centre`` (3,) (App. A.4).
+
+    World-space rotation dR = R_y(azimuth) R_x(elevation): R_t = dR R_0, t_t = dR (t_0 - c) + c.
+    Positive azimuth turns a camera on the +z axis towards +x. Returns (4,4).
+    """
+    phi, theta = math.radians(azimuth_deg), math.radians(elevation_deg)
+    ry = np.array([[math.cos(phi), 0.0, math.sin(phi)], [0.0, 1.0, 0.0], [-math.sin(phi), 0.0, math.cos(phi)]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(theta), -math.sin(theta)], [0.0, math.sin(theta), math.cos(theta)]])
+    d_r = ry @ rx
+    c2w = np.asarray(c2w, np.float64)
+    centre = np.asarray(centre, np.float64)
+    out = np.eye(4)
+    out[:3, :3] = d_r @ c2w[:3, :3]
+    out[:3, 3] = d_r @ (c2w[:3, 3] - centre) + centre
+    return out
+
+
+def clips(total: int, length: int = 21) -> list[tuple[int, int]]:
+    """Clips ``(first, last)`` (both inclusive) of ``length`` frames covering frames 0 .. total-1.
+
+    Neighbouring clips share one frame: the last frame of a clip is the first, the conditioning
+    frame, of the next (``clips(64) == [(0, 20), (20, 40), (40, 60), (60, 63)]``); the last clip
+    may be shorter. ``total = 0`` gives no clips.
+    """
+    if length < 2:
+        raise ValueError(f"clips: length = {length}: expected >= 2 (clips overlap by one frame)")
+    if total < 0:
+        raise ValueError(f"clips: total = {total}: expected >= 0")
+    out, first = [], 0
+    while total > 0:
+        last = min(first + length - 1, total - 1)
+        out.append((first, last))
+        if last == total - 1:
+            break
+        first = last
+    return out
+
+
+def frame_weights(total: int, length: int = 21, decay: float = 0.02, min_weight: float = 0.0) -> np.ndarray:
+    """Loss weight of every frame's generated views (App. A.5), (total,) float32 in [min_weight, 1].
+
+    ``w_t = w_min + (1 - w_min) exp(-k (t - t0))``, t0 the first frame of the clip that frame t
+    belongs to (a frame shared by two clips belongs to the clip it starts: weight 1).
+    """
+    if not 0.0 <= min_weight <= 1.0 or decay < 0:
+        raise ValueError(f"frame_weights: decay = {decay} (>= 0), min_weight = {min_weight} (in [0, 1])")
+    t0 = np.zeros(total, np.int64)
+    for first, last in clips(total, length):
+        t0[first : last + 1] = first  # a later clip overwrites the frame it shares with this one
+    t = np.arange(total)
+    return (min_weight + (1.0 - min_weight) * np.exp(-decay * (t - t0))).astype(np.float32)

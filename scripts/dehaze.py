@@ -2,9 +2,14 @@
 
 import torch
 
-from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig, atmospheric_light, fine_tune, recover_background
+from wildsmoke.clean.dehaze.fine_tuning import (
+    DehazeConfig,
+    atmospheric_light,
+    blend_revealed,
+    fine_tune,
+    recover_background,
+)
 from wildsmoke.clean.dehaze.network import dehazeformer_t
-from wildsmoke.clean.reveal import align_to_frames, combine_backgrounds, reveal_hidden
 from wildsmoke.config import stage_config
 from wildsmoke.core.preview import curve, overlay, strip
 from wildsmoke.io.atomic import atomic_path
@@ -35,16 +40,10 @@ rows = [frames, background]
 if config.reveal_window > 0:
     geometry = read_depth_cameras(snakemake.input.cameras) if config.reveal_method == "depth" else None  # None: by flow
     with progress(len(frames), "revealing the background in other frames") as bar:
-        hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=bar.update)
-    log.info("%s", hidden.summary())
-    revealed, found = hidden.revealed, hidden.found
-    weight = config.depth_reveal_weight
-    if hidden.method == "flow":
-        weight = config.reveal_weight
-        if config.reveal_align_px > 0:
-            revealed = align_to_frames(frames, revealed, found, config.reveal_align_px)
-    background = combine_backgrounds(frames, masks, background, revealed, found, weight)
-    rows += [overlay(revealed, found), background]
+        blended = blend_revealed(frames, masks, background, config, geometry, progress=bar.update)
+    log.info("%s", blended.summary)
+    background = blended.background
+    rows += [overlay(blended.revealed, blended.found), background]
 
 provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()))
 with atomic_path(snakemake.output.model) as tmp:

@@ -8,10 +8,9 @@ and the composite (render over the recovered background) against the real frames
 
 import json
 
-import cv2
 import numpy as np
 
-from wildsmoke.asset.evaluation import composite, gt_scores, render_predictions, score, side_by_side
+from wildsmoke.asset.evaluation import evaluate_predictions, render_predictions
 from wildsmoke.io.asset import read_cameras, read_frames_of
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
@@ -39,32 +38,10 @@ if "gt" in snakemake.input.keys():
 with progress(total, "rendering") as bar:
     outputs = render_predictions(frames, c2w, K, width, height, on_frame=lambda t: bar.update(1))
 
-smoke, smoke_alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
+(smoke,) = read_h5(snakemake.input.smoke, "smoke")
 (video,) = read_h5(snakemake.input.frames, "frames")
-past, future = slice(0, train), slice(train, total)
-metrics = {
-    "train_frames": train,
-    "future_frames": total - train,
-    "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past]),
-}
-movies = {}
-if truth is not None:
-    if truth["smoke_input"].shape[1:] != (height, width):
-        truth = {
-            k: np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in v]) for k, v in truth.items()
-        }
-    metrics.update(gt_scores(outputs, truth["smoke_input"], truth["smoke_novel"], train))
-    movies["input"] = side_by_side(outputs["input_view"], truth["smoke_input"])
-    movies["novel"] = side_by_side(outputs["novel_view"], truth["smoke_novel"])
-else:
-    metrics["future_input_vs_extracted"] = score(outputs["input_view"][future], smoke[future])
-    movies["input"] = side_by_side(outputs["input_view"], smoke)
-    movies["novel"] = side_by_side(outputs["novel_view"])
-if "background" in snakemake.input.keys():
-    (background,) = read_h5(snakemake.input.background, "background")
-    over = composite(outputs["input_view"], outputs["input_alpha"], background[:total])
-    grey = lambda rgb: rgb.mean(axis=-1)  # noqa: E731
-    metrics["composite"] = score(grey(over), grey(video[:total]))
+background = read_h5(snakemake.input.background, "background")[0] if "background" in snakemake.input.keys() else None
+metrics, movies = evaluate_predictions(outputs, smoke, train, truth, background, video)
 for name, value in metrics.items():
     log.info("%s: %s", name, value)
 

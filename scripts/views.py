@@ -12,13 +12,9 @@ from wildsmoke.io.runlog import set_threads, start
 from wildsmoke.io.sv4d import sv4d_files
 from wildsmoke.io.video import read_frames
 from wildsmoke.views.lift import builtin
-from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights, orbit_pose
+from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights
 from wildsmoke.views.scores import contact_sheet
-from wildsmoke.views.sv4d import import_sv4d
-
-# SV4D 2.0's simple_video_sample_4d2.py names its outputs {base:06d}_v001.mp4 ... (DESIGN.md)
-SV4D_FRAMES = 21
-MASS_FLOOR = 1e-6  # total opacity below which a frame has no smoke colour to measure
+from wildsmoke.views.sv4d import import_clips
 
 log = start(snakemake.log[0], "views", snakemake.output)
 set_threads(snakemake.threads)
@@ -37,26 +33,16 @@ if "frame_points" in dataset_names(snakemake.input.points):
 total, height, width = smoke.shape
 
 if "imported" in snakemake.input.keys():
-    folder = Path(snakemake.input.imported)
-    centre = points.mean(axis=0)
-    images = np.zeros((total, len(config.offsets), height, width), np.float32)
-    opacity = np.zeros_like(images)
-    clip_list = clips(total, config.clip_length)
-    files = sv4d_files(folder, clip_list, config.offsets)  # every video checked before any is decoded
-    for first, last in clip_list:
-        colour = float(smoke[first].sum() / max(alpha[first].sum(), MASS_FLOOR))
-        videos = {}
-        for offset, path in zip(config.offsets, files[first]):
-            frames, _ = read_frames(path, last - first + 1)
-            videos[offset] = frames.astype(np.float32) / 255.0
-        clip_images, clip_alpha = import_sv4d(videos, (height, width), config.offsets, smoke_colour=colour)
-        images[first : last + 1], opacity[first : last + 1] = clip_images, clip_alpha
-    cameras = np.stack([[orbit_pose(c2w[t], centre, a, config.elevation_deg) for a in config.offsets] for t in range(total)])
-    backend = "import"
+    files = sv4d_files(Path(snakemake.input.imported), clips(total, config.clip_length), config.offsets)  # all checked first
+
+    def clip_videos(first, last, offset):
+        frames, _ = read_frames(files[first][config.offsets.index(offset)], last - first + 1)
+        return frames.astype(np.float32) / 255.0
+
+    views, backend = import_clips(smoke, alpha, c2w, points, config, clip_videos), "import"
 else:
-    views = builtin(smoke, alpha, c2w, K, points, config, frame_points)
-    images, opacity, cameras = views.images, views.alpha, views.c2w
-    backend = "builtin"
+    views, backend = builtin(smoke, alpha, c2w, K, points, config, frame_points), "builtin"
+images, opacity, cameras = views.images, views.alpha, views.c2w
 weights = np.repeat(
     frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1
 )

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from wildsmoke.asset.evaluation import composite, gt_scores, score, side_by_side
+from wildsmoke.asset.evaluation import composite, evaluate_predictions, gt_scores, score, side_by_side
 from wildsmoke.core.metrics import psnr
 
 
@@ -31,3 +31,19 @@ def test_composite_is_over_and_side_by_side_stacks_widths():
     radiance, alpha = np.full((2, 4, 4), 0.3, np.float32), np.full((2, 4, 4), 0.6, np.float32)
     assert np.allclose(composite(radiance, alpha, background), 0.3 + 0.4 * 0.5)
     assert side_by_side(radiance, background).shape == (2, 4, 8, 3)
+
+
+def test_evaluate_predictions_scores_against_a_smaller_truth_or_against_the_extracted_smoke():
+    rng = np.random.default_rng(3)
+    render = rng.random((6, 16, 16)).astype(np.float32) * 0.5
+    outputs = {"input_view": render, "input_alpha": render, "novel_view": render[::-1].copy(), "novel_alpha": render}
+    truth = {"smoke_input": np.full((6, 8, 8), 0.25, np.float32), "smoke_novel": np.full((6, 8, 8), 0.25, np.float32)}
+    metrics, movies = evaluate_predictions(outputs, render, 4, truth)
+    assert {"reconstruction", "novel_view", "future_input_view", "future_novel_view"} <= set(metrics)
+    assert metrics["reconstruction_vs_extracted"]["psnr"] >= 99.0  # the render is the smoke it was fitted to
+    assert movies["input"].shape[:3] == (6, 16, 32)  # the truth brought to the working size, beside the render
+    background = np.full((6, 16, 16, 3), 0.5, np.float32)
+    video = composite(render, render, background)
+    metrics, movies = evaluate_predictions(outputs, render, 4, None, background, video)
+    assert "future_input_vs_extracted" in metrics and metrics["composite"]["psnr"] >= 99.0
+    assert movies["novel"].shape[:3] == (6, 16, 16)

@@ -310,3 +310,22 @@ def test_future_steps_take_the_future_pbf_settings_and_training_is_unchanged(sce
     assert not np.allclose(as_fitted.positions[TRAIN], physical.positions[TRAIN], atol=1e-5)
     with pytest.raises(ValueError, match="future_gas_drag"):
         train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_gas_drag=-1.0), PBFConfig(), Switches(), FRAMES)
+
+
+def test_the_ablation_table_lists_every_row_in_order_with_the_black_baseline():
+    from wildsmoke.particles.ablation import COLUMNS, ROWS, ablation_table
+
+    def scores(psnr, frames=10):
+        return {key: {"psnr": psnr, "ssim": 0.5, "frames": frames, "black_psnr": 12.0} for key, _ in COLUMNS}
+
+    rows = [{"row": name, "scores": scores(20.0 + i), "seconds": 3.0} for i, (name, _) in enumerate(ROWS)]
+    rows[0]["scores"]["future_novel_view"]["frames"] = 0
+    lines = ablation_table(rows, "toy").splitlines()
+    body = [line for line in lines if line.startswith("| ") and "---" not in line][1:]
+    assert [line.split(" | ")[0].lstrip("| ") for line in body] == [name for name, _ in ROWS]
+    assert "24.00 / 0.500" in body[-1] and body[0].endswith("no frames | 3 |")
+    assert (
+        lines[-1] == "All-black prediction PSNR for scale: novel view 12.00, future, input view 12.00, future, novel view 12.00"
+    )
+    switches = [switches for _, switches in ROWS]
+    assert all(sum(vars(a).values()) + 1 == sum(vars(b).values()) for a, b in zip(switches, switches[1:]))  # one more each row

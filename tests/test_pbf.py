@@ -1,7 +1,5 @@
 """Position-based fluids: the taichi step against the numpy reference, and physical properties."""
 
-import time
-
 import numpy as np
 import pytest
 import torch
@@ -239,18 +237,3 @@ def test_config_rejects_bad_values():
         PBFConfig(buoyancy_min=5.0, buoyancy_max=1.0)
     with pytest.raises(ValueError, match="non-finite"):
         step(np.full((3, 3), np.nan, np.float32), np.zeros((3, 3), np.float32), 1.0, CFG)
-
-
-def test_timing_2000_particles(capsys):
-    """Not an assertion: prints the time of one step for 2,000 particles."""
-    x = rest_cloud(2000, seed=10)
-    v = np.zeros_like(x)
-    x, v = step(x, v, 5.0, CFG)  # compile
-    t0 = time.perf_counter()
-    runs = 5
-    for _ in range(runs):
-        x, v = step(x, v, 5.0, CFG)
-    per_step = (time.perf_counter() - t0) / runs
-    counts = (neighbours(x, CFG.kernel_radius, CFG.max_neighbours) >= 0).sum(1)
-    with capsys.disabled():
-        print(f"\nPBF step, 2000 particles, {counts.mean():.0f} neighbours on average: {per_step * 1e3:.1f} ms")

@@ -14,7 +14,7 @@ from wildsmoke.render.volume import SHADING_AMBIENT, SHADING_LIGHT, fit_shading,
 from wildsmoke.views.lift import MIN_FRAME_POINTS, builtin
 from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights, orbit_pose
 from wildsmoke.views.scores import contact_sheet, view_scores
-from wildsmoke.views.sv4d import import_sv4d
+from wildsmoke.views.sv4d import import_clips, import_sv4d
 
 
 # ---------------------------------------------------------------------------------------------
@@ -375,6 +375,29 @@ def test_import_sv4d_dark_smoke_default_and_missing_views():
         import_sv4d({-10.0: np.ones((3, 16, 20, 3)), 10.0: np.ones((3, 16, 20, 3))}, (16, 16), offsets=(-10.0, 10.0))
 
 
+def test_import_clips_fills_every_frame_from_overlapping_clips_on_the_orbit_cameras():
+    total, side = 41, 16  # two 21-frame clips overlapping by one frame
+    offsets = (-10.0, 10.0)
+    config = ViewsConfig(offsets=offsets)
+    alpha = np.full((total, side, side), 0.4, np.float32)
+    smoke = 0.3 * alpha
+    start = np.eye(4)
+    start[2, 3] = 2.0  # two units in front of the smoke, turning 2 deg a frame
+    c2w = np.stack([orbit_pose(start, np.zeros(3), 2.0 * t) for t in range(total)])
+    asked = []
+
+    def clip_videos(first, last, offset):
+        asked.append((first, last, offset))
+        return white_clip(np.full((last - first + 1, side, side), 0.4 if offset < 0 else 0.2), 0.3)
+
+    views = import_clips(smoke, alpha, c2w, np.zeros((5, 3)), config, clip_videos)
+    assert sorted({(first, last) for first, last, _ in asked}) == clips(total, config.clip_length)
+    assert views.images.shape == views.alpha.shape == (total, 2, side, side) and views.c2w.shape == (total, 2, 4, 4)
+    np.testing.assert_allclose(views.alpha[:, 0], 0.4, atol=1e-5)
+    np.testing.assert_allclose(views.alpha[:, 1], 0.2, atol=1e-5)
+    np.testing.assert_allclose(views.c2w[7, 1], orbit_pose(c2w[7], np.zeros(3), 10.0, config.elevation_deg))
+
+
 # ---------------------------------------------------------------------------------------------
 # Scores, preview, layering
 # ---------------------------------------------------------------------------------------------
@@ -439,3 +462,33 @@ def test_builtin_beats_unchanged_input_on_dev_light(dev_light):
         for metric in ("smoke_psnr", "alpha_psnr", "smoke_ssim", "alpha_ssim"):
             assert scores[offset][metric] > baseline[offset][metric], (offset, metric, scores[offset], baseline[offset])
         assert scores[offset]["smoke_psnr"] > baseline[offset]["smoke_psnr"] + 1.0
+
+
+def test_evaluate_views_scores_views_that_are_the_truth_as_nearly_perfect():
+    """Views rendered from the GT density at their own cameras, in the GT world: the scores are the renderer's agreement."""
+    from wildsmoke.views.evaluation import evaluate_views
+
+    total, side, offsets = 4, 24, (-10.0, 10.0)  # four centres on an arc: the alignment is determined
+    density = np.zeros((8, 8, 8), np.float32)
+    density[2:6, 1:7, 2:6] = 1.0
+    grid_lo, voxel, sigma = np.full(3, -0.4), 0.1, 4.0
+    k = np.array([[30.0, 0, side / 2], [0, 30.0, side / 2], [0, 0, 1]])
+    start = np.eye(4)
+    start[2, 3] = 2.0
+    c2w = np.stack([orbit_pose(start, np.zeros(3), 15.0 * t) for t in range(total)])
+    view_c2w = np.stack([[orbit_pose(c2w[t], np.zeros(3), o) for o in offsets] for t in range(total)])
+    light, ambient = 0.35, 0.6
+
+    def render(pose):
+        return render_density(density, grid_lo, voxel, sigma, pose, k, side, side, light=light, ambient=ambient)
+
+    views = [[render(view_c2w[t, v]) for v in range(2)] for t in range(total)]
+    images = np.array([[s for s, _ in row] for row in views], np.float32)
+    alpha = np.array([[a for _, a in row] for row in views], np.float32)
+    smoke = np.stack([render(c2w[t])[0] for t in range(total)])
+    gt = {"c2w": c2w, "density": np.stack([density] * total), "grid_lo": grid_lo, "voxel": voxel, "sigma_scale": sigma,
+          "video": np.zeros((total, side, side, 3)), "K": k, "smoke_input": smoke}  # fmt: skip
+    metrics, alignment = evaluate_views(images, alpha, view_c2w, offsets, c2w, smoke, smoke, gt, np.arange(total))
+    assert "alignment scale 1" in alignment and set(metrics["views"]) == {"-10", "10"}
+    assert min(m["smoke_psnr"] for m in metrics["views"].values()) > 40.0
+    assert metrics["frames_scored"] == [0, 1, 2, 3]

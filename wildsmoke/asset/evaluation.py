@@ -7,6 +7,7 @@ the scale (smoke is sparse: black already scores high).
 
 import numpy as np
 
+from wildsmoke.core.imaging import resize_stack
 from wildsmoke.core.metrics import psnr, ssim
 
 
@@ -75,3 +76,41 @@ def gt_scores(predictions: dict[str, np.ndarray], smoke_input: np.ndarray, smoke
         "future_input_view": score(predictions["input_view"][future], smoke_input[future]),
         "future_novel_view": score(predictions["novel_view"][future], smoke_novel[future]),
     }
+
+
+def evaluate_predictions(
+    outputs: dict[str, np.ndarray],
+    smoke: np.ndarray,
+    train: int,
+    truth: dict[str, np.ndarray] | None = None,
+    background: np.ndarray | None = None,
+    video: np.ndarray | None = None,
+) -> tuple[dict, dict[str, np.ndarray]]:
+    """The evaluate stage's metrics and its two side-by-side movies ``{"input", "novel"}``.
+
+    outputs: ``render_predictions``' (T,H,W) stacks; smoke (T,H,W) the extracted smoke; truth:
+    the ground truth's ``smoke_input``, ``smoke_novel`` (T,h,w), resized to the working size
+    here (None: the future is scored against the extracted smoke); background (T,H,W,3) and
+    video (T,H,W,3): the composite over the recovered background is scored against the video.
+    """
+    total, height, width = outputs["input_view"].shape
+    past, future = slice(0, train), slice(train, total)
+    metrics = {
+        "train_frames": train,
+        "future_frames": total - train,
+        "reconstruction_vs_extracted": score(outputs["input_view"][past], smoke[past]),
+    }
+    if truth is not None:
+        truth = {k: resize_stack(v, (height, width)) for k, v in truth.items()}
+        metrics.update(gt_scores(outputs, truth["smoke_input"], truth["smoke_novel"], train))
+        movies = {
+            "input": side_by_side(outputs["input_view"], truth["smoke_input"]),
+            "novel": side_by_side(outputs["novel_view"], truth["smoke_novel"]),
+        }
+    else:
+        metrics["future_input_vs_extracted"] = score(outputs["input_view"][future], smoke[future])
+        movies = {"input": side_by_side(outputs["input_view"], smoke), "novel": side_by_side(outputs["novel_view"])}
+    if background is not None and video is not None:
+        over = composite(outputs["input_view"], outputs["input_alpha"], background[:total])
+        metrics["composite"] = score(over.mean(axis=-1), video[:total].mean(axis=-1))
+    return metrics, movies

@@ -16,6 +16,7 @@ around its centre (3 sigma, capped: a Gaussian wider than the cap is truncated).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -127,3 +128,42 @@ def velocity_grid(
     out = _splat(positions, inverse_cov, values, torch.full((max(n, 1),), sigma), origin, voxel, shape)
     velocity = out[:, :3] / (out[:, 3:] + VELOCITY_EPS)
     return velocity.reshape(*shape, 3).float().numpy()
+
+
+def asset_grids(
+    frames: list[dict[str, np.ndarray]],
+    particle_positions: np.ndarray,
+    particle_velocities: np.ndarray,
+    render_scale: float,
+    resolution: int,
+    progress: Callable[[int], object] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The asset's density (T,X,Y,Z) and velocity (T,X,Y,Z,3) grids on one box, its origin (3,) and voxel size.
+
+    frames: the visual Gaussians of each frame; particle_* (T,M,3) the physical particles (world
+    units, per second); render_scale: their kernel radius; resolution: cells on the box's long side.
+    """
+    origin, voxel, shape = grid_bounds(frames, resolution)
+    density = np.zeros((len(frames), *shape), np.float32)
+    velocity = np.zeros((len(frames), *shape, 3), np.float32)
+    for t, frame in enumerate(frames):
+        density[t] = density_grid(frame, origin, voxel, shape)
+        velocity[t] = velocity_grid(particle_positions[t], particle_velocities[t], render_scale, origin, voxel, shape)
+        if progress is not None:
+            progress(1)
+    return density, velocity, origin, voxel
+
+
+def world_buoyancy(pbf_buoyancy: float, world_scale: float, pbf_dt: float, fps: float) -> float:
+    """PBF's learned buoyancy in world units / s^2: PBF steps one video frame in ``pbf_dt`` of its own seconds.
+
+    Its acceleration over its ``world_scale`` (PBF units per world unit) scales by (pbf_dt fps)^2 in real seconds.
+    """
+    if not world_scale > 0.0:
+        raise ValueError(f"world_buoyancy: world_scale must be > 0 PBF units per world unit, got {world_scale}")
+    return pbf_buoyancy / world_scale * (pbf_dt * fps) ** 2
+
+
+def density_projections(density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Density (T,X,Y,Z) summed along z, seen from the front (T,Y,X), y up, and along y, from the top (T,Z,X)."""
+    return density.sum(axis=3).transpose(0, 2, 1)[:, ::-1], density.sum(axis=2).transpose(0, 2, 1)

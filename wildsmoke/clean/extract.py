@@ -7,9 +7,13 @@ opacity 1 and the masked frame counts the background as smoke. Its opacity and r
 from the same haze model against the background that the camera's motion reveals.
 """
 
+import dataclasses
+from collections.abc import Callable
+
 import cv2
 import numpy as np
 
+from wildsmoke.clean.reveal import DepthCameras, fill_unrevealed, reveal_hidden
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL, to_gray
 
 # Ridge added to the per-pixel 2x2 normal equations of (S, m). Where the background matches
@@ -152,3 +156,89 @@ def dense_smoke(
         raise ValueError(f"dense_smoke: radiance must be one of {DENSE_RADIANCE}, got {radiance!r}")
     haze, opacity = light_smoke(frames, background, smoke_grey, soft_masks, colour_prior, window_sigma_px)
     return (haze if radiance == "haze" else masked_smoke(frames, soft_masks)[0]), opacity
+
+
+@dataclasses.dataclass(frozen=True)
+class ExtractConfig:
+    """The extract stage's settings (``extract:`` in the config; ranges in the schema)."""
+
+    colour_prior: float = 1.0  # weight of (m - a S)^2: how far the smoke's grey may stray from a
+    smoke_grey: str = "fit"  # "fit" (to the video, where the background allows) | "atmospheric"
+    window_sigma_px: float = 1.0  # Gaussian sigma (px) of the fit's neighbourhood; 0 = the pixel alone
+    dense_reveal_window: int = 32  # dense smoke: frames each way searched for the background behind it
+    dense_reveal_method: str = "depth"  # dense smoke: "depth" (the cameras' depth, where they carry one) | "flow"
+    dense_clean_margin_px: int = 3  # dense smoke: px the masks grow by before their complement is background
+    dense_radiance: str = "haze"  # dense smoke's radiance: DENSE_RADIANCE
+
+
+@dataclasses.dataclass
+class Extraction:
+    """Clean smoke: ``smoke`` (premultiplied radiance) and ``alpha`` (opacity), (T,H,W) in [0, 1].
+
+    ``background`` (T,H,W,3) the background it was fitted against (None: the masked frame);
+    ``smoke_grey`` the grey used (None: none fitted); ``notes`` what was decided, in words.
+    """
+
+    smoke: np.ndarray
+    alpha: np.ndarray
+    background: np.ndarray | None
+    smoke_grey: float | None
+    notes: list[str]
+
+
+def extract_light(
+    frames: np.ndarray, soft_masks: np.ndarray, background: np.ndarray, atmospheric_light: np.ndarray, config: ExtractConfig
+) -> Extraction:
+    """Light smoke against the dehazed ``background`` (T,H,W,3); ``atmospheric_light`` (3,) RGB.
+
+    The grey is fitted to the video (``smoke_grey: fit``) or, where the background is too uniform
+    in colour for that, or with ``atmospheric``, the atmospheric light's mean.
+    """
+    atmospheric_grey = float(np.mean(atmospheric_light))
+    grey, notes = atmospheric_grey, []
+    if config.smoke_grey == "fit":
+        fitted = fit_smoke_grey(frames, background, soft_masks, config.window_sigma_px)
+        if fitted is None:
+            notes.append("the background is too uniform in colour to fit the smoke's grey: using the atmospheric light's")
+        else:
+            grey = fitted
+    notes.append(f"smoke grey {grey:.3f} (the atmospheric light's {atmospheric_grey:.3f})")
+    smoke, alpha = light_smoke(frames, background, grey, soft_masks, config.colour_prior, config.window_sigma_px)
+    return Extraction(smoke, alpha, background, grey, notes)
+
+
+def extract_dense(
+    frames: np.ndarray,
+    soft_masks: np.ndarray,
+    config: ExtractConfig,
+    geometry: DepthCameras | None,
+    progress: Callable[[int], object] | None = None,
+) -> Extraction:
+    """Dense smoke: fitted against the background other frames reveal behind it, else the masked frame.
+
+    ``geometry``: the cameras' per-pixel depth (None: the background is found by optical flow).
+    With ``smoke_grey: fit`` the hidden background is revealed (``reveal_hidden``), push-pull
+    fills the rest, and the grey is fitted against it; where it cannot be (a background of one
+    colour), or with ``atmospheric``, the opacity is the mask (``masked_smoke``).
+    """
+    grey = background = None
+    notes = []
+    if config.smoke_grey == "fit":
+        hidden = reveal_hidden(
+            frames, soft_masks, config.dense_clean_margin_px, config.dense_reveal_window, geometry, progress=progress
+        )
+        notes.append(f"{hidden.summary()}; push-pull fills the rest")
+        background = fill_unrevealed(hidden.revealed, hidden.clean | hidden.found)
+        grey = fit_smoke_grey(frames, background, soft_masks, config.window_sigma_px)
+    if grey is None:
+        notes.append(
+            "the background behind the smoke cannot separate its opacity from its radiance "
+            "(uniform in colour, or smoke_grey is not 'fit'): the opacity is the mask"
+        )
+        smoke, alpha = masked_smoke(frames, soft_masks)
+        return Extraction(smoke, alpha, None, None, notes)
+    notes.append(f"smoke grey {grey:.3f} fitted")
+    smoke, alpha = dense_smoke(
+        frames, soft_masks, background, grey, config.colour_prior, config.window_sigma_px, config.dense_radiance
+    )
+    return Extraction(smoke, alpha, background, grey, notes)

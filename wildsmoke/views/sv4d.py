@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from wildsmoke.core.imaging import resize_stack, to_gray
-from wildsmoke.views.schedule import ViewsConfig
+from wildsmoke.views.schedule import Views, ViewsConfig, clips, orbit_pose
+
+OPACITY_MASS_FLOOR = 1e-6  # total opacity below which a frame has no smoke colour to measure
 
 # SV4D import: (1 - smoke colour) is floored here before dividing; a colour this close to the
 # white background (within 2%) cannot be told from it, and opacity is underestimated there.
@@ -67,3 +71,32 @@ def import_sv4d(
         views_a.append(canvas)
         views_r.append(smoke_colour * canvas)
     return np.stack(views_r, axis=1), np.stack(views_a, axis=1)
+
+
+def import_clips(
+    smoke: np.ndarray,
+    alpha: np.ndarray,
+    c2w: np.ndarray,
+    points: np.ndarray,
+    config: ViewsConfig,
+    clip_videos: Callable[[int, int, float], np.ndarray],
+) -> Views:
+    """Every frame's views from SV4D 2.0 clips, on the cameras the built-in views would use.
+
+    smoke, alpha (T,H,W) the extracted smoke; c2w (T,4,4); points (N,3) (the orbit's centre is
+    their mean). ``clip_videos(first, last, offset)`` gives that clip's frames at that offset,
+    (last - first + 1, h, w, 3) RGB in [0, 1] (the caller decodes them). Each clip's smoke colour
+    is the radiance per unit opacity of its first frame.
+    """
+    total, height, width = smoke.shape
+    images = np.zeros((total, len(config.offsets), height, width), np.float32)
+    opacity = np.zeros_like(images)
+    for first, last in clips(total, config.clip_length):
+        colour = float(smoke[first].sum() / max(alpha[first].sum(), OPACITY_MASS_FLOOR))
+        videos = {offset: clip_videos(first, last, offset) for offset in config.offsets}
+        images[first : last + 1], opacity[first : last + 1] = import_sv4d(
+            videos, (height, width), config.offsets, smoke_colour=colour
+        )
+    centre = points.mean(axis=0)
+    cameras = np.stack([[orbit_pose(c2w[t], centre, a, config.elevation_deg) for a in config.offsets] for t in range(total)])
+    return Views(images, opacity, cameras, np.asarray(config.offsets, np.float32))

@@ -21,7 +21,14 @@ import torch
 from torch import nn
 
 from wildsmoke.clean.dehaze.network import PAD_MULTIPLE, pad_reflect
-from wildsmoke.clean.reveal import REVEAL_METHODS, smoke_free
+from wildsmoke.clean.reveal import (
+    REVEAL_METHODS,
+    DepthCameras,
+    align_to_frames,
+    combine_backgrounds,
+    reveal_hidden,
+    smoke_free,
+)
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
 
 # --- named constants (thresholds and guards) -------------------------------------------
@@ -371,3 +378,41 @@ def recover_background(
             m = masks[idx][..., None]
             out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
     return out
+
+
+@dataclass
+class RevealedBackground:
+    """The network's background blended with what other frames reveal behind the smoke.
+
+    ``background`` (T,H,W,3) the blend; ``revealed`` (T,H,W,3) and ``found`` (T,H,W) bool what
+    the other frames show and where; ``summary`` how much was found, and how, in words.
+    """
+
+    background: np.ndarray
+    revealed: np.ndarray
+    found: np.ndarray
+    summary: str
+
+
+def blend_revealed(
+    frames: np.ndarray,
+    masks: np.ndarray,
+    network_background: np.ndarray,
+    config: DehazeConfig,
+    geometry: DepthCameras | None,
+    progress: Callable[[int], object] | None = None,
+) -> RevealedBackground:
+    """Replace or blend the network's background where other frames show it smoke-free.
+
+    ``geometry``: the cameras' per-pixel depth (None: by optical flow). Found by depth, the view
+    gets ``depth_reveal_weight``; by flow it is first re-registered to the frame's own texture
+    (``reveal_align_px``) and gets ``reveal_weight``.
+    """
+    hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=progress)
+    revealed, weight = hidden.revealed, config.depth_reveal_weight
+    if hidden.method == "flow":
+        weight = config.reveal_weight
+        if config.reveal_align_px > 0:
+            revealed = align_to_frames(frames, revealed, hidden.found, config.reveal_align_px)
+    blend = combine_backgrounds(frames, masks, network_background, revealed, hidden.found, weight)
+    return RevealedBackground(blend, revealed, hidden.found, hidden.summary())

@@ -1,5 +1,5 @@
 # The scene suite: synthetic scenes with full ground truth made by rule synthesize
-# (wildsmoke/synthetic.py; each entry is a SceneSpec, its defaults fill the rest) and added to
+# (wildsmoke/suite/synthetic.py; each entry is a SceneSpec, its defaults fill the rest) and added to
 # `scenes` (rules/common.smk). Tune nowhere on these: they measure what holds on scenes nobody tuned on.
 #   snakemake --cores 2 results/suite/extraction.md --configfile config.yaml bench/suite.yaml   (extraction only)
 #   snakemake --cores 2 results/suite/suite.md --configfile config.yaml bench/suite.yaml        (every stage: hours)

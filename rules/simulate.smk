@@ -1,5 +1,5 @@
 rule simulate:
-    """Edit the asset by simulation: the scenario's effects on its density and velocity grids (wildsmoke/simulation.py)."""
+    """Edit the asset by simulation: the scenario's effects on its density and velocity grids (wildsmoke/simulate/scenarios.py)."""
     input:
         asset=result("asset.h5"),
     output:

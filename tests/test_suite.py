@@ -1,4 +1,4 @@
-"""The suite report (wildsmoke/suite.py): columns found in the stages' metrics, mean and worst by direction, quarters."""
+"""The suite report (wildsmoke/suite/report.py): columns found in the stages' metrics, mean and worst by direction, quarters."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The synthetic scene generator (wildsmoke/synthetic.py): formats of the provided scenes, geometry, seeding, scene kinds."""
+"""The synthetic scene generator (wildsmoke/suite/synthetic.py): the scenes' formats, geometry, seeding, kinds."""
 
 import os
 import subprocess

@@ -213,7 +213,7 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     "path, stages",
     [
         # the masks' completion fits the haze model too: masks and all after them
-        ("wildsmoke/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
+        ("wildsmoke/clean/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
         ("scripts/extract.py", {"extract", "evaluate_extraction"}),
     ],
 )

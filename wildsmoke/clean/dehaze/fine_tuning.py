@@ -77,7 +77,7 @@ class DehazeConfig:
     # recovery
     inference_batch: int = 4  # frames per forward pass, 1..256
     flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
-    # the background revealed by motion in other frames (wildsmoke/reveal.py)
+    # the background revealed by motion in other frames (wildsmoke/clean/reveal.py)
     reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
     # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off). On
     # toy / dev_light (at reveal_weight 0.8) it lifts the background in the smoke from 23.0 / 22.6

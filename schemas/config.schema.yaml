@@ -190,7 +190,6 @@ properties:
       dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: "dense smoke: frames each way searched for the background behind the smoke, whose contrast with the frame gives the opacity (0 - only the push-pull fill from around the smoke)"}
       dense_reveal_method: {type: string, enum: [depth, flow], default: depth, description: "dense smoke: how the background behind it is found - by the cameras' per-pixel depth where they carry one (DUSt3R), else by chained optical flow; or always by flow"}
       dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: "dense smoke: px the masks grow by before their complement counts as smoke-free background"}
-      dense_radiance: {enum: [haze, masked], default: haze, description: "dense smoke's radiance - from the same haze-model fit as its opacity, so the background its thin edges let through is not smoke; or the paper's masked grey frame f_g(M) * I. Both are the masked frame where the background cannot be fitted (see smoke_grey)"}
   physical:
     type: object
     additionalProperties: false
@@ -212,10 +211,6 @@ properties:
       density_weight: {type: number}
       alpha_weight: {type: number}
       view_weight: {type: number}
-      future_velocity: {type: string, enum: [flow, flow_fitted_along, fitted], description: "the velocity the future frames start from - across each particle's line of sight the smoke's optical flow at the last training frame and nothing along it; that flow and the last fitted step along the sight; or the last fitted step alone"}
-      flow_lags: {type: array, minItems: 1, items: {type: integer, minimum: 1}, description: "frame gaps whose optical flows the future velocity averages"}
-      future_unilateral: {type: boolean, description: "the future frames' PBF steps enforce only rho <= rho0, not the fitted steps' bilateral constraint"}
-      future_gas_drag: {type: number, minimum: 0, description: "the gas drag of the future frames' PBF steps (1 / s per solver iteration; the fitted steps use pbf.gas_drag)"}
       seed: {type: integer}
       pbf:
         type: object
@@ -262,8 +257,6 @@ properties:
       fft_warmup: {type: integer}
       perturb_dt_min: {type: integer}
       perturb_dt_max: {type: integer}
-      perturb_start: {type: number}
-      future_stretch: {type: boolean}
       seed: {type: integer}
   ablation:
     type: object

@@ -39,8 +39,7 @@ log.info(
 )
 if total > train:
     log.info(
-        "future starts from the %s velocity: mean speed %.4g world units / s (last fitted step: %.4g)",
-        config.future_velocity,
+        "future starts from the smoke's flow: mean speed %.4g world units / s (last fitted step: %.4g)",
         float(np.linalg.norm(result.future_start_velocity, axis=1).mean()),
         float(np.linalg.norm(result.velocities[train - 1], axis=1).mean()),
     )

@@ -28,12 +28,9 @@ def test_shipped_config_is_valid(config):
         (lambda c: c["scenes"]["toy"].update(vidoe="x.mp4"), r"vidoe.*scenes\.toy.*allowed keys: .*video"),
         (lambda c: c.update(ingest={"max_size": "big"}), r"ingest\.max_size = 'big': .*integer"),
         (lambda c: c["scenes"]["toy"].update(box=[0, 0, 5, 5]), r"scenes\.toy"),
-        (
-            lambda c: c.update(physical={"future_velocity": "wind"}),
-            r"physical\.future_velocity = 'wind': .*flow.*flow_fitted_along.*fitted",
-        ),
-        (lambda c: c.update(physical={"flow_lags": [0, 3]}), r"physical\.flow_lags\.0 = 0: .*minimum"),
-        (lambda c: c.update(extract={"dense_radiance": "mask"}), r"extract\.dense_radiance = 'mask': .*haze.*masked"),
+        # a setting that is gone (an experiment's leftover) is refused by name, not silently ignored
+        (lambda c: c.update(physical={"future_velocity": "flow"}), r"future_velocity.*physical.*allowed keys"),
+        (lambda c: c.update(extract={"dense_radiance": "haze"}), r"dense_radiance.*extract.*allowed keys"),
         (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),
         (lambda c: c.update(extract={"dense_reveal_method": "pose"}), r"extract\.dense_reveal_method = 'pose': .*depth.*flow"),
     ],

@@ -3,7 +3,7 @@ import itertools
 import numpy as np
 import pytest
 
-from wildsmoke.clean.extract import dense_smoke, fit_smoke_grey, light_smoke, masked_smoke
+from wildsmoke.clean.extract import fit_smoke_grey, light_smoke, masked_smoke
 from wildsmoke.core.imaging import to_gray
 
 RNG = np.random.default_rng(0)
@@ -83,28 +83,22 @@ def test_light_smoke_hard_cases_finite_and_in_range():
     assert opacity.max() == 0  # no contrast: no measurable smoke
 
 
-def test_dense_smoke_opacity_is_the_haze_fit_and_its_radiance_leaves_out_the_background():
+def test_dense_smoke_fitted_as_haze_leaves_out_the_background_that_the_masked_frame_counts():
+    """Dense smoke's thin edges: the haze fit's opacity and radiance against the masked frame's (the paper's)."""
     frames, background, alpha, light, grey = _scene()
     masks = np.zeros(alpha.shape, np.float32)
     masks[:, 2:14, 2:14] = 1.0
     inside = masks > 0
     truth = grey * alpha * masks
-    radiance, opacity = dense_smoke(
-        frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="haze"
-    )
+    radiance, opacity = light_smoke(frames, background, float(light.mean()), masks, colour_prior=1.0, window_sigma_px=0.0)
     assert np.abs(opacity[inside] - alpha[inside]).max() < 0.05  # the mask would say 1 there
     assert opacity[~inside].max() == 0 and radiance[~inside].max() == 0
-    masked, masked_opacity = dense_smoke(
-        frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="masked"
-    )
+    masked, _ = masked_smoke(frames, masks)
     np.testing.assert_allclose(masked, masks * to_gray(frames), atol=1e-6)  # the paper's f_g(M) * grey(I)
-    np.testing.assert_array_equal(masked_opacity, opacity)
     # the masked frame counts the background seen through the smoke as smoke; the haze fit does not
     assert np.abs(radiance - truth)[inside].mean() < 0.05 * np.abs(masked - truth)[inside].mean()  # measured 0.006x
     for array in (radiance, opacity):
         assert np.isfinite(array).all() and array.min() >= 0 and array.max() <= 1
-    with pytest.raises(ValueError, match="radiance must be one of"):
-        dense_smoke(frames, masks, background, float(light.mean()), colour_prior=1.0, window_sigma_px=0.0, radiance="mask")
 
 
 def test_masked_smoke_is_the_masked_grey_frame_with_the_mask_as_opacity():

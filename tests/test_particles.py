@@ -85,21 +85,13 @@ def test_physical_particles_fit_frame_zero_and_stay_finite(physical):
 
 def test_visual_particles_fit_then_are_only_advected_in_the_future(scene, physical):
     sup, points = scene
-    rigid = train_visual(
-        sup, points, physical.positions, physical.kernel_radius, replace(FAST_VISUAL, future_stretch=False), Switches(), FRAMES
-    )
     result = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
-    assert FAST_VISUAL.future_stretch  # the default
     assert len(result.frames) == FRAMES
     frame0 = result.losses[result.frame_of_step == 0]
     assert frame0[-5:].mean() < 0.6 * frame0[:5].mean()
-    for t in range(TRAIN):  # future_stretch changes no fitted frame
-        assert all(np.array_equal(result.frames[t][k], rigid.frames[t][k]) for k in result.frames[t])
-    last, future, held = result.frames[TRAIN - 1], result.frames[TRAIN], rigid.frames[TRAIN]
-    for name in ("colors", "opacities", "scales", "rotations"):
-        assert np.array_equal(last[name], held[name]), name  # held, never fitted
-    for name in ("colors", "opacities", "rotations", "positions"):
-        assert np.array_equal(future[name], held[name]), name
+    last, future = result.frames[TRAIN - 1], result.frames[TRAIN]
+    for name in ("colors", "opacities", "rotations"):
+        assert np.array_equal(last[name], future[name]), name  # held, never fitted
     assert not np.array_equal(last["positions"], future["positions"])  # moved by the physical particles
     before, after = physical.positions[TRAIN - 1], physical.positions[TRAIN]
     factors = axis_stretch(last["positions"], torch.as_tensor(last["rotations"]), before, after - before, physical.kernel_radius)
@@ -256,60 +248,22 @@ def test_flow_velocity_hard_cases_give_zero_not_nan():
     assert flow_velocity(np.zeros((0, 3), np.float32), images, c2w, K, FLOW_FRAMES - 1, (3,)).shape == (0, 3)
 
 
-def test_future_starts_from_the_flow_or_from_the_last_fitted_step(scene, physical):
+def test_future_starts_from_the_flow_across_the_sight_and_steps_one_sided_without_drag(scene, physical):
+    """The future's first step starts from the smoke's flow across each particle's line of sight, nothing along it;
+    its PBF steps enforce only rho <= rho0 and have no gas drag; the fitted frames use the fitted settings."""
     sup, points = scene
-    fitted = train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="fitted"), PBFConfig(), Switches(), FRAMES)
-    fitted_along = train_physical(
-        sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="flow_fitted_along"), PBFConfig(), Switches(), FRAMES
-    )
-    assert np.allclose(fitted.future_start_velocity, fitted.velocities[TRAIN - 1], atol=1e-5)
     assert np.isfinite(physical.future_start_velocity).all()
     assert physical.future_start_velocity[:, 1].mean() > 0  # the cloud rises
     sight = physical.positions[TRAIN - 1] - sup.c2w[TRAIN - 1, :3, 3]
     sight /= np.linalg.norm(sight, axis=1, keepdims=True)
-
-    def along(v):
-        return np.sum(v * sight, axis=1)
-
-    def across(v):
-        return v - along(v)[:, None] * sight
-
-    # "flow": nothing along each particle's line of sight; "flow_fitted_along": the fitted step there
-    assert np.allclose(along(physical.future_start_velocity), 0.0, atol=1e-6)
-    assert np.abs(along(fitted.future_start_velocity)).max() > 1e-3  # so the next line tests something
-    assert np.allclose(along(fitted_along.future_start_velocity), along(fitted.future_start_velocity), atol=1e-4)
-    assert np.allclose(across(fitted_along.future_start_velocity), across(physical.future_start_velocity), atol=1e-5)
-    assert not np.allclose(physical.future_start_velocity, fitted.future_start_velocity, atol=1e-3)
-    assert not np.allclose(physical.positions[TRAIN:], fitted.positions[TRAIN:])
-    assert np.allclose(physical.positions[:TRAIN], fitted.positions[:TRAIN])
-    with pytest.raises(ValueError, match="future_velocity"):
-        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_velocity="wind"), PBFConfig(), Switches(), FRAMES)
-    with pytest.raises(ValueError, match="flow_lags"):
-        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, flow_lags=(0,)), PBFConfig(), Switches(), FRAMES)
-
-
-def test_future_steps_take_the_future_pbf_settings_and_training_is_unchanged(scene, physical):
-    """The future frames are PBF steps with future_unilateral / future_gas_drag; the fitted frames ignore them."""
-    sup, points = scene
-    pbf_config = PBFConfig()
-    as_fitted = train_physical(
-        sup,
-        points,
-        24.0,
-        replace(FAST_PHYSICAL, future_unilateral=False, future_gas_drag=pbf_config.gas_drag),
-        pbf_config,
-        Switches(),
-        FRAMES,
-    )
-    assert np.array_equal(as_fitted.positions[:TRAIN], physical.positions[:TRAIN])
-    scale = physical.world_scale
-    for result, settings in ((physical, replace(pbf_config, unilateral=True, gas_drag=0.0)), (as_fitted, pbf_config)):
-        x, v = result.positions[TRAIN - 1] * scale, result.future_start_velocity / 24.0 * scale / pbf_config.dt
-        expected, _ = step(x, v, result.buoyancy, settings)
-        assert np.allclose(result.positions[TRAIN], expected / scale, atol=1e-5)
-    assert not np.allclose(as_fitted.positions[TRAIN], physical.positions[TRAIN], atol=1e-5)
-    with pytest.raises(ValueError, match="future_gas_drag"):
-        train_physical(sup, points, 24.0, replace(FAST_PHYSICAL, future_gas_drag=-1.0), PBFConfig(), Switches(), FRAMES)
+    assert np.allclose(np.sum(physical.future_start_velocity * sight, axis=1), 0.0, atol=1e-6)
+    assert not np.allclose(physical.future_start_velocity, physical.velocities[TRAIN - 1], atol=1e-3)
+    pbf_config, scale = PBFConfig(), physical.world_scale
+    x, v = physical.positions[TRAIN - 1] * scale, physical.future_start_velocity / 24.0 * scale / pbf_config.dt
+    future, _ = step(x, v, physical.buoyancy, replace(pbf_config, unilateral=True, gas_drag=0.0))
+    assert np.allclose(physical.positions[TRAIN], future / scale, atol=1e-5)
+    as_fitted, _ = step(x, v, physical.buoyancy, pbf_config)
+    assert not np.allclose(physical.positions[TRAIN], as_fitted / scale, atol=1e-5)  # so the line above tests something
 
 
 def test_the_ablation_table_lists_every_row_in_order_with_the_black_baseline():

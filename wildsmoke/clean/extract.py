@@ -28,8 +28,6 @@ NORMAL_RIDGE = 1e-3
 GREY_FIT_CONDITION = 0.1
 # Least total weight (opacity x conditioning, in pixels) for a fitted grey to be trusted.
 GREY_FIT_MIN_WEIGHT = 1.0
-# Radiance models of dense smoke (``dense_smoke``; the schema's extract.dense_radiance).
-DENSE_RADIANCE = ("haze", "masked")
 
 
 def _check_window(window_sigma_px: float) -> None:
@@ -133,31 +131,6 @@ def masked_smoke(frames: np.ndarray, soft_masks: np.ndarray) -> tuple[np.ndarray
     return radiance, np.clip(soft_masks, 0.0, 1.0).astype(np.float32)
 
 
-def dense_smoke(
-    frames: np.ndarray,
-    soft_masks: np.ndarray,
-    background: np.ndarray,
-    smoke_grey: float,
-    colour_prior: float,
-    window_sigma_px: float,
-    radiance: str,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Dense smoke fitted against the background behind it: (radiance, opacity), each (T,H,W) in [0,1].
-
-    ``background`` (T,H,W,3) is the background behind the smoke as other frames reveal it, filled
-    in where none does; ``smoke_grey`` is ``fit_smoke_grey`` against it. The opacity is that of
-    ``light_smoke`` (settings as there): on dev_dense its PSNR rises from 14.1 dB (``f_g(M)``,
-    opacity 1 across the smoke's thin edges) to 21.9 dB. ``radiance="haze"`` takes the radiance
-    from the same fit, so the background that thin edges let through is not counted as smoke
-    (dev_dense smoke PSNR 26.7 dB); ``"masked"`` keeps the paper's ``f_g(M) * grey(I)`` (23.1 dB).
-    The two agree where the smoke is opaque.
-    """
-    if radiance not in DENSE_RADIANCE:
-        raise ValueError(f"dense_smoke: radiance must be one of {DENSE_RADIANCE}, got {radiance!r}")
-    haze, opacity = light_smoke(frames, background, smoke_grey, soft_masks, colour_prior, window_sigma_px)
-    return (haze if radiance == "haze" else masked_smoke(frames, soft_masks)[0]), opacity
-
-
 @dataclasses.dataclass(frozen=True)
 class ExtractConfig:
     """The extract stage's settings (``extract:`` in the config; ranges in the schema)."""
@@ -168,7 +141,6 @@ class ExtractConfig:
     dense_reveal_window: int = 32  # dense smoke: frames each way searched for the background behind it
     dense_reveal_method: str = "depth"  # dense smoke: "depth" (the cameras' depth, where they carry one) | "flow"
     dense_clean_margin_px: int = 3  # dense smoke: px the masks grow by before their complement is background
-    dense_radiance: str = "haze"  # dense smoke's radiance: DENSE_RADIANCE
 
 
 @dataclasses.dataclass
@@ -218,8 +190,12 @@ def extract_dense(
 
     ``geometry``: the cameras' per-pixel depth (None: the background is found by optical flow).
     With ``smoke_grey: fit`` the hidden background is revealed (``reveal_hidden``), push-pull
-    fills the rest, and the grey is fitted against it; where it cannot be (a background of one
-    colour), or with ``atmospheric``, the opacity is the mask (``masked_smoke``).
+    fills the rest, and the grey is fitted against it; then opacity and radiance are the haze fit
+    of ``light_smoke``: the opacity is not 1 across the smoke's thin edges, as the mask says, and
+    the background those edges let through is not counted as smoke, as the paper's masked frame
+    ``f_g(M) * grey(I)`` counts it (the two agree where the smoke is opaque). Where the grey cannot
+    be fitted (a background of one colour), or with ``atmospheric``, it is the masked frame
+    (``masked_smoke``).
     """
     grey = background = None
     notes = []
@@ -238,7 +214,5 @@ def extract_dense(
         smoke, alpha = masked_smoke(frames, soft_masks)
         return Extraction(smoke, alpha, None, None, notes)
     notes.append(f"smoke grey {grey:.3f} fitted")
-    smoke, alpha = dense_smoke(
-        frames, soft_masks, background, grey, config.colour_prior, config.window_sigma_px, config.dense_radiance
-    )
+    smoke, alpha = light_smoke(frames, background, grey, soft_masks, config.colour_prior, config.window_sigma_px)
     return Extraction(smoke, alpha, background, grey, notes)

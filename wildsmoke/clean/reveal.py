@@ -18,8 +18,7 @@ flow: the background is static, so the smoke-free pixels of nearby frames, lifte
 depth and z-buffered into frame ``t`` (the median over the frames), give the depth behind its
 smoke; each hidden pixel is then lifted to that depth and looked up, nearest frame first, where
 another camera sees it smoke-free and unoccluded. Nothing drifts with the distance to the source
-frame (on dev_light the background inside the smoke scores 25.7 dB against the flow's 23.4 after
-alignment, bench/measure_extraction.py).
+frame, as the chained flow does.
 
 Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
 no smoke at all (the soft masks' support grown by a margin).

@@ -86,7 +86,7 @@ FORMATS: dict[tuple[str, str], DatasetFormat] = {
     ("physical.h5", "positions"): DatasetFormat("T,M,3", "world units", "(T, M, 3)"),
     ("physical.h5", "velocities"): DatasetFormat("T,M,3", "world units per second (displacement per frame x fps)", "(T, M, 3)"),
     ("physical.h5", "future_start_velocity"): DatasetFormat(
-        "M,3", "world units per second the first future PBF step starts from (physical.future_velocity)", "(M, 3)"
+        "M,3", "world units per second the first future PBF step starts from (the smoke's flow across the sight)", "(M, 3)"
     ),
     ("physical.h5", "losses"): DatasetFormat("S", "training loss per step", STEPS),
     ("physical.h5", "frame_of_step"): DatasetFormat("S", "frame fitted at each step", STEPS),

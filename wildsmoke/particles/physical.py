@@ -16,25 +16,15 @@ gradient comes through the PBF prediction linearised in the buoyancy: the force 
 are ``x_pbf(b0) + (b - b0) dt^2 e_y + correction`` with ``b0`` the value used in the step
 (first-order in b; the constraint's dependence on b is neglected).
 
-Future frames: PBF steps with the learned buoyancy and nothing fitted. The velocity they start
-from is, with ``future_velocity: flow``, the smoke's own motion at the last training frame
-across each particle's line of sight, :func:`flow_velocity` (the optical flow of the input
-view's smoke over the last ``flow_lags`` frames, lifted to the particle), and nothing along it,
-which one view cannot see. ``flow_fitted_along`` takes the last fitted step along the line of
-sight instead, and ``fitted`` the last fitted step alone. Each frame's correction is fitted to
-that frame only, so the fitted step carries that frame's residual, across the view and along
-it. On the asset bench's dev_light / dev_dense / toy assets at 3a1151c (future steps as below,
-four views then), the future scores, input / novel view dB: ``flow`` 23.50 / 22.49,
-23.96 / 18.69, 29.56 / 23.94; ``flow_fitted_along`` 23.14 / 21.92, 23.68 / 19.36, 29.51 / 24.11;
-``fitted`` 20.24 / 19.25, 23.07 / 18.01, 28.52 / 24.37. With dev_light's views replaced by the
-ground truth rendered at the view cameras (what a faithful view generator would give), ``flow``
-scores 26.21 / 24.61 and ``flow_fitted_along`` 25.27 / 19.01: the fitted step's motion along the
-sight is its residual.
-The future's PBF steps differ from the fitted ones in two settings, ``future_unilateral`` and
-``future_gas_drag``: nothing corrects them any more, and the bilateral constraint (which pulls
-the sparse edge of the cloud together) and the gas drag (which slows it) then shrink and stall
-the plume. With ``flow_fitted_along``, future steps with the fitted steps' settings score
-22.75 / 21.76, 22.91 / 19.15, 29.24 / 24.17; unilateral and drag-free, the figures above.
+Future frames: PBF steps with the learned buoyancy and nothing fitted. They start from the
+smoke's own motion at the last training frame across each particle's line of sight,
+:func:`flow_velocity` (the optical flow of the input view's smoke over the last ``FLOW_LAGS``
+frames, lifted to the particle), and nothing along it, which one view cannot see: each frame's
+correction is fitted to that frame alone, so the last fitted step carries that frame's residual,
+most of all along the sight. The future's PBF steps enforce only ``rho <= rho0`` and have no gas
+drag (``FUTURE_UNILATERAL``, ``FUTURE_GAS_DRAG``): nothing corrects them any more, and the
+bilateral constraint (which pulls the sparse edge of the cloud together) and the drag (which
+slows it) would shrink and stall the plume.
 Output positions are world units; velocities world units per second at the video's fps.
 """
 
@@ -68,17 +58,19 @@ FLOW_IMAGE_FLOOR = 1e-6
 # follow (the flow there is the smoothing's guess): its velocity is left zero.
 FLOW_SMOKE_LEVEL = 0.01
 # Farneback flow settings (pyramid scale, levels, window px, iterations, poly_n, poly_sigma,
-# flags): OpenCV's suggested values with a 15 px window. Smoke is smooth; lifted to the bench's
-# dev_light / dev_dense / toy assets (flow alone, moved at constant velocity), this flow predicted
-# the future better than the DIS flow the other stages use: 22.6 / 22.5 / 26.7 dB against
-# 22.6 / 23.1 / 26.4 at the input view, 21.3 / 17.9 / 22.7 against 20.4 / 17.9 / 22.5 at the novel view.
+# flags): OpenCV's suggested values with a 15 px window. Smoke is smooth, and on the asset bench
+# this flow predicted the future better than the DIS flow the other stages use.
 FARNEBACK = (0.5, 3, 15, 3, 5, 1.2, 0)
 # A projection Jacobian J (2x3) with det(J J^T) below this (px^2 per world unit, squared) has
 # no usable inverse: that point's velocity is left zero for that lag.
 JACOBIAN_DET_FLOOR = 1e-12
 
 
-FUTURE_VELOCITIES = ("flow", "flow_fitted_along", "fitted")
+# Frame gaps whose optical flows the future's starting velocity averages (flow_velocity).
+FLOW_LAGS = (2, 3, 4)
+# The future's PBF steps: the one-sided density constraint (PBFConfig.unilateral) and no gas drag.
+FUTURE_UNILATERAL = True
+FUTURE_GAS_DRAG = 0.0
 
 
 @dataclass(frozen=True)
@@ -98,10 +90,6 @@ class PhysicalConfig:
     density_weight: float = 1.0  # weight of the PBF density-constraint loss
     alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
     view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
-    future_velocity: str = "flow"  # where the future starts: "flow", "flow_fitted_along" or "fitted" (module docstring)
-    flow_lags: tuple[int, ...] = (2, 3, 4)  # frame gaps whose flows flow_velocity averages
-    future_unilateral: bool = True  # the future's PBF steps enforce only rho <= rho0 (PBFConfig.unilateral)
-    future_gas_drag: float = 0.0  # ... and their gas drag (PBFConfig.gas_drag, 1 / s per iteration)
     seed: int = 0
 
 
@@ -112,14 +100,6 @@ def check_config(config: PhysicalConfig) -> None:
         )
     if not 0.0 < config.buoyancy_init < 1.0:
         raise ValueError(f"physical: buoyancy_init = {config.buoyancy_init}: expected (0, 1), a fraction of the buoyancy range")
-    if config.future_velocity not in FUTURE_VELOCITIES:
-        raise ValueError(
-            f"physical: future_velocity = {config.future_velocity!r}: expected one of {', '.join(FUTURE_VELOCITIES)}"
-        )
-    if not config.flow_lags or min(config.flow_lags) < 1:
-        raise ValueError(f"physical: flow_lags = {config.flow_lags}: expected one or more frame gaps >= 1")
-    if config.future_gas_drag < 0:
-        raise ValueError(f"physical: future_gas_drag = {config.future_gas_drag}: expected >= 0")
 
 
 def _projection_jacobian(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -196,18 +176,11 @@ class PhysicalResult:
     frame_of_step: np.ndarray  # (steps,)
 
 
-def _across_and_along(across_from: np.ndarray, along_from: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
-    """Velocities (M,3): ``across_from``'s part across each point's line of sight from camera ``c2w``.
-
-    Plus ``along_from``'s part along it.
-    """
+def _across_sight(velocity: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
+    """Velocities (M,3): the part of ``velocity`` across each point's line of sight from camera ``c2w``."""
     sight = positions - c2w[:3, 3]
     sight = sight / np.maximum(np.linalg.norm(sight, axis=1, keepdims=True), MIN_DEPTH)
-
-    def along_sight(v: np.ndarray) -> np.ndarray:
-        return np.sum(v * sight, axis=1, keepdims=True) * sight
-
-    return (across_from - along_sight(across_from) + along_sight(along_from)).astype(np.float32)
+    return (velocity - np.sum(velocity * sight, axis=1, keepdims=True) * sight).astype(np.float32)
 
 
 def train_physical(
@@ -262,13 +235,12 @@ def train_physical(
     pbf_velocity = np.zeros_like(positions[0])  # PBF units / s (a PBF step of dt s per video frame)
     buoyancy_trace = [float(buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))]
 
-    future_config = replace(pbf_config, unilateral=config.future_unilateral, gas_drag=config.future_gas_drag)
+    future_config = replace(pbf_config, unilateral=FUTURE_UNILATERAL, gas_drag=FUTURE_GAS_DRAG)
     future_start = np.zeros_like(positions[0])
     for t in range(1, total_frames):
-        if t == supervision.frames and config.future_velocity != "fitted":
-            across = flow_velocity(positions[-1], supervision.images, supervision.c2w, supervision.K, t - 1, config.flow_lags)
-            along = pbf_velocity if config.future_velocity == "flow_fitted_along" else np.zeros_like(pbf_velocity)
-            pbf_velocity = _across_and_along(across * scale / dt, along, positions[-1], supervision.c2w[t - 1])
+        if t == supervision.frames:
+            across = flow_velocity(positions[-1], supervision.images, supervision.c2w, supervision.K, t - 1, FLOW_LAGS)
+            pbf_velocity = _across_sight(across * scale / dt, positions[-1], supervision.c2w[t - 1])
         if t == supervision.frames:
             future_start = pbf_velocity * dt / scale * fps  # PBF units / s -> world units per frame -> per second
         b0 = float(buoyancy_from_unconstrained(raw_buoyancy.detach(), pbf_config))

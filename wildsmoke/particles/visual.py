@@ -10,22 +10,21 @@ rotation, and a position refinement (``position_lr``; 0 keeps the advected posit
 Loss per step: photometric ``0.8 L1 + 0.2 D-SSIM`` on the input frame and on the generated
 views times their weights, an opacity L1 (``alpha_weight``), the FFT loss on the input frame
 only (lambda ``fft_weight`` with a linear warm-up over ``fft_warmup`` steps), and, for local
-pose perturbation, after ``perturb_start`` of a frame's steps, the cameras of frames
+pose perturbation, after ``PERTURB_START`` of a frame's steps, the cameras of frames
 ``(t + dt) mod T`` with the render at that moment as their target, dt growing from
 ``perturb_dt_min`` to ``perturb_dt_max`` over the training frames.
 
 Future frames (after the training frames) are never fitted: the last fitted particles are
-advected by the physical displacement, their colour, opacity and rotation held, and with
-``future_stretch`` (the default) each Gaussian's axes stretch with the displacement field: axis
+advected by the physical displacement, their colour, opacity and rotation held, and each
+Gaussian's axes stretch with the displacement field: axis
 r_k (a column of its rotation) is scaled by ``|(I + J) r_k|``, J the displacement's gradient at
 its centre (central differences ``STRETCH_STEP`` kernel radii wide). That is the axis length of
 ``F Sigma F^T``, F = I + J, to first order in J; the shear that would turn the axes is dropped.
 The density is carried, not divided by the volume change, as semi-Lagrangian smoke advection
 carries it. J is scaled down where any of its samples has under ``STRETCH_FULL_WEIGHT`` of
-kernel weight: where the physical particles are sparse against their kernel (ScalarFlow, see
-the README), the field jumps from one particle to the next, and unguarded, a tenth of the
-Gaussians stretched by over 25% a frame and the future at the input view against the extracted
-smoke fell from 30.03 to 21.29 dB; guarded, no Gaussian there stretches and it stays 30.03.
+kernel weight: where the physical particles are sparse against their kernel (ScalarFlow), the
+field jumps from one particle to the next, and unguarded, Gaussians would stretch by a quarter
+a frame.
 """
 
 from __future__ import annotations
@@ -52,7 +51,9 @@ from wildsmoke.particles.losses import warmup
 from wildsmoke.particles.pbf.solver import kernel_interpolate, poly6_peak, visual_velocity
 from wildsmoke.render.splat.projection import quat_to_rotmat
 
-# Central-difference step of the displacement gradient for future_stretch, in kernel radii:
+# Local pose perturbation: the fraction of a frame's steps before the perturbed targets join.
+PERTURB_START = 0.5
+# Central-difference step of the future frames' displacement gradient (the stretch), in kernel radii:
 # half a radius averages the gradient over the kernel's core instead of one neighbour's jump.
 STRETCH_STEP = 0.5
 # The gradient is trusted in full where each of its six samples has at least this kernel weight,
@@ -86,8 +87,6 @@ class VisualConfig:
     fft_warmup: int = 100  # steps of linear warm-up of the FFT loss, counted over all frames
     perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
     perturb_dt_max: int = 4  # ... and at the last training frame
-    perturb_start: float = 0.5  # fraction of a frame's steps before the perturbed targets join
-    future_stretch: bool = True  # future frames: stretch each Gaussian's axes with the displacement field (module docstring)
     seed: int = 0
 
 
@@ -100,8 +99,6 @@ def check_config(config: VisualConfig) -> None:
         raise ValueError(
             f"visual: expected 1 <= perturb_dt_min <= perturb_dt_max, got {config.perturb_dt_min}, {config.perturb_dt_max}"
         )
-    if not 0.0 <= config.perturb_start < 1.0:
-        raise ValueError(f"visual: perturb_start = {config.perturb_start}: expected [0, 1)")
 
 
 @dataclass
@@ -218,7 +215,7 @@ def train_visual(
         }
         optimizer = make_optimizer(gaussians, rates)
         targets = supervision.targets(t, config.view_weight)
-        plain = int(math.ceil(steps * config.perturb_start)) if switches.perturbation else steps
+        plain = int(math.ceil(steps * PERTURB_START)) if switches.perturbation else steps
         history = fit(gaussians, optimizer, targets, plain, weights, on_step=count)
         if switches.perturbation and steps > plain:
             dt = perturbation_offset(t, supervision.frames, config)
@@ -230,7 +227,7 @@ def train_visual(
         if on_frame is not None:
             on_frame(t)
     for t in range(supervision.frames, total_frames):
-        gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius, config.future_stretch)
+        gaussians = advect(gaussians, physical_positions[t - 1], physical_positions[t], kernel_radius, stretch=True)
         frames.append(gaussians.export())
         if on_frame is not None:
             on_frame(t)

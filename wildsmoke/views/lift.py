@@ -238,9 +238,8 @@ def builtin(
     k (T,3,3) or (3,3) px; points (N,3) initial smoke points (world units); frame_points:
     optional per frame (P_t,3) smoke points measured in that frame (DUSt3R's surface points):
     a frame with at least MIN_FRAME_POINTS of them takes its depth proxy from them instead of
-    from ``points`` (the orbit centre stays the centre of ``points``). On dev_light that lifts
-    the views' smoke PSNR at -10/10/20/30 deg from 27.4/26.7/23.7/21.9 to 28.3/29.1/27.3/25.4 dB:
-    the initial points describe frame 0, and the plume bends away from them.
+    from ``points`` (the orbit centre stays the centre of ``points``): the initial points
+    describe frame 0, and the plume bends away from them.
 
     Method: each image row's smoke run (alpha blurred by ``silhouette_blur`` above
     ``silhouette_alpha``; every other smoke pixel is a run of its own) is a radially symmetric

@@ -34,11 +34,9 @@ class ViewsConfig:
 
     # deg, azimuth offsets, each in [-180, 180]: three each side of the input path, so that a novel
     # camera on either side is near some. The paper asks SV4D 2.0 for -10, 10, 20, 30; set those
-    # (or whatever was generated) when importing SV4D videos. Against the paper's four, the
-    # asset bench's dev_light / dev_dense / toy scored novel view 27.75 / 22.17 / 30.67 dB against
-    # 27.55 / 22.06 / 30.47, future at the input view 23.63 / 23.95 / 29.70 against 23.50 / 23.96 /
-    # 29.56 and at the novel view 23.10 / 19.27 / 24.29 against 22.49 / 18.69 / 23.94 (3a1151c);
-    # the visual stage takes about 1.5x as long.
+    # (or whatever was generated) when importing SV4D videos. Six views scored a little better
+    # than the paper's four on the asset bench (bench/results/asset.md); the visual stage takes
+    # about 1.5x as long.
     offsets: tuple[float, ...] = (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0)
     elevation_deg: float = 0.0  # deg, pitch offset of every view, [-90, 90]
     clip_length: int = 21  # frames per generated clip (SV4D 2.0: 21), >= 2
@@ -50,13 +48,10 @@ class ViewsConfig:
     sample_spacing: float = 2.0  # px, target-image spacing of the depth hypotheses, (0, 4]
     max_samples: int = 8  # depth hypotheses per view at most, >= 1
     # Gaussian radius of the point-depth interpolation, fraction of max(H, W), > 0, where a frame
-    # has its own surface points. 0.05 follows the plume's relief better than 0.1 there: smoke
-    # PSNR of the views at -10/10/20/30 deg +0.2/+0.1/+0.4/+0.7 dB on toy, +0.3/+0.1/+0.4/+0.5
-    # on dev_light, -0.0/+0.3/+0.4/+0.3 on dev_dense (against the ground truth rendered at the
-    # same cameras).
+    # has its own surface points: 0.05 follows the plume's relief better than 0.1 there.
     depth_radius: float = 0.05
     # The same radius where the depths come from the initial points (frame 0's smoke, 100-300
-    # points): 0.05 there cost ScalarFlow's novel view at train02 0.9 dB (21.64 -> 20.75).
+    # points): they are sparse, and a narrower radius follows their noise.
     initial_depth_radius: float = 0.1
     depth_prior: float = 1.0  # weight of the centre's depth against the points (sum of Gaussian weights), > 0
 

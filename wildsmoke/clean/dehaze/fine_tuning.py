@@ -79,25 +79,20 @@ class DehazeConfig:
     flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
     # the background revealed by motion in other frames (wildsmoke/clean/reveal.py)
     reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
-    # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off). On
-    # toy / dev_light (at reveal_weight 0.8) it lifts the background in the smoke from 23.0 / 22.6
-    # to 23.7 / 23.4 dB, opacity after extraction from 26.6 / 25.1 to 27.2 / 25.7 dB
-    # (bench/measure_extraction.py, with reveal_weight moved from 0.7 to 0.8 in the same change).
+    # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off): the
+    # chained flow drifts, and the drift shows as a seam in the extracted smoke.
     reveal_align_px: float = 3.0
     # 0..1: its share in the blend with the network's background. The network's smoke residue
     # biases S, the revealed background's misalignment is noise that the extraction's window
-    # averages out; aligned, 0.8 gives the best background on toy and dev_light and, within
-    # 0.1 dB of 0.85, the best opacity (0.5 / 0.7 / 0.8 / 1.0: opacity 21.8 / 24.8 / 25.7 / 24.0
-    # dB on dev_light).
+    # averages out; aligned, 0.8 balanced the two best (bench/measure_extraction.py).
     reveal_weight: float = 0.8
     # "depth": where the cameras carry a per-pixel depth (DUSt3R), the background is found by it
     # (reveal.reveal_by_depth: no flow, no drift, no alignment needed); else, and with "flow",
     # by the chained flow above.
     reveal_method: str = "depth"
     # 0..1: the depth-revealed background's share in the blend with the network's. It is not
-    # misaligned, so the network adds only its smoke residue: 1.0 gives the best smoke and opacity
-    # on toy and dev_light (0.8 / 1.0: smoke 29.5 / 31.0, opacity 24.9 / 26.6 dB on dev_light,
-    # the smoke's grey fitted to each).
+    # misaligned, so the network adds only its smoke residue: 1.0 (the revealed view alone) gave
+    # the best smoke and opacity.
     depth_reveal_weight: float = 1.0
 
     def __post_init__(self):

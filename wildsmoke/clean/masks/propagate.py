@@ -24,20 +24,16 @@ Completion (``complete_masks``, when the cameras carry DUSt3R's per-pixel depth)
 smoke at the masks' edge (opacity 0.03-0.15) looks like the background through it, so the
 classifier misses it. Against the background that other frames show at the same 3D point
 (``reveal.reveal_by_depth``), its haze-model opacity shows: pixels within ``complete_reach_px``
-of a mask whose smoothed opacity exceeds ``complete_opacity`` join it (bench/measure_extraction.py:
-mean IoU toy / dev_light / dev_dense 0.819 / 0.791 / 0.853 -> 0.827 / 0.809 / 0.902; the settings
-were chosen on the same three scenes, and gain on each over reach 2-6 px and opacity 0.08-0.12).
+of a mask whose smoothed opacity exceeds ``complete_opacity`` join it.
 
 Change evidence (``change_evidence``, with the same depth): smoke whose colour is close to the
 background's (light smoke over a pale wall or a grey sky) gives the classifier little to see,
 and the masks shrink over the clip as the filter's state decays. The same 3D point seen
 smoke-free in another frame shows the change the smoke makes; the colour distance to it, over
 the background's own level of change away from the masks, is added to the evidence of a second
-propagation (``change_gain``, off by default; bench/sweep_masks_change.py, on the scene suite's 13
-short scenes: mean mask IoU 0.813 -> 0.879, worst 0.598 -> 0.702 at gain 6, chosen there over
-2-6). It is off because the extraction does not gain from it (bench/results/suite_extraction_change_gain6.md:
-mean opacity 19.12 -> 18.92 dB over those scenes; a moving object in the background is change
-too, and joins the masks) and dev_light's background in the smoke falls 0.5 dB.
+propagation (``change_gain``; 6 was chosen on the scene suite, bench/sweep_masks_change.py). It
+is off by default: a moving object in the background is change too and joins the masks, and the
+extraction does not gain from it (bench/results/suite_extraction_change_gain6.md).
 
 Frames later than the reference are processed forwards from it, earlier ones backwards.
 """

@@ -283,3 +283,35 @@ def test_the_ablation_table_lists_every_row_in_order_with_the_black_baseline():
     )
     switches = [switches for _, switches in ROWS]
     assert all(sum(vars(a).values()) + 1 == sum(vars(b).values()) for a, b in zip(switches, switches[1:]))  # one more each row
+
+
+def test_each_ablation_switch_changes_what_it_should(scene, physical):
+    """extraction: smoke or grey frames; multiview: the views or none; point_init: seeds at the points or
+    in a cube; perturbation: the visual fit alone, with the same number of steps."""
+    from wildsmoke.particles.gaussians import build_supervision, seed_gaussians
+
+    sup, points = scene
+    t, h, w = sup.images.shape
+    smoke, alpha = sup.images, sup.alphas
+    video = np.repeat(np.full((t, h, w, 1), 0.7, np.float32), 3, axis=-1)
+    views = {"images": sup.view_images, "alpha": sup.view_alphas, "c2w": sup.view_c2w, "weights": sup.view_weights}
+    full = build_supervision(smoke, alpha, video, sup.c2w, sup.K, t, Switches(), views)
+    raw = build_supervision(smoke, alpha, video, sup.c2w, sup.K, t, Switches(extraction=False), views)
+    single = build_supervision(smoke, alpha, video, sup.c2w, sup.K, t, Switches(multiview=False), views)
+    assert np.array_equal(full.images, smoke) and np.array_equal(full.alphas, alpha)
+    assert raw.alphas is None and np.allclose(raw.images, 0.7)  # the grey frames, no opacity target
+    assert full.view_images is not None and single.view_images is None
+
+    def seeded(random_init):
+        gaussians, _ = seed_gaussians(points, 1, 0.0, 0.5, 0.2, 0.5, True, random_init, seed=0)
+        return gaussians.positions.detach().numpy()
+
+    nearest = lambda x: np.linalg.norm(x[:, None] - points[None], axis=-1).min(axis=1).mean()  # noqa: E731
+    assert nearest(seeded(False)) < 1e-6 < 0.01 < nearest(seeded(True))
+
+    plain = train_visual(
+        sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(perturbation=False), FRAMES
+    )
+    perturbed = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
+    assert len(plain.losses) == len(perturbed.losses)
+    assert not np.array_equal(plain.frames[TRAIN - 1]["positions"], perturbed.frames[TRAIN - 1]["positions"])

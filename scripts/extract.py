@@ -1,6 +1,7 @@
 """extract: clean smoke -> results/{scene}/smoke.h5 (smoke, alpha: (T,H,W) in [0,1])."""
 
 from wildsmoke.clean.extract import ExtractConfig, extract_dense, extract_light
+from wildsmoke.config import stage_config
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.core.preview import strip
 from wildsmoke.io.h5 import read_attrs, read_depth_cameras, read_h5, write_h5
@@ -10,7 +11,7 @@ from wildsmoke.io.runlog import progress, set_threads, start
 
 log = start(snakemake.log[0], "extract", snakemake.output)
 set_threads(snakemake.threads)
-config = ExtractConfig(**snakemake.params.settings)
+config = stage_config(ExtractConfig, snakemake.params.settings, "extract")
 
 (frames,) = read_h5(snakemake.input.frames, "frames")
 (soft_masks,) = read_h5(snakemake.input.masks, "masks")

@@ -35,9 +35,9 @@ total, height, width = smoke.shape
 if "imported" in snakemake.input.keys():
     files = sv4d_files(Path(snakemake.input.imported), clips(total, config.clip_length), config.offsets)  # all checked first
 
-    def clip_videos(first, last, offset):
-        frames, _ = read_frames(files[first][config.offsets.index(offset)], last - first + 1)
-        return frames.astype(np.float32) / 255.0
+    def clip_videos(first, last):
+        decoded = {offset: read_frames(path, last - first + 1)[0] for offset, path in zip(config.offsets, files[first])}
+        return {offset: frames.astype(np.float32) / 255.0 for offset, frames in decoded.items()}
 
     views, backend = import_clips(smoke, alpha, c2w, points, config, clip_videos), "import"
 else:

@@ -67,6 +67,7 @@ def test_schema_lists_every_stage_setting_with_its_type():
 
     from wildsmoke.cameras.model import CameraConfig
     from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig
+    from wildsmoke.clean.extract import ExtractConfig
     from wildsmoke.clean.masks.propagate import MaskConfig
     from wildsmoke.particles.gaussians import Switches
     from wildsmoke.particles.pbf.solver import PBFConfig
@@ -80,6 +81,7 @@ def test_schema_lists_every_stage_setting_with_its_type():
     for key, cls, extra in [
         ("masks", MaskConfig, set()),
         ("dehaze", DehazeConfig, {"weights"}),
+        ("extract", ExtractConfig, set()),
         ("cameras", CameraConfig, {"backend"}),
         ("views", ViewsConfig, set()),
         ("physical", PhysicalConfig, {"pbf"}),
@@ -94,7 +96,10 @@ def test_schema_lists_every_stage_setting_with_its_type():
         hints = typing.get_type_hints(cls)
         assert set(properties) - extra == {f.name for f in dataclasses.fields(cls)}, key
         for name, hint in hints.items():
-            assert properties[name]["type"] == types.get(hint, "array"), f"{key}.{name}"
+            declared = properties[name]
+            # an enum-only entry declares its type by its values
+            kind = declared["type"] if "type" in declared else types[type(declared["enum"][0])]
+            assert kind == types.get(hint, "array"), f"{key}.{name}"
 
 
 def box_scene(box):

@@ -386,12 +386,12 @@ def test_import_clips_fills_every_frame_from_overlapping_clips_on_the_orbit_came
     c2w = np.stack([orbit_pose(start, np.zeros(3), 2.0 * t) for t in range(total)])
     asked = []
 
-    def clip_videos(first, last, offset):
-        asked.append((first, last, offset))
-        return white_clip(np.full((last - first + 1, side, side), 0.4 if offset < 0 else 0.2), 0.3)
+    def clip_videos(first, last):
+        asked.append((first, last))
+        return {o: white_clip(np.full((last - first + 1, side, side), 0.4 if o < 0 else 0.2), 0.3) for o in offsets}
 
     views = import_clips(smoke, alpha, c2w, np.zeros((5, 3)), config, clip_videos)
-    assert sorted({(first, last) for first, last, _ in asked}) == clips(total, config.clip_length)
+    assert asked == clips(total, config.clip_length)
     assert views.images.shape == views.alpha.shape == (total, 2, side, side) and views.c2w.shape == (total, 2, 4, 4)
     np.testing.assert_allclose(views.alpha[:, 0], 0.4, atol=1e-5)
     np.testing.assert_allclose(views.alpha[:, 1], 0.2, atol=1e-5)

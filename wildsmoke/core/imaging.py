@@ -7,6 +7,8 @@ import numpy as np
 LUMA_WEIGHTS = np.array([0.299, 0.587, 0.114], np.float32)
 # A soft smoke mask (f_g(M), as masks.h5 holds it) above this is smoke.
 SMOKE_MASK_LEVEL = 0.5
+# Total opacity below which premultiplied smoke has no colour to measure (radiance_per_opacity's floor).
+OPACITY_MASS_FLOOR = 1e-6
 
 
 def working_size(height: int, width: int, max_size: int) -> tuple[int, int]:
@@ -56,3 +58,8 @@ class DisFlow:
                 del self._cache[next(iter(self._cache))]
             self._cache[(a, b)] = self._dis.calc(self._gray[a], self._gray[b], None)
         return self._cache[(a, b)]
+
+
+def radiance_per_opacity(smoke: np.ndarray, alpha: np.ndarray) -> float:
+    """The grey of premultiplied smoke (any shape) over its opacity ``alpha`` (same shape): radiance per unit opacity."""
+    return float(smoke.sum() / max(float(alpha.sum()), OPACITY_MASS_FLOOR))

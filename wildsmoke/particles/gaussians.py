@@ -17,6 +17,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from wildsmoke.core.imaging import radiance_per_opacity
 from wildsmoke.particles.losses import fft_loss, inverse_sigmoid, photometric
 from wildsmoke.render.splat.tiles import render
 
@@ -264,13 +265,11 @@ class Supervision:
         """Mean grey value of the smoke (radiance over opacity), for initial particle colours."""
         if self.alphas is None:
             return float(np.clip(self.images.mean(), COLOR_MIN, COLOR_MAX))
-        colour = float(self.images.sum() / max(float(self.alphas.sum()), OPACITY_MASS_FLOOR))
-        return float(np.clip(colour, COLOR_MIN, COLOR_MAX))
+        return float(np.clip(radiance_per_opacity(self.images, self.alphas), COLOR_MIN, COLOR_MAX))
 
 
 # Initial grey values are kept inside (COLOR_MIN, COLOR_MAX) so their logits are finite.
 COLOR_MIN, COLOR_MAX = 0.05, 0.95
-OPACITY_MASS_FLOOR = 1e-6  # total opacity below which a clip has no smoke colour to measure
 
 
 def random_points(points: np.ndarray, generator: torch.Generator) -> np.ndarray:

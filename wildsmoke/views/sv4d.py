@@ -6,10 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from wildsmoke.core.imaging import resize_stack, to_gray
+from wildsmoke.core.imaging import radiance_per_opacity, resize_stack, to_gray
 from wildsmoke.views.schedule import Views, ViewsConfig, clips, orbit_pose
-
-OPACITY_MASS_FLOOR = 1e-6  # total opacity below which a frame has no smoke colour to measure
 
 # SV4D import: (1 - smoke colour) is floored here before dividing; a colour this close to the
 # white background (within 2%) cannot be told from it, and opacity is underestimated there.
@@ -79,23 +77,22 @@ def import_clips(
     c2w: np.ndarray,
     points: np.ndarray,
     config: ViewsConfig,
-    clip_videos: Callable[[int, int, float], np.ndarray],
+    clip_videos: Callable[[int, int], dict[float, np.ndarray]],
 ) -> Views:
     """Every frame's views from SV4D 2.0 clips, on the cameras the built-in views would use.
 
     smoke, alpha (T,H,W) the extracted smoke; c2w (T,4,4); points (N,3) (the orbit's centre is
-    their mean). ``clip_videos(first, last, offset)`` gives that clip's frames at that offset,
-    (last - first + 1, h, w, 3) RGB in [0, 1] (the caller decodes them). Each clip's smoke colour
-    is the radiance per unit opacity of its first frame.
+    their mean). ``clip_videos(first, last)`` gives that clip's frames at each offset of
+    ``config.offsets``, ``{offset: (last - first + 1, h, w, 3)}`` RGB in [0, 1] (the caller decodes
+    them). Each clip's smoke colour is the radiance per unit opacity of its first frame.
     """
     total, height, width = smoke.shape
     images = np.zeros((total, len(config.offsets), height, width), np.float32)
     opacity = np.zeros_like(images)
     for first, last in clips(total, config.clip_length):
-        colour = float(smoke[first].sum() / max(alpha[first].sum(), OPACITY_MASS_FLOOR))
-        videos = {offset: clip_videos(first, last, offset) for offset in config.offsets}
+        colour = radiance_per_opacity(smoke[first], alpha[first])
         images[first : last + 1], opacity[first : last + 1] = import_sv4d(
-            videos, (height, width), config.offsets, smoke_colour=colour
+            clip_videos(first, last), (height, width), config.offsets, smoke_colour=colour
         )
     centre = points.mean(axis=0)
     cameras = np.stack([[orbit_pose(c2w[t], centre, a, config.elevation_deg) for a in config.offsets] for t in range(total)])

@@ -1,7 +1,10 @@
-$schema: "https://json-schema.org/draft/2020-12/schema"
-description: >
-  wildsmoke configuration. `scenes` says what each clip is (inputs only, DESIGN.md); the
-  stage sections say what the method does. Cores and memory belong on the command line.
+# The workflow's config schema. The stage sections (ingest .. evaluate) are generated from the
+# settings dataclasses by `python -m wildsmoke.schema`: edit those, not these sections.
+$schema: https://json-schema.org/draft/2020-12/schema
+description: 'wildsmoke configuration. `scenes` says what each clip is (inputs only, DESIGN.md); the stage sections say what the method
+  does. Cores and memory belong on the command line.
+
+  '
 type: object
 additionalProperties: false
 required: [scenes]
@@ -9,260 +12,389 @@ properties:
   scenes:
     type: object
     description: scenes keyed by name; the name is the {scene} wildcard
-    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    propertyNames: {pattern: '^[A-Za-z0-9_-]+$'}
     minProperties: 1
-    additionalProperties: {$ref: "#/$defs/scene"}
+    additionalProperties: {$ref: '#/$defs/scene'}
   suite:
     type: object
     default: {}
-    description: "the scene suite (bench/suite.yaml): synthetic scenes by name, made by rule synthesize and added to `scenes`"
-    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
-    additionalProperties: {$ref: "#/$defs/synthetic"}
+    description: 'the scene suite (bench/suite.yaml): synthetic scenes by name, made by rule synthesize and added to `scenes`'
+    propertyNames: {pattern: '^[A-Za-z0-9_-]+$'}
+    additionalProperties: {$ref: '#/$defs/synthetic'}
   ingest:
     type: object
     additionalProperties: false
     default: {}
+    description: 'The clip: generated from wildsmoke.io.video.IngestConfig'
     properties:
-      max_size: {type: integer, minimum: 16, maximum: 4096, default: 512, description: long side of the working size in px (never upscaled)}
-      folder_fps: {type: number, exclusiveMinimum: 0, default: 24, description: frame rate of a frame folder (a video file carries its own)}
+      max_size: {type: integer, minimum: 16, maximum: 4096, default: 512, description: 'long side of the working size (never upscaled)
+          [px]'}
+      folder_fps: {type: number, exclusiveMinimum: 0.0, default: 24.0, description: 'frame rate of a frame folder (a video file carries
+          its own) [1/s]'}
   annotate:
     type: object
     additionalProperties: false
     default: {}
+    description: 'Box prompt: generated from wildsmoke.clean.annotate.AnnotateConfig'
     properties:
       grabcut_iterations: {type: integer, minimum: 1, maximum: 50, default: 5, description: GrabCut iterations for a box prompt}
   masks:
     type: object
     additionalProperties: false
     default: {}
-    description: MaskConfig fields; defaults, units and ranges are documented there (wildsmoke/masks.py)
+    description: 'Mask propagation (paper 3.1): generated from wildsmoke.clean.masks.propagate.MaskConfig'
     properties:
-      smoothing_sigma: {maximum: 50.0, minimum: 0.0, type: number}
-      max_side_px: {maximum: 4096, minimum: 64, type: integer}
-      max_step_px: {maximum: 32.0, minimum: 1.0, type: number}
-      label_band_px: {maximum: 16.0, minimum: 0.0, type: number}
-      evidence_deadzone: {maximum: 6.0, minimum: 0.0, type: number}
-      evidence_clip: {maximum: 20.0, minimum: 1.0, type: number}
-      evidence_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
-      state_clip: {maximum: 20.0, minimum: 0.5, type: number}
-      state_decay: {maximum: 1.0, minimum: 0.0, type: number}
-      state_rest: {maximum: 0.0, minimum: -10.0, type: number}
-      label_confidence: {maximum: 1.0, minimum: 0.0, type: number}
-      anchor_fraction: {maximum: 0.95, minimum: 0.0, type: number}
-      memory_fraction: {maximum: 4.0, minimum: 0.0, type: number}
-      samples_per_frame: {maximum: 100000, minimum: 500, type: integer}
-      memory_samples_per_frame: {maximum: 100000, minimum: 0, type: integer}
-      hidden_units: {maximum: 256, minimum: 4, type: integer}
-      initial_steps: {maximum: 5000, minimum: 10, type: integer}
-      update_steps: {maximum: 1000, minimum: 0, type: integer}
-      refine_passes: {maximum: 5, minimum: 0, type: integer}
-      refine_samples_per_frame: {maximum: 100000, minimum: 100, type: integer}
-      refine_anchor_fraction: {maximum: 0.95, minimum: 0.0, type: number}
-      refine_steps: {maximum: 10000, minimum: 10, type: integer}
-      batch_size: {maximum: 65536, minimum: 64, type: integer}
-      learning_rate: {maximum: 1.0, minimum: 1.0e-05, type: number}
-      weight_decay: {maximum: 1.0, minimum: 0.0, type: number}
-      flow_background_sigma_px: {maximum: 100.0, minimum: 1.0, type: number}
-      flow_exclusion_px: {maximum: 50, minimum: 0, type: integer}
-      seed: {maximum: 2147483647, minimum: 0, type: integer}
-      visibility_threshold: {maximum: 1.0, minimum: 0.0, type: number}
-      visibility_core_fraction: {maximum: 0.95, minimum: 0.0, type: number}
-      visibility_ring_px: {maximum: 64, minimum: 2, type: integer}
-      complete_reach_px: {maximum: 32, minimum: 0, type: integer}
-      complete_opacity: {maximum: 1.0, minimum: 0.0, type: number}
-      complete_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
-      complete_window: {maximum: 10000, minimum: 1, type: integer}
-      change_gain: {maximum: 20.0, minimum: 0.0, type: number}
-      change_ratio: {maximum: 100.0, minimum: 1.0, type: number}
-      change_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
+      smoothing_sigma: {type: number, minimum: 0.0, maximum: 50.0, default: 1.5, description: 'f_g Gaussian sigma, pixels of the frames
+          given (0 = off)'}
+      max_side_px: {type: integer, minimum: 64, maximum: 4096, default: 256, description: 'longer side of the processing grid; larger
+          frames are downscaled [px]'}
+      max_step_px: {type: number, minimum: 1.0, maximum: 32.0, default: 4.0, description: 'largest boundary motion per frame [px]'}
+      label_band_px: {type: number, minimum: 0.0, maximum: 16.0, default: 0.0, description: 'pixels this close to a mask boundary are
+          never training labels [px]'}
+      evidence_deadzone: {type: number, minimum: 0.0, maximum: 6.0, default: 1.0, description: '|log-likelihood ratio| below this is
+          ignored'}
+      evidence_clip: {type: number, minimum: 1.0, maximum: 20.0, default: 6.0, description: log-likelihood ratios are clipped to +-this}
+      evidence_sigma_px: {type: number, minimum: 0.0, maximum: 8.0, default: 1.0, description: 'Gaussian smoothing of the evidence map
+          [px]'}
+      state_clip: {type: number, minimum: 0.5, maximum: 20.0, default: 1.5, description: 'per-pixel log-odds state is clipped to +-this:
+          the inertia of the mask'}
+      state_decay: {type: number, minimum: 0.0, maximum: 1.0, default: 0.8, description: per-frame factor pulling the state towards
+          state_rest (0..1; 1 = no decay)}
+      state_rest: {type: number, minimum: -10.0, maximum: 0.0, default: -1.0, description: log-odds the state decays to without evidence}
+      label_confidence: {type: number, minimum: 0.0, maximum: 1.0, default: 0.8, description: '|state| / state_clip a pixel needs to
+          become a training label'}
+      anchor_fraction: {type: number, minimum: 0.0, maximum: 0.95, default: 0.8, description: share of reference-frame samples in each
+          update's training set}
+      memory_fraction: {type: number, minimum: 0.0, maximum: 4.0, default: 1.0, description: 'memory samples per update, relative to
+          the newest frame''s'}
+      samples_per_frame: {type: integer, minimum: 500, maximum: 100000, default: 8000, description: training pixels drawn per frame}
+      memory_samples_per_frame: {type: integer, minimum: 0, maximum: 100000, default: 2000, description: 'of those, kept in the memory
+          of earlier frames'}
+      hidden_units: {type: integer, minimum: 4, maximum: 256, default: 32, description: width of the two hidden layers of the MLP}
+      initial_steps: {type: integer, minimum: 10, maximum: 5000, default: 300, description: Adam steps on the reference frame}
+      update_steps: {type: integer, minimum: 0, maximum: 1000, default: 30, description: Adam steps per frame during the first pass}
+      refine_passes: {type: integer, minimum: 0, maximum: 5, default: 1, description: refinement passes with a classifier learned from
+          all frames}
+      refine_samples_per_frame: {type: integer, minimum: 100, maximum: 100000, default: 2000, description: training pixels per frame
+          for the refinement classifier}
+      refine_anchor_fraction: {type: number, minimum: 0.0, maximum: 0.95, default: 0.2, description: share of reference samples in the
+          refinement training set}
+      refine_steps: {type: integer, minimum: 10, maximum: 10000, default: 600, description: Adam steps of the refinement classifier}
+      batch_size: {type: integer, minimum: 64, maximum: 65536, default: 2048, description: pixels per Adam step}
+      learning_rate: {type: number, minimum: 1.0e-05, maximum: 1.0, default: 0.01, description: Adam learning rate}
+      weight_decay: {type: number, minimum: 0.0, maximum: 1.0, default: 0.0001, description: Adam L2 weight decay}
+      flow_background_sigma_px: {type: number, minimum: 1.0, maximum: 100.0, default: 12.0, description: 'reach of the background-flow
+          interpolation into the mask [px]'}
+      flow_exclusion_px: {type: integer, minimum: 0, maximum: 50, default: 5, description: 'dilation of the previous mask excluded from
+          the background flow [px]'}
+      seed: {type: integer, minimum: 0, maximum: 2147483647, default: 0, description: seed of weight initialisation and sampling}
+      visibility_threshold: {type: number, minimum: 0.0, maximum: 1.0, default: 0.4, description: 'smoke_visibility below this is "dense",
+          else "light"'}
+      visibility_core_fraction: {type: number, minimum: 0.0, maximum: 0.95, default: 0.5, description: deepest share of the mask used
+          as the smoke core}
+      visibility_ring_px: {type: integer, minimum: 2, maximum: 64, default: 8, description: 'width of the background ring around the
+          mask [px]'}
+      complete_reach_px: {type: integer, minimum: 0, maximum: 32, default: 4, description: 'completion: farthest a pixel may lie from
+          a mask to join it, px of the frames (0 = off) [px]'}
+      complete_opacity: {type: number, minimum: 0.0, maximum: 1.0, default: 0.08, description: 'completion: least smoothed opacity against
+          the revealed background'}
+      complete_sigma_px: {type: number, minimum: 0.0, maximum: 8.0, default: 1.0, description: 'completion: Gaussian smoothing of that
+          opacity, px [px]'}
+      complete_window: {type: integer, minimum: 1, maximum: 10000, default: 32, description: 'completion: frames each way searched for
+          the background'}
+      change_gain: {type: number, minimum: 0.0, maximum: 20.0, default: 0.0, description: 'change evidence: log-odds per unit log of
+          change over the background''s own (0 = off)'}
+      change_ratio: {type: number, minimum: 1.0, maximum: 100.0, default: 3.0, description: 'change evidence: change over the background''s
+          own level that counts as neutral'}
+      change_sigma_px: {type: number, minimum: 0.0, maximum: 8.0, default: 1.0, description: 'change evidence: Gaussian smoothing of
+          the colour difference, px [px]'}
   cameras:
     type: object
     additionalProperties: false
     default: {}
-    description: CameraConfig fields; defaults, units and ranges are documented there (wildsmoke/cameras.py)
+    description: 'Cameras and initial points (paper 3.2): generated from wildsmoke.config.CameraBackend, wildsmoke.cameras.model.CameraConfig'
     properties:
-      backend: {enum: [auto, dust3r, transforms, builtin], default: auto, description: "auto: dust3r if the scene has it, else transforms, else builtin"}
-      min_points: {type: integer}
-      max_points: {type: integer}
-      target_points: {type: integer}
-      mask_threshold: {type: number}
-      point_frames: {type: integer}
-      min_occupancy: {type: number}
-      outlier_factor: {type: number}
-      level_world: {type: boolean}
-      seed: {type: integer}
-      conf_threshold: {type: number}
-      frame_points: {type: integer}
-      conf_steps: {type: integer}
-      consistency_vote: {type: number}
-      consistency_dilate: {type: number}
-      single_view_depth: {type: number}
-      max_keyframes: {type: integer}
-      feature_size: {type: integer}
-      sift_features: {type: integer}
-      sift_contrast: {type: number}
-      mask_dilate: {type: number}
-      border: {type: number}
-      ratio_test: {type: number}
-      match_window: {type: integer}
-      ransac_px: {type: number}
-      min_matches: {type: integer}
-      min_parallax_px: {type: number}
-      focal_min: {type: number}
-      focal_max: {type: number}
-      focal_steps: {type: integer}
-      focal_prior: {type: number}
-      focal_prior_sigma: {type: number}
-      focal_tolerance: {type: number}
-      search_keyframes: {type: integer}
-      fallback_focal: {type: number}
-      pnp_px: {type: number}
-      min_pnp_points: {type: integer}
-      huber_px: {type: number}
-      ba_iterations: {type: integer}
-      search_iterations: {type: integer}
-      max_tracks: {type: integer}
-      axis_views: {type: integer}
-      silhouette_shrink: {type: number}
-      strict: {type: boolean}
+      backend:
+        type: string
+        enum: [auto, dust3r, transforms, builtin]
+        default: auto
+        description: 'auto: dust3r if the scene has it, else transforms, else builtin'
+      min_points: {type: integer, minimum: 1, default: 100, description: fewest initial smoke points}
+      max_points: {type: integer, maximum: 100000, default: 300, description: most initial smoke points}
+      target_points: {type: integer, minimum: 1, default: 200, description: what the voxel-size bisection aims for}
+      mask_threshold: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.5, description: a mask value above this is
+          smoke}
+      point_frames: {type: integer, minimum: 0, default: 1, description: 'points describe the first n frames (frame 0, the reference
+          mask''s, by default); 0 = all'}
+      min_occupancy: {type: number, minimum: 0, maximum: 1, default: 0.5, description: downsampling drops voxels with fewer points than
+          this x the median voxel count}
+      outlier_factor: {type: number, minimum: 1, default: 3.0, description: drop points farther than this x the 90th-percentile distance
+          from the median point}
+      consistency_vote: {type: number, minimum: 0, maximum: 1, default: 0.9, description: keep a point inside the (dilated) masks in
+          this share of the frames that see it; 0 = off}
+      consistency_dilate: {type: number, minimum: 0, maximum: 0.5, default: 0.0, description: 'mask dilation for that check, fraction
+          of max(W,H)'}
+      level_world: {type: boolean, default: true, description: level "up" from the cameras' x axes (wildsmoke/cameras/model.py)}
+      seed: {type: integer, minimum: 0, default: 0, description: 'random generator seed (subsampling, jitter)'}
+      conf_threshold: {type: number, minimum: 1, default: 2.0, description: keep pixels with raw DUSt3R confidence above this}
+      conf_steps: {type: integer, minimum: 0, maximum: 20, default: 6, description: 'fallback: halve (threshold - 1) this many times'}
+      frame_points: {type: integer, minimum: 0, maximum: 100000, default: 400, description: most surface points kept per frame (random
+          subset); 0 = none}
+      single_view_depth: {type: number, minimum: 0, default: 0.0, description: smoke depth (source world units) when one view cannot
+          triangulate it; 0 = automatic}
+      max_keyframes: {type: integer, minimum: 3, default: 64, description: frames used for structure from motion (evenly spaced)}
+      feature_size: {type: integer, minimum: 64, maximum: 4096, default: 256, description: long side (px) frames are upscaled to for
+          SIFT}
+      sift_features: {type: integer, minimum: 50, maximum: 20000, default: 1500, description: SIFT features per keyframe}
+      sift_contrast: {type: number, maximum: 0.1, exclusiveMinimum: 0, default: 0.02, description: SIFT contrast threshold}
+      mask_dilate: {type: number, minimum: 0, maximum: 0.5, default: 0.03, description: 'smoke mask dilation before detection, fraction
+          of max(W,H)'}
+      border: {type: number, minimum: 0.0, maximum: 0.5, default: 0.02, description: 'keypoints nearer the image border are dropped,
+          fraction of max(W,H)'}
+      ratio_test: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8, description: Lowe's ratio}
+      match_window: {type: integer, minimum: 1, maximum: 64, default: 8, description: match each keyframe with the next n keyframes}
+      ransac_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: 'fundamental-matrix RANSAC threshold, px of the working
+          size [px]'}
+      min_matches: {type: integer, minimum: 8, default: 15, description: fewest verified matches for a keyframe pair to count}
+      min_parallax_px: {type: number, exclusiveMinimum: 0, default: 0.75, description: '75th-percentile homography residual showing
+          a baseline, px [px]'}
+      focal_min: {type: number, exclusiveMinimum: 0, default: 0.5, description: 'smallest focal tried, x max(W,H)'}
+      focal_max: {type: number, exclusiveMinimum: 0.0, default: 3.0, description: 'largest focal tried, x max(W,H), > focal_min'}
+      focal_steps: {type: integer, minimum: 1, maximum: 50, default: 6, description: 'focals tried (log-spaced, plus the prior) by the
+          search'}
+      focal_prior: {type: number, exclusiveMinimum: 0, default: 1.2, description: 'prior focal, x max(W,H) (COLMAP''s default guess)'}
+      focal_prior_sigma: {type: number, minimum: 0, default: 0.25, description: prior width (log units); 0 = focal fixed at the search
+          result}
+      focal_tolerance: {type: number, minimum: 0, default: 1.0, description: keep the prior unless another focal's median error times
+          (1 + this) is below the prior's}
+      search_keyframes: {type: integer, minimum: 3, default: 32, description: keyframes used by the focal search}
+      fallback_focal: {type: number, exclusiveMinimum: 0.0, default: 1.2, description: 'focal when it cannot be observed (static camera),
+          x max(W,H)'}
+      pnp_px: {type: number, exclusiveMinimum: 0, default: 3.0, description: 'PnP RANSAC threshold, px [px]'}
+      min_pnp_points: {type: integer, minimum: 6, default: 12, description: fewest 2D-3D matches to register a keyframe}
+      huber_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: 'Huber scale of the bundle adjustment, px [px]'}
+      ba_iterations: {type: integer, minimum: 1, maximum: 1000, default: 60, description: Levenberg-Marquardt iterations of the final
+          adjustment}
+      search_iterations: {type: integer, minimum: 1, maximum: 1000, default: 12, description: Levenberg-Marquardt iterations of the
+          adjustments inside each reconstruction}
+      max_tracks: {type: integer, minimum: 50, default: 4000, description: tracks kept for bundle adjustment (longest first)}
+      axis_views: {type: integer, minimum: 2, default: 32, description: most views used to triangulate the smoke's axis (evenly spaced)}
+      silhouette_shrink: {type: number, maximum: 1, exclusiveMinimum: 0, default: 0.5, description: fill only this inner fraction of
+          each silhouette chord}
+      strict: {type: boolean, default: false, description: 'builtin: raise ValueError on degenerate motion instead of the fallback'}
   views:
     type: object
     additionalProperties: false
     default: {}
-    description: ViewsConfig fields; defaults, units and ranges are documented there (wildsmoke/views.py)
+    description: 'Generated views (paper 3.3): generated from wildsmoke.views.schedule.ViewsConfig'
     properties:
-      offsets: {items: {type: number}, minItems: 1, type: array}
-      elevation_deg: {type: number}
-      clip_length: {type: integer}
-      decay: {type: number}
-      min_weight: {type: number}
-      silhouette_alpha: {type: number}
-      silhouette_blur: {type: number}
-      depth_spread: {type: number}
-      sample_spacing: {type: number}
-      max_samples: {type: integer}
-      depth_radius: {type: number}
-      initial_depth_radius: {type: number}
-      depth_prior: {type: number}
+      offsets:
+        type: array
+        items: {type: number, minimum: -180, maximum: 180}
+        minItems: 1
+        default: [-30.0, -20.0, -10.0, 10.0, 20.0, 30.0]
+        description: azimuth offsets of the generated views, each in [-180, 180]
+      elevation_deg: {type: number, minimum: -90, maximum: 90, default: 0.0, description: 'pitch offset of every view [deg]'}
+      clip_length: {type: integer, minimum: 2, default: 21, description: 'frames per generated clip (SV4D 2.0: 21)'}
+      decay: {type: number, minimum: 0, default: 0.02, description: 'k: a frame''s generated-view weight is w_min + (1 - w_min) exp(-k
+          (t - t0)) (App. A.5)'}
+      min_weight: {type: number, minimum: 0, maximum: 1, default: 0.0, description: 'w_min, the floor of that weight'}
+      silhouette_alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.01, description: opacity above which a (blurred)
+          pixel is inside the silhouette}
+      silhouette_blur: {type: number, minimum: 0, default: 1.0, description: Gaussian sigma applied to alpha before thresholding}
+      depth_spread: {type: number, minimum: 0, default: 0.5, description: half-range of a cross-section centre's depth / its half-width}
+      sample_spacing: {type: number, maximum: 4, exclusiveMinimum: 0, default: 2.0, description: target-image spacing of the depth hypotheses}
+      max_samples: {type: integer, minimum: 1, default: 8, description: depth hypotheses per view at most}
+      depth_radius: {type: number, exclusiveMinimum: 0, default: 0.05, description: 'Gaussian radius of the point-depth interpolation
+          where a frame has its own points, x max(H, W)'}
+      initial_depth_radius: {type: number, exclusiveMinimum: 0.0, default: 0.1, description: 'the same radius where the depths come
+          from the initial points, x max(H, W)'}
+      depth_prior: {type: number, exclusiveMinimum: 0, default: 1.0, description: weight of the centre's depth against the points (sum
+          of Gaussian weights)}
   dehaze:
     type: object
     additionalProperties: false
     default: {}
-    description: DehazeConfig fields; defaults, units and ranges are documented there (wildsmoke/dehaze.py)
+    description: 'Dehazing fine-tuning (paper 3.1): generated from wildsmoke.config.DehazeWeights, wildsmoke.clean.dehaze.fine_tuning.DehazeConfig'
     properties:
-      weights: {type: string, minLength: 1, description: "official DehazeFormer-T checkpoint to start from ({'state_dict': ...}, module. prefixes)"}
-      dark_patch: {type: integer}
-      dark_top_fraction: {type: number}
-      dcp_omega: {type: number}
-      coarse_blur_px: {type: number}
-      opacity_gain_min: {type: number}
-      opacity_gain_max: {type: number}
-      max_opacity: {type: number}
-      scale_min: {type: number}
-      scale_max: {type: number}
-      smoke_shading: {type: number}
-      clean_margin_px: {type: integer}
-      smokes_per_crop: {type: integer}
-      min_clean_fraction: {type: number}
-      iterations: {type: integer}
-      batch: {type: integer}
-      crop: {type: integer}
-      lr: {type: number}
-      weight_decay: {type: number}
-      grad_clip: {type: number}
-      warmup: {type: integer}
-      seed: {type: integer}
-      inference_batch: {type: integer}
-      flip_average: {type: boolean}
-      reveal_window: {type: integer}
-      reveal_align_px: {type: number}
-      reveal_weight: {type: number}
-      reveal_method: {type: string, enum: [depth, flow], description: "how the background behind the smoke is revealed - by the cameras' per-pixel depth where they carry one (DUSt3R), else by chained optical flow; or always by flow"}
-      depth_reveal_weight: {type: number}
+      weights:
+        type: [string, 'null']
+        default: null
+        description: 'official DehazeFormer-T checkpoint to start from (docs/errors.md); null: from scratch'
+      dark_patch: {type: integer, minimum: 1, maximum: 63, default: 5, description: 'min-filter size of the dark channel [px]'}
+      dark_top_fraction: {type: number, minimum: 1.0e-05, maximum: 0.1, default: 0.001, description: 'fraction of in-mask pixels: brightest
+          dark-channel pixels averaged into A'}
+      dcp_omega: {type: number, minimum: 0, maximum: 1, default: 0.95, description: 'He''s haze-keeping factor, S~ = omega * dark(I
+          / A) inside the masks'}
+      coarse_blur_px: {type: number, minimum: 0, maximum: 16, default: 1.5, description: 'Gaussian sigma that smooths S~ (the prior''s
+          patch blockiness) [px]'}
+      opacity_gain_min: {type: number, minimum: 0, maximum: 4, default: 0.6, description: lowest random gain on a pasted S~}
+      opacity_gain_max: {type: number, minimum: 0, maximum: 4, default: 1.4, description: highest random gain on a pasted S~}
+      max_opacity: {type: number, minimum: 0, maximum: 0.99, default: 0.95, description: S~ is clipped here (the background must stay
+          visible)}
+      scale_min: {type: number, minimum: 0.25, maximum: 4, default: 0.8, description: lowest random zoom of a pasted S~}
+      scale_max: {type: number, minimum: 0.25, maximum: 4, default: 1.25, description: highest random zoom of a pasted S~}
+      smoke_shading: {type: number, minimum: 0, maximum: 0.5, default: 0.1, description: relative amplitude of smooth smoke-colour variation
+          (self-shadowing)}
+      clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: 'masks grow by this before their complement
+          counts as smoke-free [px]'}
+      smokes_per_crop: {type: integer, minimum: 1, maximum: 8, default: 2, description: coarse-opacity crops composited (over each other)
+          per training crop}
+      min_clean_fraction: {type: number, minimum: 0, maximum: 1, default: 0.25, description: a training crop needs at least this share
+          of smoke-free pixels}
+      iterations: {type: integer, minimum: 0, maximum: 100000, default: 300, description: optimiser steps}
+      batch: {type: integer, minimum: 1, maximum: 256, default: 4, description: crops per step}
+      crop: {type: integer, minimum: 8, maximum: 1024, default: 64, description: 'training crop side (smaller frames use the whole frame)
+          [px]'}
+      lr: {type: number, minimum: 1.0e-06, maximum: 0.1, default: 0.004, description: AdamW peak learning rate}
+      weight_decay: {type: number, minimum: 0, maximum: 1, default: 0.01, description: AdamW decoupled weight decay}
+      grad_clip: {type: number, minimum: 0.001, maximum: 1000.0, default: 1.0, description: gradient norm clip (guards the high learning
+          rate)}
+      warmup: {type: integer, minimum: 0, maximum: 10000, default: 20, description: steps of linear learning-rate warm-up (cosine decay
+          after)}
+      seed: {type: integer, minimum: 0, maximum: 2147483647, default: 0, description: seeds the crop/smoke sampling}
+      inference_batch: {type: integer, minimum: 1, maximum: 256, default: 4, description: frames per forward pass}
+      flip_average: {type: boolean, default: true, description: average the network on the frame and its mirror image (2x inference
+          cost)}
+      reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: 'frames each way searched for the background
+          motion reveals (0 = network only) [frames]'}
+      reveal_align_px: {type: number, minimum: 0, maximum: 16, default: 3.0, description: 'largest shift re-registering the revealed
+          background to each frame (0 = off) [px]'}
+      reveal_weight: {type: number, minimum: 0, maximum: 1, default: 0.8, description: the flow-revealed background's share in the blend
+          with the network's}
+      reveal_method:
+        type: string
+        enum: [depth, flow]
+        default: depth
+        description: background behind the smoke by the cameras' depth where they carry one (DUSt3R), else by flow
+      depth_reveal_weight: {type: number, minimum: 0, maximum: 1, default: 1.0, description: the depth-revealed background's share in
+          the blend with the network's}
   extract:
     type: object
     additionalProperties: false
     default: {}
+    description: 'Clean-smoke extraction (paper 3.1): generated from wildsmoke.clean.extract.ExtractConfig'
     properties:
-      colour_prior: {type: number, minimum: 0, maximum: 1000, default: 1.0, description: "light smoke, and dense smoke's opacity: weight of (m - a S)^2, how far the smoke's grey may stray from the atmospheric light's (large - the paper's S = 1 - (I - A)/(I_clean - A))"}
-      smoke_grey: {enum: [fit, atmospheric], default: fit, description: "the grey a the prior pulls towards - fitted to the video where the background's colours allow (else the atmospheric light's), or the atmospheric light's; dense smoke has no atmospheric light: its opacity is fitted only with `fit` (where the background allows), else it is the mask"}
-      window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: "light smoke, and dense smoke's opacity: Gaussian sigma (px) of the neighbourhood whose pixels S and m are fitted to (0 - the pixel alone)"}
-      dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: "dense smoke: frames each way searched for the background behind the smoke, whose contrast with the frame gives the opacity (0 - only the push-pull fill from around the smoke)"}
-      dense_reveal_method: {type: string, enum: [depth, flow], default: depth, description: "dense smoke: how the background behind it is found - by the cameras' per-pixel depth where they carry one (DUSt3R), else by chained optical flow; or always by flow"}
-      dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: "dense smoke: px the masks grow by before their complement counts as smoke-free background"}
+      colour_prior: {type: number, minimum: 0, maximum: 1000, default: 1.0, description: 'weight of (m - a S)^2: how far the smoke''s
+          grey may stray from a (large: the paper''s inversion)'}
+      smoke_grey:
+        type: string
+        enum: [fit, atmospheric]
+        default: fit
+        description: 'the grey a the prior pulls to: fitted to the video where it can be, or the atmospheric light''s'
+      window_sigma_px: {type: number, minimum: 0, maximum: 16, default: 1.0, description: 'Gaussian sigma of the neighbourhood S and
+          m are fitted over (0: the pixel alone) [px]'}
+      dense_reveal_window: {type: integer, minimum: 0, maximum: 10000, default: 32, description: 'dense smoke: frames each way searched
+          for the background behind it (0: fill from around)'}
+      dense_reveal_method:
+        type: string
+        enum: [depth, flow]
+        default: depth
+        description: 'dense smoke: background behind it by the cameras'' depth where they carry one, else by flow'
+      dense_clean_margin_px: {type: integer, minimum: 0, maximum: 32, default: 3, description: 'dense smoke: px the masks grow by before
+          their complement counts as smoke-free background [px]'}
   physical:
     type: object
     additionalProperties: false
     default: {}
-    description: PhysicalConfig fields (wildsmoke/physical.py); `pbf` holds PBFConfig (wildsmoke/pbf.py)
+    description: 'Physical particles (paper 3.4): generated from wildsmoke.particles.physical.PhysicalConfig'
     properties:
-      copies_per_point: {type: integer}
-      init_spread: {type: number}
-      render_scale: {type: number}
-      init_opacity: {type: number}
-      first_frame_iterations: {type: integer}
-      iterations_per_frame: {type: integer}
-      first_position_lr: {type: number}
-      position_lr: {type: number}
-      color_lr: {type: number}
-      opacity_lr: {type: number}
-      buoyancy_lr: {type: number}
-      buoyancy_init: {type: number}
-      density_weight: {type: number}
-      alpha_weight: {type: number}
-      view_weight: {type: number}
-      seed: {type: integer}
+      copies_per_point: {type: integer, minimum: 1, maximum: 64, default: 4, description: physical particles seeded around each initial
+          point}
+      init_spread: {type: number, exclusiveMinimum: 0.0, default: 0.5, description: 'std-dev of the seeding jitter, in mean point spacings'}
+      render_scale: {type: number, exclusiveMinimum: 0.0, default: 0.7, description: 'isotropic render std-dev, in mean point spacings'}
+      init_opacity: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.2, description: initial opacity of a particle's
+          Gaussian}
+      first_frame_iterations: {type: integer, minimum: 1, default: 200, description: Adam steps on frame 0}
+      iterations_per_frame: {type: integer, minimum: 0, default: 20, description: Adam steps on each later training frame}
+      first_position_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.002, description: 'Adam learning rate of the
+          positions on frame 0, world units per step'}
+      position_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.001, description: 'Adam learning rate of the correction
+          to the PBF prediction, world units per step'}
+      color_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.0025, description: Adam learning rate of the particles'
+          colour (logit units)}
+      opacity_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.05, description: Adam learning rate of the particles'
+          opacity (logit units)}
+      buoyancy_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.05, description: Adam learning rate of the unconstrained
+          buoyancy parameter}
+      buoyancy_init: {type: number, exclusiveMinimum: 0.0, exclusiveMaximum: 1.0, default: 0.5, description: 'initial buoyancy, as a
+          fraction of [buoyancy_min, buoyancy_max]'}
+      density_weight: {type: number, minimum: 0.0, default: 1.0, description: weight of the PBF density-constraint loss}
+      alpha_weight: {type: number, minimum: 0.0, default: 0.2, description: L1 on opacity beside the photometric term}
+      view_weight: {type: number, minimum: 0.0, default: 1.0, description: multiplies the generated views' weights w_t (the input frame
+          weighs 1)}
+      seed: {type: integer, minimum: 0, default: 0, description: seeds the particles' initial jitter}
       pbf:
         type: object
         additionalProperties: false
         default: {}
-        description: position-based fluids, FluidNexus defaults, PBF units
+        description: 'Position-based fluids: generated from wildsmoke.particles.pbf.solver.PBFConfig'
         properties:
-          kernel_radius: {type: number}
-          rest_density: {type: number}
-          relaxation: {type: number}
-          solver_iterations: {type: integer}
-          dt: {type: number}
-          max_neighbours: {type: integer}
-          scorr_k: {type: number}
-          scorr_n: {type: integer}
-          scorr_dq: {type: number}
-          gas_drag: {type: number}
-          constraint_averaging: {type: boolean}
-          unilateral: {type: boolean}
-          gravity: {type: number}
-          buoyancy_min: {type: number}
-          buoyancy_max: {type: number}
+          kernel_radius: {type: number, exclusiveMinimum: 0.0, default: 2.0, description: h of the poly6 / spiky kernels and of the
+              neighbour search (FluidNexus H)}
+          rest_density: {type: number, exclusiveMinimum: 0.0, default: 1.5, description: rho0 for unit particle masses (FluidNexus p0)}
+          relaxation: {type: number, exclusiveMinimum: 0.0, default: 0.01, description: constraint-force mixing epsilon added to the
+              lambda denominator}
+          solver_iterations: {type: integer, minimum: 0, default: 10, description: density-constraint iterations per step}
+          dt: {type: number, exclusiveMinimum: 0.0, default: 0.033, description: 'time per step (one video frame at 30 fps) [s]'}
+          max_neighbours: {type: integer, minimum: 1, default: 100, description: 'neighbour-list length, the particle itself included
+              (FluidNexus KNN_K)'}
+          scorr_k: {type: number, minimum: 0.0, default: 0.2, description: 'artificial pressure -k (W(r) / W(dq h))^n: k'}
+          scorr_n: {type: integer, minimum: 1, default: 4, description: 'artificial pressure: the exponent n'}
+          scorr_dq: {type: number, exclusiveMinimum: 0.0, exclusiveMaximum: 1.0, default: 0.25, description: 'artificial pressure: dq,
+              a fraction of h'}
+          gas_drag: {type: number, minimum: 0.0, default: 3.0, description: 'drag -k v (1 - rho/rho0) added per solver iteration (FluidNexus
+              k) [1/s]'}
+          constraint_averaging: {type: boolean, default: true, description: 'divide each position correction by the neighbour count
+              (FluidNexus); false: textbook PBF'}
+          unilateral: {type: boolean, default: false, description: enforce only rho <= rho0 (free-surface PBF); FluidNexus's gas constraint
+              is bilateral}
+          gravity: {type: number, minimum: 0.0, default: 9.8, description: '|g|, only the unit of FluidNexus''s alpha: buoyancy = -alpha
+              g (no gravity acts on the gas) [PBF units/s^2]'}
+          buoyancy_min: {type: number, minimum: 0.0, default: 0.0, description: 'lowest learnable buoyancy, an upward acceleration [PBF
+              units/s^2]'}
+          buoyancy_max: {type: number, minimum: 0.0, default: 14.700000000000001, description: 'highest learnable buoyancy (1.5 g: FluidNexus''s
+              alpha down to -1.5) [PBF units/s^2]'}
   visual:
     type: object
     additionalProperties: false
     default: {}
-    description: VisualConfig fields; defaults, units and ranges are documented there (wildsmoke/visual.py)
+    description: 'Visual particles (paper 3.4): generated from wildsmoke.particles.visual.VisualConfig'
     properties:
-      copies_per_point: {type: integer}
-      init_spread: {type: number}
-      init_scale: {type: number}
-      init_opacity: {type: number}
-      first_frame_iterations: {type: integer}
-      iterations_per_frame: {type: integer}
-      first_position_lr: {type: number}
-      position_lr: {type: number}
-      color_lr: {type: number}
-      opacity_lr: {type: number}
-      scale_lr: {type: number}
-      rotation_lr: {type: number}
-      alpha_weight: {type: number}
-      view_weight: {type: number}
-      fft_weight: {type: number}
-      fft_warmup: {type: integer}
-      perturb_dt_min: {type: integer}
-      perturb_dt_max: {type: integer}
-      seed: {type: integer}
+      copies_per_point: {type: integer, minimum: 1, maximum: 64, default: 8, description: Gaussians seeded around each initial point}
+      init_spread: {type: number, exclusiveMinimum: 0.0, default: 0.5, description: 'std-dev of the seeding jitter, in mean point spacings'}
+      init_scale: {type: number, exclusiveMinimum: 0.0, default: 0.5, description: 'initial std-dev of each Gaussian, in mean point
+          spacings'}
+      init_opacity: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.1, description: initial opacity}
+      first_frame_iterations: {type: integer, minimum: 1, default: 300, description: Adam steps on frame 0}
+      iterations_per_frame: {type: integer, minimum: 0, default: 40, description: Adam steps on each later training frame}
+      first_position_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.002, description: 'Adam learning rate of the
+          positions on frame 0, world units per step'}
+      position_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.0002, description: 'Adam learning rate of the position
+          refinement after advection, later frames'}
+      color_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.0025, description: Adam learning rate of the Gaussians'
+          colour (logit units; FluidNexus's)}
+      opacity_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.05, description: Adam learning rate of the Gaussians'
+          opacity (logit units)}
+      scale_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.005, description: Adam learning rate of the Gaussians'
+          scales (log units)}
+      rotation_lr: {type: number, maximum: 1.0, exclusiveMinimum: 0.0, default: 0.001, description: Adam learning rate of the Gaussians'
+          rotations (quaternion units)}
+      alpha_weight: {type: number, minimum: 0.0, default: 0.2, description: L1 on opacity beside the photometric term}
+      view_weight: {type: number, minimum: 0.0, default: 1.0, description: multiplies the generated views' weights w_t (the input frame
+          weighs 1)}
+      fft_weight: {type: number, minimum: 0.0, default: 0.001, description: lambda of the FFT loss (paper)}
+      fft_warmup: {type: integer, minimum: 0, default: 100, description: 'steps of linear warm-up of the FFT loss, counted over all
+          frames'}
+      perturb_dt_min: {type: integer, minimum: 1, default: 2, description: 'local pose perturbation: frame offset at the first frame
+          (paper: 2 -> 4)'}
+      perturb_dt_max: {type: integer, minimum: 0, default: 4, description: '... and at the last training frame'}
+      seed: {type: integer, minimum: 0, default: 0, description: seeds the Gaussians' initial jitter}
   ablation:
     type: object
     additionalProperties: false
     default: {}
-    description: the paper's ablation switches (Table 4), read by the physical and visual stages
+    description: 'Ablation switches (paper Table 4): generated from wildsmoke.particles.gaussians.Switches'
     properties:
       extraction: {type: boolean, default: true, description: fit the extracted smoke (false - the raw grey frames)}
       point_init: {type: boolean, default: true, description: seed particles from the initial points (false - uniform in a cube)}
@@ -272,15 +404,20 @@ properties:
     type: object
     additionalProperties: false
     default: {}
+    description: 'Asset export (paper 3.5): generated from wildsmoke.asset.grids.AssetConfig'
     properties:
-      grid_resolution: {type: integer, minimum: 4, maximum: 512, default: 64, description: grid cells along the longest axis of the asset's box}
+      grid_resolution: {type: integer, minimum: 4, maximum: 512, default: 64, description: grid cells along the longest axis of the
+          asset's box}
   evaluate:
     type: object
     additionalProperties: false
     default: {}
+    description: 'Evaluation: generated from wildsmoke.core.metrics.EvaluateConfig'
     properties:
-      gt_alpha_threshold: {type: number, minimum: 0, maximum: 1, default: 0.03, description: ground-truth opacity above which a pixel counts as smoke}
-      view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the GT costs)}
+      gt_alpha_threshold: {type: number, minimum: 0.0, maximum: 1.0, default: 0.03, description: ground-truth opacity above which a
+          pixel counts as smoke}
+      view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the
+          ground truth costs)}
 $defs:
   path: {type: string, minLength: 1}
   pair:
@@ -295,24 +432,31 @@ $defs:
     description: SceneSpec fields; defaults, units and ranges are documented there (wildsmoke/synthetic.py)
     properties:
       frames: {type: integer, minimum: 2}
-      size: {type: integer, minimum: 16, maximum: 4096, description: px, square frames}
+      size: {type: integer, minimum: 16, maximum: 4096, description: px, square frames: null}
       seed: {type: integer, minimum: 0}
       fps: {type: number, exclusiveMinimum: 0}
-      smoke: {enum: [light, dense]}
+      smoke:
+        enum: [light, dense]
       density_scale: {type: number, exclusiveMinimum: 0}
-      plumes: {enum: [1, 2]}
+      plumes:
+        enum: [1, 2]
       source_radius: {type: number, exclusiveMinimum: 0, description: cells}
-      source_start: {type: integer, description: "frame the source starts at (negative: before the clip)"}
-      reference_frame: {type: integer, minimum: 0, description: "frame whose opacity gives the reference mask (smoke absent at first: a later one)"}
-      source_stop: {type: [integer, "null"], description: "frame the source stops at (null: never)"}
-      wind: {type: number, minimum: 0, description: side force, cells / frame^2}
+      source_start: {type: integer, description: 'frame the source starts at (negative: before the clip)'}
+      reference_frame: {type: integer, minimum: 0, description: 'frame whose opacity gives the reference mask (smoke absent at first:
+          a later one)'}
+      source_stop:
+        type: [integer, 'null']
+        description: 'frame the source stops at (null: never)'
+      wind: {type: number, minimum: 0, description: side force, cells / frame^2: null}
       wind_angle_deg: {type: number}
       wind_turn_deg: {type: number}
-      background: {enum: [photo, bright, sky, wall, grey, moving]}
-      camera: {enum: [orbit, rising, handheld, static, dolly]}
-      azimuth_deg: {$ref: "#/$defs/pair"}
-      pitch_deg: {$ref: "#/$defs/pair"}
-      radius: {$ref: "#/$defs/pair", description: world units, camera to the look-at point}
+      background:
+        enum: [photo, bright, sky, wall, grey, moving]
+      camera:
+        enum: [orbit, rising, handheld, static, dolly]
+      azimuth_deg: {$ref: '#/$defs/pair'}
+      pitch_deg: {$ref: '#/$defs/pair'}
+      radius: {$ref: '#/$defs/pair', description: world units, camera to the look-at point: null}
       target_height: {type: number}
       shake_deg: {type: number, minimum: 0}
       shake_units: {type: number, minimum: 0}
@@ -327,8 +471,9 @@ $defs:
     properties:
       steps: {type: integer, minimum: 1, default: 100, description: solver steps}
       dt: {type: number, exclusiveMinimum: 0, default: 1.0, description: video frames per step}
-      frame: {type: integer, minimum: 0, description: "asset frame to start from (default: the last training frame)"}
-      padding: {type: integer, minimum: 0, maximum: 256, default: 8, description: cells of clean air added on every side of the asset grid}
+      frame: {type: integer, minimum: 0, description: 'asset frame to start from (default: the last training frame)'}
+      padding: {type: integer, minimum: 0, maximum: 256, default: 8, description: cells of clean air added on every side of the asset
+          grid}
       effects:
         type: object
         additionalProperties: false
@@ -336,75 +481,101 @@ $defs:
         description: only the effects listed here are simulated
         properties:
           buoyancy:
-            description: "asset (the learned value) or an upward acceleration in cells / frame^2 at the initial peak density"
+            description: asset (the learned value) or an upward acceleration in cells / frame^2 at the initial peak density
             oneOf:
-              - {const: asset}
-              - {type: number}
-          wind: {$ref: "#/$defs/vector3", description: "global constant acceleration, cells / frame^2 (the paper: [0.005, 0, 0])"}
+            - {const: asset}
+            - {type: number}
+          wind: {$ref: '#/$defs/vector3', description: 'global constant acceleration, cells / frame^2 (the paper: [0.005, 0, 0])'}
           local_wind:
             type: object
             additionalProperties: false
             required: [force]
             properties:
-              force: {$ref: "#/$defs/vector3", description: cells / frame^2}
+              force: {$ref: '#/$defs/vector3', description: cells / frame^2}
               radius: {type: number, exclusiveMinimum: 0, default: 30, description: cells}
-              centre: {$ref: "#/$defs/vector3", description: "cells from the simulation grid's corner (default: its centre)"}
+              centre: {$ref: '#/$defs/vector3', description: 'cells from the simulation grid''s corner (default: its centre)'}
           obstacle:
             type: object
             additionalProperties: false
             required: [centre]
             properties:
-              centre: {$ref: "#/$defs/vector3", description: "cells from the simulation grid's corner"}
+              centre: {$ref: '#/$defs/vector3', description: cells from the simulation grid's corner}
               radius: {type: number, exclusiveMinimum: 0, default: 10, description: cells}
       solver:
         type: object
         additionalProperties: false
         default: {}
         properties:
-          boundary: {enum: [open, closed], default: open, description: all six sides of the simulation grid}
-          advection: {enum: [maccormack, semi_lagrangian], default: maccormack, description: density advection}
-          velocity_advection: {enum: [maccormack, semi_lagrangian], default: maccormack}
-          limiter: {enum: [revert, clamp], default: revert, description: "MacCormack limiter: revert = semi-Lagrangian fallback, clamp = PhiFlow's"}
-          cg_rel_tol: {type: number, exclusiveMinimum: 0, default: 1.0e-5, description: "pressure CG stops at |r| <= max(rel |b|, abs)"}
-          cg_abs_tol: {type: number, minimum: 0, default: 1.0e-7}
+          boundary:
+            enum: [open, closed]
+            default: open
+            description: all six sides of the simulation grid
+          advection:
+            enum: [maccormack, semi_lagrangian]
+            default: maccormack
+            description: density advection
+          velocity_advection:
+            enum: [maccormack, semi_lagrangian]
+            default: maccormack
+          limiter:
+            enum: [revert, clamp]
+            default: revert
+            description: 'MacCormack limiter: revert = semi-Lagrangian fallback, clamp = PhiFlow''s'
+          cg_rel_tol: {type: number, exclusiveMinimum: 0, default: 1.0e-05, description: 'pressure CG stops at |r| <= max(rel |b|, abs)'}
+          cg_abs_tol: {type: number, minimum: 0, default: 1.0e-07}
           cg_max_iterations: {type: integer, minimum: 1, default: 1000}
-          preconditioner: {enum: [multigrid, jacobi], default: multigrid, description: "CG's preconditioner: a multigrid V-cycle or the diagonal"}
-          max_cfl: {type: number, exclusiveMinimum: 0, default: 1.0, description: steps whose CFL number exceeds this are split into substeps}
-          conserve_mass: {type: boolean, default: true, description: "scale the advected density to the mass before the step less the outflow through open sides"}
+          preconditioner:
+            enum: [multigrid, jacobi]
+            default: multigrid
+            description: 'CG''s preconditioner: a multigrid V-cycle or the diagonal'
+          max_cfl: {type: number, exclusiveMinimum: 0, default: 1.0, description: steps whose CFL number exceeds this are split into
+              substeps}
+          conserve_mass: {type: boolean, default: true, description: scale the advected density to the mass before the step less the
+              outflow through open sides}
   scene:
     type: object
     additionalProperties: false
     required: [video, smoke, frames]
     oneOf:
-      - required: [reference_mask]
-        not: {required: [box]}
-      - required: [box]
-        not: {required: [reference_mask]}
+    - required: [reference_mask]
+      not:
+        required: [box]
+    - required: [box]
+      not:
+        required: [reference_mask]
     properties:
-      video: {$ref: "#/$defs/path", description: "mp4/avi/mov file or a folder of png/jpg frames"}
-      reference_mask: {$ref: "#/$defs/path", description: "png of the reference frame, nonzero = smoke"}
-      reference_frame: {type: integer, minimum: 0, description: "frame (from 0) that reference_mask or box annotates, below frames.total; default 0"}
+      video: {$ref: '#/$defs/path', description: mp4/avi/mov file or a folder of png/jpg frames}
+      reference_mask: {$ref: '#/$defs/path', description: 'png of the reference frame, nonzero = smoke'}
+      reference_frame: {type: integer, minimum: 0, description: 'frame (from 0) that reference_mask or box annotates, below frames.total;
+          default 0'}
       box:
-        description: "[x0, y0, x1, y1] around the smoke in the reference frame, source pixels (the SAM click)"
+        description: '[x0, y0, x1, y1] around the smoke in the reference frame, source pixels (the SAM click)'
         type: array
         items: {type: number, minimum: 0}
         minItems: 4
         maxItems: 4
-      smoke: {enum: [light, dense, auto], description: smoke type; auto decides from background visibility}
+      smoke:
+        enum: [light, dense, auto]
+        description: smoke type; auto decides from background visibility
       frames:
         type: object
         additionalProperties: false
         required: [total, train]
         properties:
           total: {type: integer, minimum: 2, description: frames kept from the clip's start}
-          train: {type: integer, minimum: 1, description: "training frames; the rest are future frames (round(0.89 * total))"}
-      dust3r: {$ref: "#/$defs/path", description: dust3r.npz (DESIGN.md)}
-      transforms: {$ref: "#/$defs/path", description: "NeRF-style JSON of calibrated cameras (transform_matrix, camera_angle_x), the entry whose file_name is the video's"}
-      masks: {$ref: "#/$defs/path", description: folder of png masks to import, one a frame in name order}
-      views: {$ref: "#/$defs/path", description: folder of SV4D 2.0 mp4 outputs to import}
-      gt: {$ref: "#/$defs/path", description: gt.npz ground truth (synthetic scenes)}
+          train: {type: integer, minimum: 1, description: training frames; the rest are future frames (round(0.89 * total))}
+      dust3r: {$ref: '#/$defs/path', description: dust3r.npz (DESIGN.md)}
+      transforms: {$ref: '#/$defs/path', description: 'NeRF-style JSON of calibrated cameras (transform_matrix, camera_angle_x), the
+          entry whose file_name is the video''s'}
+      masks: {$ref: '#/$defs/path', description: folder of png masks to import, one a frame in name order: null}
+      views: {$ref: '#/$defs/path', description: folder of SV4D 2.0 mp4 outputs to import}
+      gt: {$ref: '#/$defs/path', description: gt.npz ground truth (synthetic scenes)}
       simulate:
         type: object
-        description: "simulation scenarios, by name: results/{scene}/sim/{name}.h5 (wildsmoke/simulation.py for the units)"
-        propertyNames: {pattern: "^[A-Za-z][A-Za-z0-9_-]*$", not: {enum: [reconstruction, asset]}, description: "reconstruction is the asset's VDB sequence, asset the export rule's own input"}
-        additionalProperties: {$ref: "#/$defs/scenario"}
+        description: 'simulation scenarios, by name: results/{scene}/sim/{name}.h5 (wildsmoke/simulation.py for the units)'
+        propertyNames:
+          pattern: ^[A-Za-z][A-Za-z0-9_-]*$
+          not:
+            enum: [reconstruction, asset]
+          description: reconstruction is the asset's VDB sequence, asset the export rule's own input
+        additionalProperties: {$ref: '#/$defs/scenario'}

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from wildsmoke.clean.annotate import fit_reference_mask, grabcut_mask, working_box
+from wildsmoke.clean.annotate import AnnotateConfig, fit_reference_mask, grabcut_mask, working_box
+from wildsmoke.config import stage_config
 from wildsmoke.core.preview import overlay
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import read_mask_png, write_png
@@ -33,7 +34,12 @@ else:
     box, note = working_box(snakemake.params.box, source_size, working, key)
     if note:
         log.warning("%s", note)
-    mask = grabcut_mask(frames[index], box, snakemake.params.settings["grabcut_iterations"], f"{key} = {snakemake.params.box}")
+    mask = grabcut_mask(
+        frames[index],
+        box,
+        stage_config(AnnotateConfig, snakemake.params.settings, "annotate").grabcut_iterations,
+        f"{key} = {snakemake.params.box}",
+    )
     log.info("GrabCut from box %s: %d smoke pixels", snakemake.params.box, mask.sum())
 
 provenance = make_provenance("annotate", dict(snakemake.params.items()), inputs)

@@ -1,6 +1,7 @@
 """asset: visual + physical particles, cameras and grids -> asset.h5 (docs/asset.md), asset.png."""
 
-from wildsmoke.asset.grids import asset_grids, density_projections, world_buoyancy
+from wildsmoke.asset.grids import AssetConfig, asset_grids, density_projections, world_buoyancy
+from wildsmoke.config import stage_config
 from wildsmoke.core.preview import strip
 from wildsmoke.io.asset import validate_asset, write_asset
 from wildsmoke.io.h5 import read_attrs, read_h5
@@ -24,7 +25,7 @@ frames = [{k: visual[k][t] for k in fields} for t in range(total)]
 fps = float(pbf["fps"])
 buoyancy = world_buoyancy(float(pbf["buoyancy"]), float(pbf["world_scale"]), float(pbf["pbf_dt"]), fps)
 with progress(total, "grids") as bar:
-    resolution = snakemake.params.settings["grid_resolution"]
+    resolution = stage_config(AssetConfig, snakemake.params.settings, "asset").grid_resolution
     density, velocity, origin, voxel = asset_grids(frames, positions, velocities, pbf["render_scale"], resolution, bar.update)
 log.info("grid %s cells of %.4g world units from %s", density.shape[1:], voxel, origin.tolist())
 

@@ -4,8 +4,9 @@ import json
 
 import numpy as np
 
+from wildsmoke.config import stage_config
 from wildsmoke.core.imaging import resize_stack
-from wildsmoke.core.metrics import extraction_metrics
+from wildsmoke.core.metrics import EvaluateConfig, extraction_metrics
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
@@ -36,7 +37,7 @@ metrics = extraction_metrics(
     gt_alpha,
     gt_smoke,
     gt_background,
-    snakemake.params.settings["gt_alpha_threshold"],
+    stage_config(EvaluateConfig, snakemake.params.settings, "evaluate").gt_alpha_threshold,
     snakemake.params.reference_frame,
 )
 metrics["smoke_type"] = smoke_type

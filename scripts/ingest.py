@@ -2,24 +2,25 @@
 
 import numpy as np
 
+from wildsmoke.config import stage_config
 from wildsmoke.core.imaging import resize_stack, working_size
 from wildsmoke.core.preview import strip
 from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import file_sha256, make_provenance
 from wildsmoke.io.runlog import set_threads, start
-from wildsmoke.io.video import read_frames
+from wildsmoke.io.video import IngestConfig, read_frames
 
 log = start(snakemake.log[0], "ingest", snakemake.output)
 set_threads(snakemake.threads)
 
-settings = snakemake.params.settings
+config = stage_config(IngestConfig, snakemake.params.settings, "ingest")
 source = snakemake.params.source
 frames, fps = read_frames(source, snakemake.params.total)
 source_height, source_width = frames.shape[1:3]
-size = working_size(source_height, source_width, settings["max_size"])
+size = working_size(source_height, source_width, config.max_size)
 frames = resize_stack(frames, size).astype(np.float32) / 255.0
-fps = fps if fps is not None else float(settings["folder_fps"])
+fps = fps if fps is not None else float(config.folder_fps)
 log.info("%s: %d frames %dx%d -> %dx%d at %.3g fps", source, len(frames), source_width, source_height, size[1], size[0], fps)
 
 provenance = make_provenance("ingest", dict(snakemake.params.items()), {"video": source})

@@ -22,7 +22,7 @@ def package(tmp_path, monkeypatch):
 def test_digest_follows_imports_transitively(package):
     root, script = package
     names = {p.relative_to(root.parent).as_posix() for p in codehash.library_files(script)}
-    # extract imports reveal (which imports core.geometry) and core.imaging; the packages' __init__ always run
+    # extract imports reveal (which imports core.geometry), core.imaging and settings; the packages' __init__ always run
     assert {
         "scripts/stage.py",
         "wildsmoke/__init__.py",
@@ -32,6 +32,7 @@ def test_digest_follows_imports_transitively(package):
         "wildsmoke/core/__init__.py",
         "wildsmoke/core/geometry.py",
         "wildsmoke/core/imaging.py",
+        "wildsmoke/settings.py",
     } == names
 
 

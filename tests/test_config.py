@@ -61,45 +61,82 @@ def test_stage_config_rejects_unknown_settings():
         stage_config(Example, {"sigmaa": 2.0}, "example")
 
 
-def test_schema_lists_every_stage_setting_with_its_type():
-    import dataclasses
-    import typing
-
-    from wildsmoke.cameras.model import CameraConfig
-    from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig
-    from wildsmoke.clean.extract import ExtractConfig
-    from wildsmoke.clean.masks.propagate import MaskConfig
-    from wildsmoke.particles.gaussians import Switches
-    from wildsmoke.particles.pbf.solver import PBFConfig
-    from wildsmoke.particles.physical import PhysicalConfig
-    from wildsmoke.particles.visual import VisualConfig
-    from wildsmoke.views.schedule import ViewsConfig
+def test_schema_and_settings_docs_are_generated_from_the_dataclasses():
+    # `python -m wildsmoke.schema` writes both; a dataclass edited without rerunning it fails here
+    from wildsmoke.schema import DOCS_PATH, docs_text, schema_text
 
     with open(SCHEMA) as handle:
-        sections = yaml.safe_load(handle)["properties"]
-    types = {int: "integer", float: "number", bool: "boolean", str: "string"}
-    for key, cls, extra in [
-        ("masks", MaskConfig, set()),
-        ("dehaze", DehazeConfig, {"weights"}),
-        ("extract", ExtractConfig, set()),
-        ("cameras", CameraConfig, {"backend"}),
-        ("views", ViewsConfig, set()),
-        ("physical", PhysicalConfig, {"pbf"}),
-        ("physical.pbf", PBFConfig, set()),
-        ("visual", VisualConfig, set()),
-        ("ablation", Switches, set()),
+        committed = handle.read()
+    assert committed == schema_text(yaml.safe_load(committed))
+    assert DOCS_PATH.read_text() == docs_text()
+
+
+def test_every_setting_has_a_description_and_a_default_inside_its_range():
+    import dataclasses
+
+    from wildsmoke.schema import SECTIONS
+
+    classes = [c for _, cs, nested in SECTIONS.values() for c in cs] + [
+        c for _, _, nested in SECTIONS.values() for _, sub in nested.values() for c in sub
+    ]
+    names = [(c.__name__, f.name) for c in classes for f in dataclasses.fields(c)]
+    assert len(names) == len(set(names)) > 180
+    for cls in classes:
+        cls()  # each default inside its range (check_settings in __post_init__)
+        for field in dataclasses.fields(cls):
+            assert 10 <= len(field.metadata["doc"]) <= 100, f"{cls.__name__}.{field.name}"
+
+
+def test_a_setting_outside_its_range_is_refused_in_the_config_and_in_the_library(config):
+    from wildsmoke.particles.visual import VisualConfig
+
+    bad = copy.deepcopy(config)
+    bad["visual"] = {"position_lr": 0.0}
+    with pytest.raises(ConfigError, match=r"^config: visual\.position_lr = 0\.0: .*less than or equal to the minimum of 0\.0 \(Adam learning rate"):
+        schema_errors(bad, SCHEMA)
+    with pytest.raises(ValueError, match=r"VisualConfig\.position_lr = 0\.0: expected > 0\.0"):
+        VisualConfig(position_lr=0.0)
+
+
+def test_check_settings_refuses_nan_short_tuples_and_unknown_choices():
+    from dataclasses import dataclass
+
+    from wildsmoke.settings import check_settings, setting
+
+    @dataclass(frozen=True)
+    class Example:
+        gain: float = setting(1.0, "a gain", minimum=0.0)
+        offsets: tuple[float, ...] = setting((1.0,), "some offsets", maximum=10.0, min_items=1)
+        method: str = setting("depth", "a method", choices=("depth", "flow"))
+
+        def __post_init__(self):
+            check_settings(self)
+
+    Example()
+    for bad, message in [
+        ({"gain": float("nan")}, r"Example\.gain = nan: expected a finite number"),
+        ({"gain": -1.0}, r"Example\.gain = -1\.0: expected >= 0\.0"),
+        ({"offsets": ()}, r"Example\.offsets = \(\): expected at least 1 items"),
+        ({"offsets": (1.0, 11.0)}, r"Example\.offsets = \(1\.0, 11\.0\): expected <= 10\.0"),
+        ({"method": "pose"}, r"Example\.method = 'pose': expected one of 'depth', 'flow'"),
     ]:
-        section = sections
-        for part in key.split("."):
-            section = section[part] if part in section else section["properties"][part]
-        properties = section["properties"]
-        hints = typing.get_type_hints(cls)
-        assert set(properties) - extra == {f.name for f in dataclasses.fields(cls)}, key
-        for name, hint in hints.items():
-            declared = properties[name]
-            # an enum-only entry declares its type by its values
-            kind = declared["type"] if "type" in declared else types[type(declared["enum"][0])]
-            assert kind == types.get(hint, "array"), f"{key}.{name}"
+        with pytest.raises(ValueError, match=message):
+            Example(**bad)
+
+
+def test_resolved_settings_fill_every_stage_section(config):
+    # the workflow validates with set_default: a stage's params, and so its provenance, hold every setting
+    import dataclasses
+
+    from snakemake.utils import validate
+
+    from wildsmoke.clean.masks.propagate import MaskConfig
+    from wildsmoke.particles.pbf.solver import PBFConfig
+
+    validate(config, str(SCHEMA), set_default=True)
+    assert set(config["masks"]) == {f.name for f in dataclasses.fields(MaskConfig)}
+    assert config["physical"]["pbf"]["kernel_radius"] == PBFConfig().kernel_radius
+    assert config["dehaze"]["weights"] is None
 
 
 def box_scene(box):

@@ -266,5 +266,5 @@ def test_toy_scene_background_and_opacity():
 def test_config_refuses_an_unknown_reveal_method_and_weights_out_of_range():
     with pytest.raises(ValueError, match=r"reveal_method = 'dust3r'.*depth.*flow"):
         DehazeConfig(reveal_method="dust3r")
-    with pytest.raises(ValueError, match=r"depth_reveal_weight = 1.5 is outside \[0.0, 1.0\]"):
+    with pytest.raises(ValueError, match=r"depth_reveal_weight = 1.5: expected <= 1"):
         DehazeConfig(depth_reveal_weight=1.5)

@@ -1,4 +1,4 @@
-"""Layers run one way: the numerics (every library module outside io/, config and cli) do no file I/O.
+"""Layers run one way: the numerics (every library module outside io/, config, cli and schema) do no file I/O.
 
 They import neither wildsmoke.io nor wildsmoke.config, wildsmoke.cli, h5py nor Snakemake; the
 list of modules is the package as it is on disk, so a new module is checked without being named.
@@ -14,7 +14,7 @@ import wildsmoke
 from tests.conftest import REPO
 
 PACKAGE = Path(wildsmoke.__file__).resolve().parent
-NOT_NUMERICS = ("io", "config", "cli")
+NOT_NUMERICS = ("io", "config", "cli", "schema")
 FORBIDDEN = ("wildsmoke.io", "wildsmoke.config", "wildsmoke.cli", "h5py", "snakemake")
 
 

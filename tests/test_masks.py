@@ -21,7 +21,7 @@ from wildsmoke.clean.masks.complete import (
     masks_from_reference,
     smoke_visibility,
 )
-from wildsmoke.clean.masks.propagate import MASK_CONFIG_RANGES, MaskConfig, propagate_masks, smooth_boundary
+from wildsmoke.clean.masks.propagate import MaskConfig, propagate_masks, smooth_boundary
 from wildsmoke.core.metrics import iou, mean_iou
 
 # Fewer optimiser steps than the defaults: same method, ~10x faster, which keeps this file
@@ -200,7 +200,7 @@ def test_config_fields_are_plain_values_with_defaults_and_ranges():
     for field in fields:
         assert field.type in ("int", "float", "str", "bool"), field.name
         assert field.default is not dataclasses.MISSING, field.name
-    assert {f.name for f in fields} == set(MASK_CONFIG_RANGES)
+    assert all("minimum" in f.metadata for f in fields)  # every field has its range
     MaskConfig()  # the defaults lie inside their ranges
     with pytest.raises(ValueError, match="state_decay"):
         MaskConfig(state_decay=1.5)

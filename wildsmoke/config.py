@@ -11,6 +11,8 @@ import os
 import jsonschema
 import yaml
 
+from wildsmoke.settings import check_settings, setting
+
 
 class ConfigError(ValueError):
     """A bad config value: the message names the key, the value and what was expected."""
@@ -141,6 +143,26 @@ def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:
     settings = dict(section)
     sub = stage_config(sub_cls, settings.pop(sub_key, {}), f"{key}.{sub_key}")
     return stage_config(cls, settings, key), sub
+
+
+CAMERA_BACKENDS = ("auto", "dust3r", "transforms", "builtin")
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraBackend:
+    """The workflow's choice of camera input (rules/common.smk ``camera_backend``)."""
+
+    backend: str = setting("auto", "auto: dust3r if the scene has it, else transforms, else builtin", choices=CAMERA_BACKENDS)
+
+    def __post_init__(self):
+        check_settings(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class DehazeWeights:
+    """Official weights the dehaze stage may start from (rules/common.smk ``dehaze_weights_input``)."""
+
+    weights: str | None = setting(None, "official DehazeFormer-T checkpoint to start from (docs/errors.md); null: from scratch")
 
 
 # The scene suite (config ``suite``, bench/suite.yaml): each entry is a synthetic scene's

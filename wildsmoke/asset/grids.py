@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from wildsmoke.render.splat.projection import quat_to_rotmat
+from wildsmoke.settings import check_settings, setting
 
 # Paper: V = sum phi' u / (sum phi' + 1e-8).
 VELOCITY_EPS = 1e-8
@@ -167,3 +169,13 @@ def world_buoyancy(pbf_buoyancy: float, world_scale: float, pbf_dt: float, fps: 
 def density_projections(density: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Density (T,X,Y,Z) summed along z, seen from the front (T,Y,X), y up, and along y, from the top (T,Z,X)."""
     return density.sum(axis=3).transpose(0, 2, 1)[:, ::-1], density.sum(axis=2).transpose(0, 2, 1)
+
+
+@dataclass(frozen=True)
+class AssetConfig:
+    """The asset stage's settings (``asset:`` in the config)."""
+
+    grid_resolution: int = setting(64, "grid cells along the longest axis of the asset's box", minimum=4, maximum=512)
+
+    def __post_init__(self):
+        check_settings(self)

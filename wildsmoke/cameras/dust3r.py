@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from wildsmoke.cameras.model import CameraConfig, Cameras, check_config
+from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import blob_points, consistent_points, resize_masks
 from wildsmoke.cameras.world import fill_points, normalise_world, remove_outliers
 from wildsmoke.core.geometry import MIN_DEPTH, MIN_FOCAL_PX, POINT_FLIP, closest_point_to_rays, opencv_to_opengl
@@ -57,7 +57,6 @@ def from_dust3r(
     Frame points: see :func:`dust3r_frame_points` (the threshold as finally used); depth: see
     :func:`dust3r_depth` (the same threshold).
     """
-    check_config(config)
     thr = float(config.conf_threshold if conf_threshold is None else conf_threshold)
     poses = np.asarray(poses, np.float64)
     focals = np.asarray(focals, np.float64).reshape(-1)

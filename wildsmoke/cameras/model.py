@@ -32,71 +32,100 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wildsmoke.settings import check_settings, setting
+
 
 @dataclass(frozen=True)
 class CameraConfig:
     """Settings of the camera stage. Units and ranges in the comment of each field."""
 
     # -- points (all backends)
-    min_points: int = 100  # fewest initial smoke points, [1, max_points]
-    max_points: int = 300  # most initial smoke points, [min_points, 10^5]
-    target_points: int = 200  # what the voxel-size bisection aims for, [min_points, max_points]
-    mask_threshold: float = 0.5  # a mask value above this is smoke, (0, 1)
-    point_frames: int = 1  # points describe the first n frames (the smoke at t = 0 by default:
-    #                        frame 0 holds the reference mask); 0 = all frames, [0, T]
-    min_occupancy: float = 0.5  # downsampling drops voxels with fewer points than this x the
-    #                              median voxel count, [0, 1]
-    outlier_factor: float = 3.0  # drop points farther than this x the 90th-percentile distance
-    #                              from the median point (background seen through a mask), [1, inf)
-    consistency_vote: float = 0.9  # keep a point that projects inside the (dilated) smoke masks
-    #                                in at least this fraction of the frames that see it (relaxed
-    #                                to 0.5 while fewer than min_points remain); 0 = off, [0, 1]
-    consistency_dilate: float = 0.0  # mask dilation for that check, fraction of max(W,H), [0, 0.5]
-    level_world: bool = True  # level "up" from the cameras' x axes (see module docstring)
-    seed: int = 0  # random generator seed (subsampling, jitter), any int
+    min_points: int = setting(100, "fewest initial smoke points", minimum=1)
+    max_points: int = setting(300, "most initial smoke points", maximum=100000)
+    target_points: int = setting(200, "what the voxel-size bisection aims for", minimum=1)
+    mask_threshold: float = setting(0.5, "a mask value above this is smoke", exclusive_minimum=0, exclusive_maximum=1)
+    point_frames: int = setting(
+        1,
+        "points describe the first n frames (frame 0, the reference mask's, by default); 0 = all",
+        minimum=0,
+    )
+    min_occupancy: float = setting(
+        0.5, "downsampling drops voxels with fewer points than this x the median voxel count", minimum=0, maximum=1
+    )
+    # background seen through a mask gives such points
+    outlier_factor: float = setting(
+        3.0,
+        "drop points farther than this x the 90th-percentile distance from the median point",
+        minimum=1,
+    )
+    # relaxed to 0.5 while fewer than min_points remain
+    consistency_vote: float = setting(
+        0.9,
+        "keep a point inside the (dilated) masks in this share of the frames that see it; 0 = off",
+        minimum=0,
+        maximum=1,
+    )
+    consistency_dilate: float = setting(0.0, "mask dilation for that check, fraction of max(W,H)", minimum=0, maximum=0.5)
+    level_world: bool = setting(True, 'level "up" from the cameras\' x axes (wildsmoke/cameras/model.py)')
+    seed: int = setting(0, "random generator seed (subsampling, jitter)", minimum=0)
 
     # -- from_dust3r
-    conf_threshold: float = 2.0  # keep pixels with raw DUSt3R confidence above this, [1, inf)
-    conf_steps: int = 6  # fallback: halve (threshold - 1) this many times, [0, 20]
-    frame_points: int = 400  # most surface points kept per frame (random subset), [0, 10^5]; 0 = none
+    conf_threshold: float = setting(2.0, "keep pixels with raw DUSt3R confidence above this", minimum=1)
+    conf_steps: int = setting(6, "fallback: halve (threshold - 1) this many times", minimum=0, maximum=20)
+    frame_points: int = setting(400, "most surface points kept per frame (random subset); 0 = none", minimum=0, maximum=100000)
 
     # -- from_transforms / single-view fallback
-    single_view_depth: float = 0.0  # depth of the smoke (source world units) when one view
-    #                                 cannot triangulate it; 0 = automatic (see docs), [0, inf)
+    single_view_depth: float = setting(
+        0.0, "smoke depth (source world units) when one view cannot triangulate it; 0 = automatic", minimum=0
+    )
 
     # -- builtin: features and matching
-    max_keyframes: int = 64  # frames used for structure from motion (evenly spaced), [3, T]
-    feature_size: int = 256  # long side (px) frames are upscaled to for SIFT, [64, 4096]
-    sift_features: int = 1500  # SIFT features per keyframe, [50, 20000]
-    sift_contrast: float = 0.02  # SIFT contrast threshold, (0, 0.1]
-    mask_dilate: float = 0.03  # smoke mask dilation before detection, fraction of max(W,H), [0, 0.5]
-    border: float = 0.02  # keypoints nearer the image border are dropped, fraction of max(W,H)
-    ratio_test: float = 0.8  # Lowe's ratio, (0, 1)
-    match_window: int = 8  # match each keyframe with the next n keyframes, [1, 64]
-    ransac_px: float = 1.0  # fundamental-matrix RANSAC threshold, px of the working size, > 0
-    min_matches: int = 15  # fewest verified matches for a keyframe pair to count, [8, inf)
-    min_parallax_px: float = 0.75  # 75th-percentile homography residual showing a baseline, px, > 0
+    max_keyframes: int = setting(64, "frames used for structure from motion (evenly spaced)", minimum=3)
+    feature_size: int = setting(256, "long side (px) frames are upscaled to for SIFT", minimum=64, maximum=4096)
+    sift_features: int = setting(1500, "SIFT features per keyframe", minimum=50, maximum=20000)
+    sift_contrast: float = setting(0.02, "SIFT contrast threshold", exclusive_minimum=0, maximum=0.1)
+    mask_dilate: float = setting(0.03, "smoke mask dilation before detection, fraction of max(W,H)", minimum=0, maximum=0.5)
+    border: float = setting(0.02, "keypoints nearer the image border are dropped, fraction of max(W,H)", minimum=0.0, maximum=0.5)
+    ratio_test: float = setting(0.8, "Lowe's ratio", exclusive_minimum=0, exclusive_maximum=1)
+    match_window: int = setting(8, "match each keyframe with the next n keyframes", minimum=1, maximum=64)
+    ransac_px: float = setting(1.0, "fundamental-matrix RANSAC threshold, px of the working size", unit="px", exclusive_minimum=0)
+    min_matches: int = setting(15, "fewest verified matches for a keyframe pair to count", minimum=8)
+    min_parallax_px: float = setting(
+        0.75, "75th-percentile homography residual showing a baseline, px", unit="px", exclusive_minimum=0
+    )
     # -- builtin: focal search and bundle adjustment
-    focal_min: float = 0.5  # smallest focal tried, x max(W,H), > 0
-    focal_max: float = 3.0  # largest focal tried, x max(W,H), > focal_min
-    focal_steps: int = 6  # focals tried (log-spaced, plus the prior) by the search, [1, 50]
-    focal_prior: float = 1.2  # prior focal, x max(W,H) (COLMAP's default guess), > 0
-    focal_prior_sigma: float = 0.25  # prior width (log units), [0, inf); 0 = focal fixed at the
-    #                                  search result
-    focal_tolerance: float = 1.0  # keep the prior unless another focal's median error times
-    #                               (1 + this) is below the prior's, [0, inf)
-    search_keyframes: int = 32  # keyframes used by the focal search, [3, max_keyframes]
-    fallback_focal: float = 1.2  # focal when it cannot be observed (static camera), x max(W,H)
-    pnp_px: float = 3.0  # PnP RANSAC threshold, px, > 0
-    min_pnp_points: int = 12  # fewest 2D-3D matches to register a keyframe, [6, inf)
-    huber_px: float = 1.0  # Huber scale of the bundle adjustment, px, > 0
-    ba_iterations: int = 60  # Levenberg-Marquardt iterations of the final adjustment, [1, 1000]
-    search_iterations: int = 12  # ... of the adjustments inside each reconstruction, [1, 1000]
-    max_tracks: int = 4000  # tracks kept for bundle adjustment (longest first), [50, inf)
+    focal_min: float = setting(0.5, "smallest focal tried, x max(W,H)", exclusive_minimum=0)
+    focal_max: float = setting(3.0, "largest focal tried, x max(W,H), > focal_min", exclusive_minimum=0.0)
+    focal_steps: int = setting(6, "focals tried (log-spaced, plus the prior) by the search", minimum=1, maximum=50)
+    focal_prior: float = setting(1.2, "prior focal, x max(W,H) (COLMAP's default guess)", exclusive_minimum=0)
+    focal_prior_sigma: float = setting(0.25, "prior width (log units); 0 = focal fixed at the search result", minimum=0)
+    focal_tolerance: float = setting(
+        1.0, "keep the prior unless another focal's median error times (1 + this) is below the prior's", minimum=0
+    )
+    search_keyframes: int = setting(32, "keyframes used by the focal search", minimum=3)
+    fallback_focal: float = setting(1.2, "focal when it cannot be observed (static camera), x max(W,H)", exclusive_minimum=0.0)
+    pnp_px: float = setting(3.0, "PnP RANSAC threshold, px", unit="px", exclusive_minimum=0)
+    min_pnp_points: int = setting(12, "fewest 2D-3D matches to register a keyframe", minimum=6)
+    huber_px: float = setting(1.0, "Huber scale of the bundle adjustment, px", unit="px", exclusive_minimum=0)
+    ba_iterations: int = setting(60, "Levenberg-Marquardt iterations of the final adjustment", minimum=1, maximum=1000)
+    search_iterations: int = setting(
+        12, "Levenberg-Marquardt iterations of the adjustments inside each reconstruction", minimum=1, maximum=1000
+    )
+    max_tracks: int = setting(4000, "tracks kept for bundle adjustment (longest first)", minimum=50)
     # -- builtin / transforms: smoke points from the masks
-    axis_views: int = 32  # most views used to triangulate the smoke's axis (evenly spaced), [2, T]
-    silhouette_shrink: float = 0.5  # fill only this inner fraction of each silhouette chord, (0, 1]
-    strict: bool = False  # builtin: raise ValueError on degenerate motion instead of the fallback
+    axis_views: int = setting(32, "most views used to triangulate the smoke's axis (evenly spaced)", minimum=2)
+    silhouette_shrink: float = setting(
+        0.5, "fill only this inner fraction of each silhouette chord", exclusive_minimum=0, maximum=1
+    )
+    strict: bool = setting(False, "builtin: raise ValueError on degenerate motion instead of the fallback")
+
+    def __post_init__(self):
+        check_settings(self)
+        if not self.min_points <= self.target_points <= self.max_points:
+            raise ValueError(
+                f"CameraConfig: need min_points <= target_points <= max_points, got "
+                f"{self.min_points}, {self.target_points}, {self.max_points}"
+            )
 
 
 @dataclass
@@ -124,13 +153,3 @@ class Cameras:
     source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     frame_points: list[np.ndarray] | None = None
     depth: np.ndarray | None = None
-
-
-def check_config(config: CameraConfig) -> None:
-    if not 1 <= config.min_points <= config.target_points <= config.max_points:
-        raise ValueError(
-            f"need 1 <= min_points <= target_points <= max_points, got "
-            f"{config.min_points}, {config.target_points}, {config.max_points}"
-        )
-    if not 0 <= config.frame_points <= 100_000:
-        raise ValueError(f"frame_points = {config.frame_points}: expected 0..100000")

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from wildsmoke.cameras.bundle_adjustment import Reconstruction, bundle_adjust
-from wildsmoke.cameras.model import CameraConfig, Cameras, check_config
+from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
 from wildsmoke.cameras.transforms import MIN_FOV
 from wildsmoke.cameras.world import fill_points, normalise_world
@@ -477,7 +477,6 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
        against the other masks, voxel downsampled (:func:`points_from_views`); then the
        normalised world (module docstring).
     """
-    check_config(config)
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3:
         raise ValueError(f"frames must be (T,H,W,3), got {frames.shape}")

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from wildsmoke.cameras.model import CameraConfig, Cameras, check_config
+from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import nearest_rotation
@@ -35,7 +35,6 @@ def from_transforms(
     calibrated world origin's depth, or ``single_view_depth``). The calibrated world's +y is
     kept as up.
     """
-    check_config(config)
     masks = np.asarray(masks)
     if masks.ndim != 3:
         raise ValueError(f"masks must be (T,H,W), got {masks.shape}")

@@ -1,9 +1,12 @@
 """The reference mask: a given mask fitted to the working size, or GrabCut from a box."""
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from wildsmoke.settings import check_settings, setting
 
 # Largest fraction of the frame a reference mask may mark as smoke. The propagation learns the
 # smoke against the background of the reference frame and the builtin cameras match that
@@ -119,3 +122,13 @@ def grabcut_mask(frame: np.ndarray, box: tuple[float, float, float, float], iter
             f"{width}x{height}); expected a box around smoke that the reference frame shows, or a reference_mask"
         )
     return mask
+
+
+@dataclass(frozen=True)
+class AnnotateConfig:
+    """The annotate stage's settings (``annotate:`` in the config)."""
+
+    grabcut_iterations: int = setting(5, "GrabCut iterations for a box prompt", minimum=1, maximum=50)
+
+    def __post_init__(self):
+        check_settings(self)

@@ -13,8 +13,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from wildsmoke.clean.reveal import DepthCameras, fill_unrevealed, reveal_hidden
+from wildsmoke.clean.reveal import REVEAL_METHODS, DepthCameras, fill_unrevealed, reveal_hidden
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL, to_gray
+from wildsmoke.settings import check_settings, setting
 
 # Ridge added to the per-pixel 2x2 normal equations of (S, m). Where the background matches
 # the smoke's grey (I_clean = a) the data cannot tell S from m; the ridge then pulls both
@@ -87,6 +88,7 @@ def fit_smoke_grey(frames: np.ndarray, background: np.ndarray, soft_masks: np.nd
 def light_smoke(
     frames: np.ndarray,
     background: np.ndarray,
+    # dense smoke has no atmospheric light: its opacity is fitted only with `fit`, else it is the mask
     smoke_grey: float,
     soft_masks: np.ndarray,
     colour_prior: float,
@@ -133,14 +135,47 @@ def masked_smoke(frames: np.ndarray, soft_masks: np.ndarray) -> tuple[np.ndarray
 
 @dataclasses.dataclass(frozen=True)
 class ExtractConfig:
-    """The extract stage's settings (``extract:`` in the config; ranges in the schema)."""
+    """The extract stage's settings (``extract:`` in the config)."""
 
-    colour_prior: float = 1.0  # weight of (m - a S)^2: how far the smoke's grey may stray from a
-    smoke_grey: str = "fit"  # "fit" (to the video, where the background allows) | "atmospheric"
-    window_sigma_px: float = 1.0  # Gaussian sigma (px) of the fit's neighbourhood; 0 = the pixel alone
-    dense_reveal_window: int = 32  # dense smoke: frames each way searched for the background behind it
-    dense_reveal_method: str = "depth"  # dense smoke: "depth" (the cameras' depth, where they carry one) | "flow"
-    dense_clean_margin_px: int = 3  # dense smoke: px the masks grow by before their complement is background
+    colour_prior: float = setting(
+        1.0,
+        "weight of (m - a S)^2: how far the smoke's grey may stray from a (large: the paper's inversion)",
+        minimum=0,
+        maximum=1000,
+    )
+    smoke_grey: str = setting(
+        "fit",
+        "the grey a the prior pulls to: fitted to the video where it can be, or the atmospheric light's",
+        choices=("fit", "atmospheric"),
+    )
+    window_sigma_px: float = setting(
+        1.0,
+        "Gaussian sigma of the neighbourhood S and m are fitted over (0: the pixel alone)",
+        unit="px",
+        minimum=0,
+        maximum=16,
+    )
+    dense_reveal_window: int = setting(
+        32,
+        "dense smoke: frames each way searched for the background behind it (0: fill from around)",
+        minimum=0,
+        maximum=10000,
+    )
+    dense_reveal_method: str = setting(
+        "depth",
+        "dense smoke: background behind it by the cameras' depth where they carry one, else by flow",
+        choices=REVEAL_METHODS,
+    )
+    dense_clean_margin_px: int = setting(
+        3,
+        "dense smoke: px the masks grow by before their complement counts as smoke-free background",
+        unit="px",
+        minimum=0,
+        maximum=32,
+    )
+
+    def __post_init__(self):
+        check_settings(self)
 
 
 @dataclasses.dataclass

@@ -3,10 +3,13 @@
 All images are float arrays in [0, 1]; shapes are broadcast-compatible.
 """
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL, to_gray
+from wildsmoke.settings import check_settings, setting
 
 # PSNR of identical images is infinite; report it capped at this mean squared error floor
 # (1e-10 -> 100 dB), so that JSON and tables stay finite.
@@ -145,3 +148,16 @@ def extraction_metrics(
         result["background_psnr_in_smoke"] = psnr(background, gt_background, truth)
         result["background_psnr_in_smoke_frame_itself"] = psnr(frames, gt_background, truth)
     return result
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """The evaluation rules' settings (``evaluate:`` in the config)."""
+
+    gt_alpha_threshold: float = setting(
+        0.03, "ground-truth opacity above which a pixel counts as smoke", minimum=0.0, maximum=1.0
+    )
+    view_frame_stride: int = setting(2, "score the novel views of every n-th frame (rendering the ground truth costs)", minimum=1)
+
+    def __post_init__(self):
+        check_settings(self)

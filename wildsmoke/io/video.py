@@ -1,12 +1,14 @@
 """Reading the input clip: a video file (mp4/avi/mov) or a folder of png/jpg frames."""
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from wildsmoke.io.listing import few
+from wildsmoke.settings import check_settings, setting
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov")
 FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -171,3 +173,16 @@ def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: float) -> None:
         finally:
             writer.release()
         os.replace(target, tmp)
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """The ingest stage's settings (``ingest:`` in the config)."""
+
+    max_size: int = setting(512, "long side of the working size (never upscaled)", unit="px", minimum=16, maximum=4096)
+    folder_fps: float = setting(
+        24.0, "frame rate of a frame folder (a video file carries its own)", unit="1/s", exclusive_minimum=0.0
+    )
+
+    def __post_init__(self):
+        check_settings(self)

@@ -20,6 +20,7 @@ import torch
 from wildsmoke.core.imaging import radiance_per_opacity
 from wildsmoke.particles.losses import fft_loss, inverse_sigmoid, photometric
 from wildsmoke.render.splat.tiles import render
+from wildsmoke.settings import check_settings, setting
 
 # Scales are clamped into [SCALE_FLOOR, SCALE_CEIL] world units (camera distance is 1): below
 # the floor a Gaussian is far under a pixel, above the ceiling it covers the whole view.
@@ -206,10 +207,13 @@ def fit(
 class Switches:
     """The ablation switches (paper Table 4), shared by the physical and visual stages."""
 
-    extraction: bool = True  # fit the extracted smoke (else the raw grey frames)
-    point_init: bool = True  # seed from the initial points (else uniform in a cube)
-    perturbation: bool = True  # local pose perturbation
-    multiview: bool = True  # generated views join the loss
+    extraction: bool = setting(True, "fit the extracted smoke (false - the raw grey frames)")
+    point_init: bool = setting(True, "seed particles from the initial points (false - uniform in a cube)")
+    perturbation: bool = setting(True, "local pose perturbation")
+    multiview: bool = setting(True, "generated views join the loss")
+
+    def __post_init__(self):
+        check_settings(self)
 
 
 @dataclass

@@ -49,6 +49,7 @@ from wildsmoke.particles.gaussians import (
 from wildsmoke.particles.pbf import solver as pbf_solver
 from wildsmoke.particles.pbf.neighbours import neighbours
 from wildsmoke.particles.pbf.solver import PBFConfig, buoyancy_from_unconstrained, buoyancy_to_unconstrained, density_loss, step
+from wildsmoke.settings import check_settings, setting
 
 # Smoke images are scaled to 8 bits for the optical flow by their 99.9th percentile
 # (FLOW_IMAGE_PERCENTILE), floored at FLOW_IMAGE_FLOOR so that black frames divide by no zero.
@@ -75,31 +76,40 @@ FUTURE_GAS_DRAG = 0.0
 
 @dataclass(frozen=True)
 class PhysicalConfig:
-    copies_per_point: int = 4  # physical particles seeded around each initial point
-    init_spread: float = 0.5  # std-dev of the seeding jitter, in mean point spacings
-    render_scale: float = 0.7  # isotropic render std-dev, in mean point spacings
-    init_opacity: float = 0.2  # initial opacity of a particle's Gaussian, (0, 1)
-    first_frame_iterations: int = 200  # Adam steps on frame 0
-    iterations_per_frame: int = 20  # Adam steps on each later training frame
-    first_position_lr: float = 0.002  # world units per step, frame 0
-    position_lr: float = 0.001  # correction of the PBF prediction, world units per step
-    color_lr: float = 0.0025
-    opacity_lr: float = 0.05
-    buoyancy_lr: float = 0.05  # on the unconstrained buoyancy parameter
-    buoyancy_init: float = 0.5  # initial buoyancy, as a fraction of [buoyancy_min, buoyancy_max]
-    density_weight: float = 1.0  # weight of the PBF density-constraint loss
-    alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
-    view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
-    seed: int = 0
+    copies_per_point: int = setting(4, "physical particles seeded around each initial point", minimum=1, maximum=64)
+    init_spread: float = setting(0.5, "std-dev of the seeding jitter, in mean point spacings", exclusive_minimum=0.0)
+    render_scale: float = setting(0.7, "isotropic render std-dev, in mean point spacings", exclusive_minimum=0.0)
+    init_opacity: float = setting(0.2, "initial opacity of a particle's Gaussian", exclusive_minimum=0, exclusive_maximum=1)
+    first_frame_iterations: int = setting(200, "Adam steps on frame 0", minimum=1)
+    iterations_per_frame: int = setting(20, "Adam steps on each later training frame", minimum=0)
+    first_position_lr: float = setting(
+        0.002, "Adam learning rate of the positions on frame 0, world units per step", exclusive_minimum=0.0, maximum=1.0
+    )
+    position_lr: float = setting(
+        0.001,
+        "Adam learning rate of the correction to the PBF prediction, world units per step",
+        exclusive_minimum=0.0,
+        maximum=1.0,
+    )
+    color_lr: float = setting(
+        0.0025, "Adam learning rate of the particles' colour (logit units)", exclusive_minimum=0.0, maximum=1.0
+    )
+    opacity_lr: float = setting(
+        0.05, "Adam learning rate of the particles' opacity (logit units)", exclusive_minimum=0.0, maximum=1.0
+    )
+    buoyancy_lr: float = setting(
+        0.05, "Adam learning rate of the unconstrained buoyancy parameter", exclusive_minimum=0.0, maximum=1.0
+    )
+    buoyancy_init: float = setting(
+        0.5, "initial buoyancy, as a fraction of [buoyancy_min, buoyancy_max]", exclusive_minimum=0.0, exclusive_maximum=1.0
+    )
+    density_weight: float = setting(1.0, "weight of the PBF density-constraint loss", minimum=0.0)
+    alpha_weight: float = setting(0.2, "L1 on opacity beside the photometric term", minimum=0.0)
+    view_weight: float = setting(1.0, "multiplies the generated views' weights w_t (the input frame weighs 1)", minimum=0.0)
+    seed: int = setting(0, "seeds the particles' initial jitter", minimum=0)
 
-
-def check_config(config: PhysicalConfig) -> None:
-    if config.copies_per_point < 1 or config.first_frame_iterations < 1 or config.iterations_per_frame < 0:
-        raise ValueError(
-            f"physical: copies_per_point, first_frame_iterations >= 1, iterations_per_frame >= 0 expected, got {config}"
-        )
-    if not 0.0 < config.buoyancy_init < 1.0:
-        raise ValueError(f"physical: buoyancy_init = {config.buoyancy_init}: expected (0, 1), a fraction of the buoyancy range")
+    def __post_init__(self):
+        check_settings(self)
 
 
 def _projection_jacobian(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -194,7 +204,6 @@ def train_physical(
     on_frame: Callable[[int], None] | None = None,
 ) -> PhysicalResult:
     """Fit the physical particles to the training frames and simulate the rest (module docstring)."""
-    check_config(config)
     gaussians, spacing = seed_gaussians(
         points,
         config.copies_per_point,

@@ -50,6 +50,7 @@ from wildsmoke.particles.gaussians import (
 from wildsmoke.particles.losses import warmup
 from wildsmoke.particles.pbf.solver import kernel_interpolate, poly6_peak, visual_velocity
 from wildsmoke.render.splat.projection import quat_to_rotmat
+from wildsmoke.settings import check_settings, setting
 
 # Local pose perturbation: the fraction of a frame's steps before the perturbed targets join.
 PERTURB_START = 0.5
@@ -69,36 +70,44 @@ MIN_STRETCH = 1e-3
 
 @dataclass(frozen=True)
 class VisualConfig:
-    copies_per_point: int = 8  # Gaussians seeded around each initial point
-    init_spread: float = 0.5  # std-dev of the seeding jitter, in mean point spacings
-    init_scale: float = 0.5  # initial std-dev of each Gaussian, in mean point spacings
-    init_opacity: float = 0.1  # initial opacity, (0, 1)
-    first_frame_iterations: int = 300  # Adam steps on frame 0
-    iterations_per_frame: int = 40  # Adam steps on each later training frame
-    first_position_lr: float = 0.002  # world units per step, frame 0
-    position_lr: float = 0.0002  # position refinement after advection, later frames
-    color_lr: float = 0.0025  # FluidNexus visual learning rates (logit / log units)
-    opacity_lr: float = 0.05
-    scale_lr: float = 0.005
-    rotation_lr: float = 0.001
-    alpha_weight: float = 0.2  # L1 on opacity beside the photometric term
-    view_weight: float = 1.0  # multiplies the generated views' weights w_t (the input frame weighs 1)
-    fft_weight: float = 0.001  # lambda of the FFT loss (paper)
-    fft_warmup: int = 100  # steps of linear warm-up of the FFT loss, counted over all frames
-    perturb_dt_min: int = 2  # local pose perturbation: frame offset at the first frame (paper: 2 -> 4)
-    perturb_dt_max: int = 4  # ... and at the last training frame
-    seed: int = 0
+    copies_per_point: int = setting(8, "Gaussians seeded around each initial point", minimum=1, maximum=64)
+    init_spread: float = setting(0.5, "std-dev of the seeding jitter, in mean point spacings", exclusive_minimum=0.0)
+    init_scale: float = setting(0.5, "initial std-dev of each Gaussian, in mean point spacings", exclusive_minimum=0.0)
+    init_opacity: float = setting(0.1, "initial opacity", exclusive_minimum=0, exclusive_maximum=1)
+    first_frame_iterations: int = setting(300, "Adam steps on frame 0", minimum=1)
+    iterations_per_frame: int = setting(40, "Adam steps on each later training frame", minimum=0)
+    first_position_lr: float = setting(
+        0.002, "Adam learning rate of the positions on frame 0, world units per step", exclusive_minimum=0.0, maximum=1.0
+    )
+    position_lr: float = setting(
+        0.0002, "Adam learning rate of the position refinement after advection, later frames", exclusive_minimum=0.0, maximum=1.0
+    )
+    color_lr: float = setting(
+        0.0025, "Adam learning rate of the Gaussians' colour (logit units; FluidNexus's)", exclusive_minimum=0.0, maximum=1.0
+    )
+    opacity_lr: float = setting(
+        0.05, "Adam learning rate of the Gaussians' opacity (logit units)", exclusive_minimum=0.0, maximum=1.0
+    )
+    scale_lr: float = setting(
+        0.005, "Adam learning rate of the Gaussians' scales (log units)", exclusive_minimum=0.0, maximum=1.0
+    )
+    rotation_lr: float = setting(
+        0.001, "Adam learning rate of the Gaussians' rotations (quaternion units)", exclusive_minimum=0.0, maximum=1.0
+    )
+    alpha_weight: float = setting(0.2, "L1 on opacity beside the photometric term", minimum=0.0)
+    view_weight: float = setting(1.0, "multiplies the generated views' weights w_t (the input frame weighs 1)", minimum=0.0)
+    fft_weight: float = setting(0.001, "lambda of the FFT loss (paper)", minimum=0.0)
+    fft_warmup: int = setting(100, "steps of linear warm-up of the FFT loss, counted over all frames", minimum=0)
+    perturb_dt_min: int = setting(2, "local pose perturbation: frame offset at the first frame (paper: 2 -> 4)", minimum=1)
+    perturb_dt_max: int = setting(4, "... and at the last training frame", minimum=0)
+    seed: int = setting(0, "seeds the Gaussians' initial jitter", minimum=0)
 
-
-def check_config(config: VisualConfig) -> None:
-    if config.copies_per_point < 1 or config.first_frame_iterations < 1 or config.iterations_per_frame < 0:
-        raise ValueError(
-            f"visual: copies_per_point, first_frame_iterations >= 1 and iterations_per_frame >= 0 expected, got {config}"
-        )
-    if not 1 <= config.perturb_dt_min <= config.perturb_dt_max:
-        raise ValueError(
-            f"visual: expected 1 <= perturb_dt_min <= perturb_dt_max, got {config.perturb_dt_min}, {config.perturb_dt_max}"
-        )
+    def __post_init__(self):
+        check_settings(self)
+        if self.perturb_dt_min > self.perturb_dt_max:
+            raise ValueError(
+                f"VisualConfig: perturb_dt_min = {self.perturb_dt_min} exceeds perturb_dt_max = {self.perturb_dt_max}"
+            )
 
 
 @dataclass
@@ -179,7 +188,6 @@ def train_visual(
     ``points`` (N,3) initial smoke points; ``physical_positions`` (total_frames, M, 3) world;
     ``kernel_radius`` the PBF kernel radius in world units. Returns every frame's particles.
     """
-    check_config(config)
     gaussians, _ = seed_gaussians(
         points,
         config.copies_per_point,

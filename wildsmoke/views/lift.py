@@ -15,7 +15,7 @@ import numpy as np
 
 from wildsmoke.cameras.points import vertical_plane_depths
 from wildsmoke.core.geometry import MIN_DEPTH, pixel_bins, pixel_centres, view_rays
-from wildsmoke.views.schedule import Views, ViewsConfig, check_config, orbit_pose
+from wildsmoke.views.schedule import Views, ViewsConfig, orbit_pose
 
 # ---------------------------------------------------------------------------------------------
 # Numerical guards (each used at the line it protects).
@@ -255,7 +255,6 @@ def builtin(
     pixel footprint) with its colour smoke / alpha; opacity = 1 - exp(-tau), radiance = the
     optical-depth-weighted colour x opacity.
     """
-    check_config(config)
     smoke = np.asarray(smoke, np.float32)
     alpha = np.clip(np.asarray(alpha, np.float32), 0.0, 1.0)
     c2w = np.asarray(c2w, np.float64)

@@ -27,33 +27,54 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wildsmoke.settings import check_settings, setting
+
 
 @dataclass(frozen=True)
 class ViewsConfig:
     """Settings of the views stage (units and ranges in the comments)."""
 
-    # deg, azimuth offsets, each in [-180, 180]: three each side of the input path, so that a novel
-    # camera on either side is near some. The paper asks SV4D 2.0 for -10, 10, 20, 30; set those
-    # (or whatever was generated) when importing SV4D videos. Six views scored a little better
-    # than the paper's four on the asset bench (bench/results/asset.md); the visual stage takes
-    # about 1.5x as long.
-    offsets: tuple[float, ...] = (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0)
-    elevation_deg: float = 0.0  # deg, pitch offset of every view, [-90, 90]
-    clip_length: int = 21  # frames per generated clip (SV4D 2.0: 21), >= 2
-    decay: float = 0.02  # k, 1/frame, >= 0
-    min_weight: float = 0.0  # w_min, [0, 1]
-    silhouette_alpha: float = 0.01  # opacity above which a (blurred) pixel is inside the silhouette, (0, 1)
-    silhouette_blur: float = 1.0  # px, Gaussian sigma applied to alpha before thresholding, >= 0
-    depth_spread: float = 0.5  # half-range of a cross-section centre's depth / its half-width, >= 0
-    sample_spacing: float = 2.0  # px, target-image spacing of the depth hypotheses, (0, 4]
-    max_samples: int = 8  # depth hypotheses per view at most, >= 1
-    # Gaussian radius of the point-depth interpolation, fraction of max(H, W), > 0, where a frame
-    # has its own surface points: 0.05 follows the plume's relief better than 0.1 there.
-    depth_radius: float = 0.05
-    # The same radius where the depths come from the initial points (frame 0's smoke, 100-300
-    # points): they are sparse, and a narrower radius follows their noise.
-    initial_depth_radius: float = 0.1
-    depth_prior: float = 1.0  # weight of the centre's depth against the points (sum of Gaussian weights), > 0
+    # three each side of the input path, so that a novel camera on either side is near some. The paper
+    # asks SV4D 2.0 for -10, 10, 20, 30: set those (or whatever was generated) when importing SV4D videos.
+    # Six views scored a little better than four on the asset bench; the visual stage takes 1.5x as long.
+    offsets: tuple[float, ...] = setting(
+        (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0),
+        "azimuth offsets of the generated views, each in [-180, 180]",
+        minimum=-180,
+        maximum=180,
+        min_items=1,
+    )
+    elevation_deg: float = setting(0.0, "pitch offset of every view", unit="deg", minimum=-90, maximum=90)
+    clip_length: int = setting(21, "frames per generated clip (SV4D 2.0: 21)", minimum=2)
+    decay: float = setting(
+        0.02, "k: a frame's generated-view weight is w_min + (1 - w_min) exp(-k (t - t0)) (App. A.5)", minimum=0
+    )
+    min_weight: float = setting(0.0, "w_min, the floor of that weight", minimum=0, maximum=1)
+    silhouette_alpha: float = setting(
+        0.01, "opacity above which a (blurred) pixel is inside the silhouette", exclusive_minimum=0, exclusive_maximum=1
+    )
+    silhouette_blur: float = setting(1.0, "Gaussian sigma applied to alpha before thresholding", minimum=0)
+    depth_spread: float = setting(0.5, "half-range of a cross-section centre's depth / its half-width", minimum=0)
+    sample_spacing: float = setting(2.0, "target-image spacing of the depth hypotheses", exclusive_minimum=0, maximum=4)
+    max_samples: int = setting(8, "depth hypotheses per view at most", minimum=1)
+    # 0.05 follows the plume's relief better than 0.1 there
+    depth_radius: float = setting(
+        0.05,
+        "Gaussian radius of the point-depth interpolation where a frame has its own points, x max(H, W)",
+        exclusive_minimum=0,
+    )
+    # frame 0's 100-300 points are sparse: a narrower radius follows their noise
+    initial_depth_radius: float = setting(
+        0.1,
+        "the same radius where the depths come from the initial points, x max(H, W)",
+        exclusive_minimum=0.0,
+    )
+    depth_prior: float = setting(
+        1.0, "weight of the centre's depth against the points (sum of Gaussian weights)", exclusive_minimum=0
+    )
+
+    def __post_init__(self):
+        check_settings(self)
 
 
 @dataclass(frozen=True)
@@ -64,28 +85,6 @@ class Views:
     alpha: np.ndarray
     c2w: np.ndarray
     offsets: np.ndarray
-
-
-def check_config(config: ViewsConfig) -> None:
-    """Raise ValueError naming the first setting outside its range."""
-    checks = [
-        ("offsets", len(config.offsets) >= 1 and all(-180 <= o <= 180 for o in config.offsets), "1+ values in [-180, 180]"),
-        ("elevation_deg", -90 <= config.elevation_deg <= 90, "in [-90, 90]"),
-        ("clip_length", config.clip_length >= 2, ">= 2"),
-        ("decay", config.decay >= 0, ">= 0"),
-        ("min_weight", 0 <= config.min_weight <= 1, "in [0, 1]"),
-        ("silhouette_alpha", 0 < config.silhouette_alpha < 1, "in (0, 1)"),
-        ("silhouette_blur", config.silhouette_blur >= 0, ">= 0"),
-        ("depth_spread", config.depth_spread >= 0, ">= 0"),
-        ("sample_spacing", 0 < config.sample_spacing <= 4, "in (0, 4]"),
-        ("max_samples", config.max_samples >= 1, ">= 1"),
-        ("depth_radius", config.depth_radius > 0, "> 0"),
-        ("initial_depth_radius", config.initial_depth_radius > 0, "> 0"),
-        ("depth_prior", config.depth_prior > 0, "> 0"),
-    ]
-    for name, ok, expected in checks:
-        if not ok:
-            raise ValueError(f"views: {name} = {getattr(config, name)!r}: expected {expected}")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from wildsmoke.clean.reveal import (
     smoke_free,
 )
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
+from wildsmoke.settings import check_settings, setting
 
 # --- named constants (thresholds and guards) -------------------------------------------
 # Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
@@ -51,93 +52,82 @@ class DehazeConfig:
     """Per-video dehazing settings (unit and range of each field in its comment)."""
 
     # atmospheric light by the dark channel prior
-    dark_patch: int = 5  # px, odd, 1..63: min-filter size of the dark channel
-    dark_top_fraction: float = 0.001  # fraction of in-mask pixels, 1e-5..0.1: brightest dark-channel pixels averaged into A
-    # coarse smoke opacity S~ for the synthetic blends
-    dcp_omega: float = 0.95  # 0..1: He's haze-keeping factor, S~ = omega * dark(I / A) inside the masks
-    coarse_blur_px: float = 1.5  # px, 0..16: Gaussian sigma that smooths S~ (the prior's patch blockiness)
-    opacity_gain_min: float = 0.6  # 0..4: lowest random gain on a pasted S~
-    opacity_gain_max: float = 1.4  # 0..4: highest random gain on a pasted S~
-    max_opacity: float = 0.95  # 0..0.99: S~ is clipped here (the background must stay visible)
-    scale_min: float = 0.8  # 0.25..4: lowest random zoom of a pasted S~
-    scale_max: float = 1.25  # 0.25..4: highest random zoom of a pasted S~
-    smoke_shading: float = 0.1  # 0..0.5: relative amplitude of smooth smoke-colour variation (self-shadowing)
-    clean_margin_px: int = 3  # px, 0..32: masks grow by this before their complement counts as smoke-free
-    smokes_per_crop: int = 2  # 1..8: coarse-opacity crops composited (over each other) per training crop
-    min_clean_fraction: float = 0.25  # 0..1: a training crop needs at least this share of smoke-free pixels
-    # fine-tuning
-    iterations: int = 300  # optimiser steps, 0..100000
-    batch: int = 4  # crops per step, 1..256
-    crop: int = 64  # px, 8..1024: training crop side (smaller frames use the whole frame)
-    lr: float = 4e-3  # AdamW peak learning rate, 1e-6..1e-1
-    weight_decay: float = 0.01  # AdamW decoupled weight decay, 0..1
-    grad_clip: float = 1.0  # 1e-3..1e3: gradient norm clip (guards the high learning rate)
-    warmup: int = 20  # steps of linear learning-rate warm-up, 0..10000 (cosine decay after)
-    seed: int = 0  # 0..2**31-1: seeds the crop/smoke sampling
-    # recovery
-    inference_batch: int = 4  # frames per forward pass, 1..256
-    flip_average: bool = True  # average the network on the frame and its mirror image (2x inference cost)
-    # the background revealed by motion in other frames (wildsmoke/clean/reveal.py)
-    reveal_window: int = 32  # frames, 0..10000: how far each way to look for it (0 = network only)
-    # px, 0..16: largest shift that re-registers it to each frame's own texture (0 = off): the
-    # chained flow drifts, and the drift shows as a seam in the extracted smoke.
-    reveal_align_px: float = 3.0
-    # 0..1: its share in the blend with the network's background. The network's smoke residue
-    # biases S, the revealed background's misalignment is noise that the extraction's window
-    # averages out; aligned, 0.8 balanced the two best (bench/measure_extraction.py).
-    reveal_weight: float = 0.8
-    # "depth": where the cameras carry a per-pixel depth (DUSt3R), the background is found by it
-    # (reveal.reveal_by_depth: no flow, no drift, no alignment needed); else, and with "flow",
-    # by the chained flow above.
-    reveal_method: str = "depth"
-    # 0..1: the depth-revealed background's share in the blend with the network's. It is not
-    # misaligned, so the network adds only its smoke residue: 1.0 (the revealed view alone) gave
-    # the best smoke and opacity.
-    depth_reveal_weight: float = 1.0
+    dark_patch: int = setting(5, "min-filter size of the dark channel", unit="px", minimum=1, maximum=63)
+    dark_top_fraction: float = setting(
+        0.001, "fraction of in-mask pixels: brightest dark-channel pixels averaged into A", minimum=1e-05, maximum=0.1
+    )
+    dcp_omega: float = setting(0.95, "He's haze-keeping factor, S~ = omega * dark(I / A) inside the masks", minimum=0, maximum=1)
+    coarse_blur_px: float = setting(
+        1.5, "Gaussian sigma that smooths S~ (the prior's patch blockiness)", unit="px", minimum=0, maximum=16
+    )
+    opacity_gain_min: float = setting(0.6, "lowest random gain on a pasted S~", minimum=0, maximum=4)
+    opacity_gain_max: float = setting(1.4, "highest random gain on a pasted S~", minimum=0, maximum=4)
+    max_opacity: float = setting(0.95, "S~ is clipped here (the background must stay visible)", minimum=0, maximum=0.99)
+    scale_min: float = setting(0.8, "lowest random zoom of a pasted S~", minimum=0.25, maximum=4)
+    scale_max: float = setting(1.25, "highest random zoom of a pasted S~", minimum=0.25, maximum=4)
+    smoke_shading: float = setting(
+        0.1, "relative amplitude of smooth smoke-colour variation (self-shadowing)", minimum=0, maximum=0.5
+    )
+    clean_margin_px: int = setting(
+        3, "masks grow by this before their complement counts as smoke-free", unit="px", minimum=0, maximum=32
+    )
+    smokes_per_crop: int = setting(2, "coarse-opacity crops composited (over each other) per training crop", minimum=1, maximum=8)
+    min_clean_fraction: float = setting(
+        0.25, "a training crop needs at least this share of smoke-free pixels", minimum=0, maximum=1
+    )
+    iterations: int = setting(300, "optimiser steps", minimum=0, maximum=100000)
+    batch: int = setting(4, "crops per step", minimum=1, maximum=256)
+    crop: int = setting(64, "training crop side (smaller frames use the whole frame)", unit="px", minimum=8, maximum=1024)
+    lr: float = setting(4e-3, "AdamW peak learning rate", minimum=1e-06, maximum=0.1)
+    weight_decay: float = setting(0.01, "AdamW decoupled weight decay", minimum=0, maximum=1)
+    grad_clip: float = setting(1.0, "gradient norm clip (guards the high learning rate)", minimum=0.001, maximum=1000.0)
+    warmup: int = setting(20, "steps of linear learning-rate warm-up (cosine decay after)", minimum=0, maximum=10000)
+    seed: int = setting(0, "seeds the crop/smoke sampling", minimum=0, maximum=2147483647)
+    inference_batch: int = setting(4, "frames per forward pass", minimum=1, maximum=256)
+    flip_average: bool = setting(True, "average the network on the frame and its mirror image (2x inference cost)")
+    reveal_window: int = setting(
+        32,
+        "frames each way searched for the background motion reveals (0 = network only)",
+        unit="frames",
+        minimum=0,
+        maximum=10000,
+    )
+    # the chained flow drifts, and the drift shows as a seam in the extracted smoke
+    reveal_align_px: float = setting(
+        3.0,
+        "largest shift re-registering the revealed background to each frame (0 = off)",
+        unit="px",
+        minimum=0,
+        maximum=16,
+    )
+    # the network's smoke residue biases S; the revealed background's misalignment is noise that the
+    # extraction's window averages out: aligned, 0.8 balanced the two best (bench/measure_extraction.py)
+    reveal_weight: float = setting(
+        0.8,
+        "the flow-revealed background's share in the blend with the network's",
+        minimum=0,
+        maximum=1,
+    )
+    reveal_method: str = setting(
+        "depth",
+        "background behind the smoke by the cameras' depth where they carry one (DUSt3R), else by flow",
+        choices=REVEAL_METHODS,
+    )
+    # not misaligned, so the network adds only its smoke residue: the revealed view alone gave the best smoke
+    depth_reveal_weight: float = setting(
+        1.0,
+        "the depth-revealed background's share in the blend with the network's",
+        minimum=0,
+        maximum=1,
+    )
 
     def __post_init__(self):
-        for name, (low, high) in CONFIG_RANGES.items():
-            value = getattr(self, name)
-            if not low <= value <= high:
-                raise ValueError(f"DehazeConfig.{name} = {value} is outside [{low}, {high}]")
-        if self.reveal_method not in REVEAL_METHODS:
-            raise ValueError(f"DehazeConfig.reveal_method = {self.reveal_method!r}: expected one of {REVEAL_METHODS}")
+        check_settings(self)
         if self.dark_patch % 2 == 0:
             raise ValueError(f"DehazeConfig.dark_patch must be odd, got {self.dark_patch}")
         for low, high in (("opacity_gain_min", "opacity_gain_max"), ("scale_min", "scale_max")):
             if getattr(self, low) > getattr(self, high):
                 raise ValueError(f"DehazeConfig.{low} must not exceed {high}")
-
-
-# Inclusive ranges of the numeric DehazeConfig fields (the JSON schema mirrors them).
-CONFIG_RANGES = {
-    "dark_patch": (1, 63),
-    "dark_top_fraction": (1e-5, 0.1),
-    "dcp_omega": (0.0, 1.0),
-    "coarse_blur_px": (0.0, 16.0),
-    "opacity_gain_min": (0.0, 4.0),
-    "opacity_gain_max": (0.0, 4.0),
-    "max_opacity": (0.0, 0.99),
-    "scale_min": (0.25, 4.0),
-    "scale_max": (0.25, 4.0),
-    "smoke_shading": (0.0, 0.5),
-    "clean_margin_px": (0, 32),
-    "smokes_per_crop": (1, 8),
-    "min_clean_fraction": (0.0, 1.0),
-    "iterations": (0, 100_000),
-    "batch": (1, 256),
-    "crop": (8, 1024),
-    "lr": (1e-6, 0.1),
-    "weight_decay": (0.0, 1.0),
-    "grad_clip": (1e-3, 1e3),
-    "warmup": (0, 10_000),
-    "seed": (0, 2**31 - 1),
-    "inference_batch": (1, 256),
-    "reveal_window": (0, 10_000),
-    "reveal_align_px": (0.0, 16.0),
-    "reveal_weight": (0.0, 1.0),
-    "depth_reveal_weight": (0.0, 1.0),
-}
 
 
 # --- atmospheric light and the coarse opacity ------------------------------------------------

@@ -50,6 +50,7 @@ import torch
 from scipy import ndimage
 
 from wildsmoke.core.imaging import DisFlow, disk
+from wildsmoke.settings import check_settings, setting
 
 # ---- numerical guards -------------------------------------------------------------------
 # Floor for a local variance before its square root: flat, black or saturated frames have
@@ -109,94 +110,90 @@ class MaskConfig:
     so that their longer side is ``max_side_px``.
     """
 
-    smoothing_sigma: float = 1.5  # f_g Gaussian sigma, pixels of the frames given (0 = off; 0..50)
-    max_side_px: int = 256  # longer side of the processing grid; larger frames are downscaled (64..4096)
-    max_step_px: float = 4.0  # largest boundary motion per frame (1..32)
-    label_band_px: float = 0.0  # pixels this close to a mask boundary are never training labels (0..16)
-    evidence_deadzone: float = 1.0  # |log-likelihood ratio| below this is ignored (0..6)
-    evidence_clip: float = 6.0  # log-likelihood ratios are clipped to +-this (1..20)
-    evidence_sigma_px: float = 1.0  # Gaussian smoothing of the evidence map (0..8)
-    state_clip: float = 1.5  # per-pixel log-odds state is clipped to +-this: the inertia of the mask (0.5..20)
-    state_decay: float = 0.8  # per-frame factor pulling the state towards state_rest (0..1; 1 = no decay)
-    state_rest: float = -1.0  # log-odds the state decays to without evidence (-10..0)
-    label_confidence: float = 0.8  # |state| / state_clip a pixel needs to become a training label (0..1)
-    anchor_fraction: float = 0.8  # share of reference-frame samples in each update's training set (0..0.95)
-    memory_fraction: float = 1.0  # memory samples per update, relative to the newest frame's (0..4)
-    samples_per_frame: int = 8000  # training pixels drawn per frame (500..100000)
-    memory_samples_per_frame: int = 2000  # of those, kept in the memory of earlier frames (0..100000)
-    hidden_units: int = 32  # width of the two hidden layers of the MLP (4..256)
-    initial_steps: int = 300  # Adam steps on the reference frame (10..5000)
-    update_steps: int = 30  # Adam steps per frame during the first pass (0..1000)
-    refine_passes: int = 1  # refinement passes with a classifier learned from all frames (0..5)
-    refine_samples_per_frame: int = 2000  # training pixels per frame for the refinement classifier (100..100000)
-    refine_anchor_fraction: float = 0.2  # share of reference samples in the refinement training set (0..0.95)
-    refine_steps: int = 600  # Adam steps of the refinement classifier (10..10000)
-    batch_size: int = 2048  # pixels per Adam step (64..65536)
-    learning_rate: float = 1e-2  # Adam learning rate (1e-5..1)
-    weight_decay: float = 1e-4  # Adam L2 weight decay (0..1)
-    flow_background_sigma_px: float = 12.0  # reach of the background-flow interpolation into the mask (1..100)
-    flow_exclusion_px: int = 5  # dilation of the previous mask excluded from the background flow (0..50)
-    seed: int = 0  # seed of weight initialisation and sampling (0..2**31-1)
-    visibility_threshold: float = 0.4  # smoke_visibility below this is "dense", else "light" (0..1)
-    visibility_core_fraction: float = VISIBILITY_CORE_FRACTION  # deepest share of the mask used as the smoke core (0..0.95)
-    visibility_ring_px: int = VISIBILITY_RING_PX  # width of the background ring around the mask (2..64)
-    complete_reach_px: int = 4  # completion: farthest a pixel may lie from a mask to join it, px of the frames (0 = off; 0..32)
-    complete_opacity: float = 0.08  # completion: least smoothed opacity against the revealed background (0..1)
-    complete_sigma_px: float = 1.0  # completion: Gaussian smoothing of that opacity, px (0..8)
-    complete_window: int = 32  # completion: frames each way searched for the background (1..10000)
-    change_gain: float = 0.0  # change evidence: log-odds per unit log of change over the background's own
-    #                        (0 = off, the default; 6 measured; 0..20)
-    change_ratio: float = 3.0  # change evidence: change over the background's own level that counts as neutral (1..100)
-    change_sigma_px: float = 1.0  # change evidence: Gaussian smoothing of the colour difference, px (0..8)
+    smoothing_sigma: float = setting(1.5, "f_g Gaussian sigma, pixels of the frames given (0 = off)", minimum=0.0, maximum=50.0)
+    max_side_px: int = setting(
+        256, "longer side of the processing grid; larger frames are downscaled", unit="px", minimum=64, maximum=4096
+    )
+    max_step_px: float = setting(4.0, "largest boundary motion per frame", unit="px", minimum=1.0, maximum=32.0)
+    label_band_px: float = setting(
+        0.0, "pixels this close to a mask boundary are never training labels", unit="px", minimum=0.0, maximum=16.0
+    )
+    evidence_deadzone: float = setting(1.0, "|log-likelihood ratio| below this is ignored", minimum=0.0, maximum=6.0)
+    evidence_clip: float = setting(6.0, "log-likelihood ratios are clipped to +-this", minimum=1.0, maximum=20.0)
+    evidence_sigma_px: float = setting(1.0, "Gaussian smoothing of the evidence map", unit="px", minimum=0.0, maximum=8.0)
+    state_clip: float = setting(
+        1.5, "per-pixel log-odds state is clipped to +-this: the inertia of the mask", minimum=0.5, maximum=20.0
+    )
+    state_decay: float = setting(
+        0.8, "per-frame factor pulling the state towards state_rest (0..1; 1 = no decay)", minimum=0.0, maximum=1.0
+    )
+    state_rest: float = setting(-1.0, "log-odds the state decays to without evidence", minimum=-10.0, maximum=0.0)
+    label_confidence: float = setting(
+        0.8, "|state| / state_clip a pixel needs to become a training label", minimum=0.0, maximum=1.0
+    )
+    anchor_fraction: float = setting(
+        0.8, "share of reference-frame samples in each update's training set", minimum=0.0, maximum=0.95
+    )
+    memory_fraction: float = setting(1.0, "memory samples per update, relative to the newest frame's", minimum=0.0, maximum=4.0)
+    samples_per_frame: int = setting(8000, "training pixels drawn per frame", minimum=500, maximum=100000)
+    memory_samples_per_frame: int = setting(2000, "of those, kept in the memory of earlier frames", minimum=0, maximum=100000)
+    hidden_units: int = setting(32, "width of the two hidden layers of the MLP", minimum=4, maximum=256)
+    initial_steps: int = setting(300, "Adam steps on the reference frame", minimum=10, maximum=5000)
+    update_steps: int = setting(30, "Adam steps per frame during the first pass", minimum=0, maximum=1000)
+    refine_passes: int = setting(1, "refinement passes with a classifier learned from all frames", minimum=0, maximum=5)
+    refine_samples_per_frame: int = setting(
+        2000, "training pixels per frame for the refinement classifier", minimum=100, maximum=100000
+    )
+    refine_anchor_fraction: float = setting(
+        0.2, "share of reference samples in the refinement training set", minimum=0.0, maximum=0.95
+    )
+    refine_steps: int = setting(600, "Adam steps of the refinement classifier", minimum=10, maximum=10000)
+    batch_size: int = setting(2048, "pixels per Adam step", minimum=64, maximum=65536)
+    learning_rate: float = setting(1e-2, "Adam learning rate", minimum=1e-05, maximum=1.0)
+    weight_decay: float = setting(1e-4, "Adam L2 weight decay", minimum=0.0, maximum=1.0)
+    flow_background_sigma_px: float = setting(
+        12.0, "reach of the background-flow interpolation into the mask", unit="px", minimum=1.0, maximum=100.0
+    )
+    flow_exclusion_px: int = setting(
+        5, "dilation of the previous mask excluded from the background flow", unit="px", minimum=0, maximum=50
+    )
+    seed: int = setting(0, "seed of weight initialisation and sampling", minimum=0, maximum=2147483647)
+    visibility_threshold: float = setting(0.4, 'smoke_visibility below this is "dense", else "light"', minimum=0.0, maximum=1.0)
+    visibility_core_fraction: float = setting(
+        VISIBILITY_CORE_FRACTION, "deepest share of the mask used as the smoke core", minimum=0.0, maximum=0.95
+    )
+    visibility_ring_px: int = setting(
+        VISIBILITY_RING_PX, "width of the background ring around the mask", unit="px", minimum=2, maximum=64
+    )
+    complete_reach_px: int = setting(
+        4,
+        "completion: farthest a pixel may lie from a mask to join it, px of the frames (0 = off)",
+        unit="px",
+        minimum=0,
+        maximum=32,
+    )
+    complete_opacity: float = setting(
+        0.08, "completion: least smoothed opacity against the revealed background", minimum=0.0, maximum=1.0
+    )
+    complete_sigma_px: float = setting(
+        1.0, "completion: Gaussian smoothing of that opacity, px", unit="px", minimum=0.0, maximum=8.0
+    )
+    complete_window: int = setting(32, "completion: frames each way searched for the background", minimum=1, maximum=10000)
+    change_gain: float = setting(
+        0.0,
+        "change evidence: log-odds per unit log of change over the background's own (0 = off)",
+        minimum=0.0,
+        maximum=20.0,
+    )
+    change_ratio: float = setting(
+        3.0, "change evidence: change over the background's own level that counts as neutral", minimum=1.0, maximum=100.0
+    )
+    change_sigma_px: float = setting(
+        1.0, "change evidence: Gaussian smoothing of the colour difference, px", unit="px", minimum=0.0, maximum=8.0
+    )
 
     def __post_init__(self):
-        for name, (lo, hi) in MASK_CONFIG_RANGES.items():
-            value = getattr(self, name)
-            if not lo <= value <= hi:
-                raise ValueError(f"MaskConfig.{name} = {value} is outside [{lo}, {hi}]")
-
-
-# Valid range of every MaskConfig field (inclusive), for checks and the JSON schema.
-MASK_CONFIG_RANGES: dict[str, tuple[float, float]] = {
-    "smoothing_sigma": (0.0, 50.0),
-    "max_side_px": (64, 4096),
-    "max_step_px": (1.0, 32.0),
-    "label_band_px": (0.0, 16.0),
-    "evidence_deadzone": (0.0, 6.0),
-    "evidence_clip": (1.0, 20.0),
-    "evidence_sigma_px": (0.0, 8.0),
-    "state_clip": (0.5, 20.0),
-    "state_decay": (0.0, 1.0),
-    "state_rest": (-10.0, 0.0),
-    "label_confidence": (0.0, 1.0),
-    "anchor_fraction": (0.0, MAX_SHARE),
-    "memory_fraction": (0.0, 4.0),
-    "samples_per_frame": (500, 100000),
-    "memory_samples_per_frame": (0, 100000),
-    "hidden_units": (4, 256),
-    "initial_steps": (10, 5000),
-    "update_steps": (0, 1000),
-    "refine_passes": (0, 5),
-    "refine_samples_per_frame": (100, 100000),
-    "refine_anchor_fraction": (0.0, MAX_SHARE),
-    "refine_steps": (10, 10000),
-    "batch_size": (64, 65536),
-    "learning_rate": (1e-5, 1.0),
-    "weight_decay": (0.0, 1.0),
-    "flow_background_sigma_px": (1.0, 100.0),
-    "flow_exclusion_px": (0, 50),
-    "seed": (0, 2**31 - 1),
-    "visibility_threshold": (0.0, 1.0),
-    "visibility_core_fraction": (0.0, MAX_SHARE),
-    "visibility_ring_px": (2, 64),
-    "complete_reach_px": (0, 32),
-    "complete_opacity": (0.0, 1.0),
-    "complete_sigma_px": (0.0, 8.0),
-    "complete_window": (1, 10000),
-    "change_gain": (0.0, 20.0),
-    "change_ratio": (1.0, 100.0),
-    "change_sigma_px": (0.0, 8.0),
-}
+        check_settings(self)
 
 
 def _signed_distance(mask: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ import torch
 from wildsmoke.core import taichi_runtime
 from wildsmoke.core.taichi_runtime import ti
 from wildsmoke.particles.pbf.neighbours import Grid, check_points, interpolate_kernel, neighbours, poly6, row, to_taichi
+from wildsmoke.settings import check_settings, setting
 
 # ---------------------------------------------------------------------------------------------
 # Numerical guards (each used at the line it protects).
@@ -80,61 +81,42 @@ FLUIDNEXUS_MAX_ALPHA = 1.5
 
 @dataclass(frozen=True)
 class PBFConfig:
-    """Position-based-fluids settings; FluidNexus's values; lengths in PBF units (world x scale).
+    """Position-based-fluids settings, FluidNexus's values; lengths in PBF units (world x scale)."""
 
-    kernel_radius: h of the poly6 / spiky kernels and of the neighbour search (FluidNexus H = 2.0).
-    rest_density: rho0 (FluidNexus p0 = 1.5), unit particle masses.
-    relaxation: constraint-force mixing epsilon added to the lambda denominator (0.01).
-    solver_iterations: density-constraint iterations per step (10).
-    dt: seconds per step (0.033, one video frame at 30 fps).
-    max_neighbours: neighbour-list length, the particle itself included (FluidNexus KNN_K = 100).
-    scorr_k, scorr_n, scorr_dq: artificial pressure ``-k (W(r) / W(dq h))^n`` (0.2, 4, 0.25).
-    gas_drag: FluidNexus's ``k = 3``: the drag ``-k v (1 - rho/rho0)`` added per solver iteration
-        (1 / s per iteration).
-    constraint_averaging: divide each position correction by the particle's neighbour count
-        (FluidNexus); False gives textbook PBF.
-    unilateral: enforce only ``rho <= rho0`` (``C = max(rho / rho0 - 1, 0)``), the usual PBF
-        choice for free surfaces; FluidNexus's gas constraint is bilateral (False): sparse
-        particles are pulled together too.
-    gravity: |g| in PBF units / s^2 (9.8); only the unit of FluidNexus's alpha
-        (:func:`buoyancy_from_alpha`: buoyancy = -alpha * g); no gravity acts on the gas itself.
-    buoyancy_min, buoyancy_max: range of the learnable buoyancy, an upward acceleration in PBF
-        units / s^2 (0 to 1.5 g, FluidNexus's alpha from 0 to -1.5).
-    """
-
-    kernel_radius: float = 2.0
-    rest_density: float = 1.5
-    relaxation: float = 0.01
-    solver_iterations: int = 10
-    dt: float = 0.033
-    max_neighbours: int = 100
-    scorr_k: float = 0.2
-    scorr_n: int = 4
-    scorr_dq: float = 0.25
-    gas_drag: float = 3.0
-    constraint_averaging: bool = True
-    unilateral: bool = False
-    gravity: float = FLUIDNEXUS_GRAVITY
-    buoyancy_min: float = 0.0
-    buoyancy_max: float = FLUIDNEXUS_MAX_ALPHA * FLUIDNEXUS_GRAVITY
+    kernel_radius: float = setting(
+        2.0, "h of the poly6 / spiky kernels and of the neighbour search (FluidNexus H)", exclusive_minimum=0.0
+    )
+    rest_density: float = setting(1.5, "rho0 for unit particle masses (FluidNexus p0)", exclusive_minimum=0.0)
+    relaxation: float = setting(0.01, "constraint-force mixing epsilon added to the lambda denominator", exclusive_minimum=0.0)
+    solver_iterations: int = setting(10, "density-constraint iterations per step", minimum=0)
+    dt: float = setting(0.033, "time per step (one video frame at 30 fps)", unit="s", exclusive_minimum=0.0)
+    max_neighbours: int = setting(100, "neighbour-list length, the particle itself included (FluidNexus KNN_K)", minimum=1)
+    scorr_k: float = setting(0.2, "artificial pressure -k (W(r) / W(dq h))^n: k", minimum=0.0)
+    scorr_n: int = setting(4, "artificial pressure: the exponent n", minimum=1)
+    scorr_dq: float = setting(0.25, "artificial pressure: dq, a fraction of h", exclusive_minimum=0.0, exclusive_maximum=1.0)
+    gas_drag: float = setting(3.0, "drag -k v (1 - rho/rho0) added per solver iteration (FluidNexus k)", unit="1/s", minimum=0.0)
+    constraint_averaging: bool = setting(
+        True, "divide each position correction by the neighbour count (FluidNexus); false: textbook PBF"
+    )
+    unilateral: bool = setting(False, "enforce only rho <= rho0 (free-surface PBF); FluidNexus's gas constraint is bilateral")
+    gravity: float = setting(
+        FLUIDNEXUS_GRAVITY,
+        "|g|, only the unit of FluidNexus's alpha: buoyancy = -alpha g (no gravity acts on the gas)",
+        unit="PBF units/s^2",
+        minimum=0.0,
+    )
+    buoyancy_min: float = setting(0.0, "lowest learnable buoyancy, an upward acceleration", unit="PBF units/s^2", minimum=0.0)
+    buoyancy_max: float = setting(
+        FLUIDNEXUS_MAX_ALPHA * FLUIDNEXUS_GRAVITY,
+        "highest learnable buoyancy (1.5 g: FluidNexus's alpha down to -1.5)",
+        unit="PBF units/s^2",
+        minimum=0.0,
+    )
 
     def __post_init__(self):
-        checks = {
-            "kernel_radius": self.kernel_radius > 0,
-            "rest_density": self.rest_density > 0,
-            "relaxation": self.relaxation > 0,
-            "solver_iterations": self.solver_iterations >= 0,
-            "dt": self.dt > 0,
-            "max_neighbours": self.max_neighbours >= 1,
-            "scorr_n": self.scorr_n >= 1,
-            "scorr_dq": 0 < self.scorr_dq < 1,
-            "gas_drag": self.gas_drag >= 0,
-            "gravity": self.gravity >= 0,
-            "buoyancy_max": self.buoyancy_max > self.buoyancy_min,
-        }
-        bad = [name for name, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"PBFConfig: invalid {', '.join(f'{n}={getattr(self, n)!r}' for n in bad)}")
+        check_settings(self)
+        if self.buoyancy_max <= self.buoyancy_min:
+            raise ValueError(f"PBFConfig: buoyancy_max = {self.buoyancy_max} must exceed buoyancy_min = {self.buoyancy_min}")
 
 
 # ---------------------------------------------------------------------------------------------

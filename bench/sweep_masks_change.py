@@ -34,9 +34,9 @@ def scene_ious(name: str, reference_frame: int, gains: list[float]) -> dict[str,
     import torch
 
     torch.set_num_threads(1)
-    from wildsmoke.cameras.dust3r import from_dust3r
+    from wildsmoke.cameras.pointmaps import dust3r_geometry
     from wildsmoke.clean.masks.complete import masks_from_reference
-    from wildsmoke.clean.masks.propagate import MaskConfig, smooth_boundary
+    from wildsmoke.clean.masks.propagate import MaskConfig
     from wildsmoke.core.metrics import frame_ious
     from wildsmoke.io.dust3r import read_dust3r
     from wildsmoke.io.h5 import read_h5
@@ -45,16 +45,12 @@ def scene_ious(name: str, reference_frame: int, gains: list[float]) -> dict[str,
     (frames,) = read_h5(REPO / "results" / name / "frames.h5", "frames")
     reference = read_mask_png(REPO / "results" / name / "reference_mask.png")
     dust3r = read_dust3r(REPO / "results" / "synthetic" / name / "dust3r.npz", len(frames))
+    geometry = dust3r_geometry(**dust3r, working_size=(frames.shape[2], frames.shape[1]))  # as the geometry stage makes it
     truth = np.load(REPO / "results" / "synthetic" / name / "gt.npz")["alpha_input"].astype(np.float32) > GT_ALPHA
     scores = {}
     for gain in gains:
         config = dataclasses.replace(MaskConfig(), change_gain=gain)
-
-        def cameras(masks):
-            return from_dust3r(
-                **dust3r, masks=smooth_boundary(masks, config.smoothing_sigma), working_size=(frames.shape[2], frames.shape[1])
-            )
-
+        cameras = (geometry.c2w, geometry.K, geometry.depth)
         masks, _ = masks_from_reference(frames, reference, reference_frame, config, cameras)
         per_frame = frame_ious(masks, truth)
         n = len(per_frame)

@@ -1,5 +1,5 @@
 rule cameras:
-    """Cameras (DUSt3R import, calibrated transforms, or built-in SfM) and initial smoke points."""
+    """Cameras (the geometry stage's DUSt3R import, calibrated transforms, or built-in SfM) and initial smoke points."""
     input:
         unpack(camera_inputs),
         frames=result("frames.h5"),
@@ -16,8 +16,8 @@ rule cameras:
     threads: 1
     params:
         backend=camera_backend,
-        video=lambda w: scene(w)["video"],
-        settings=config["cameras"],
+        video_name=transforms_video_name,
+        settings={k: v for k, v in config["cameras"].items() if k != "backend"},  # backend: its own param
         code=script_digest("cameras"),
     script:
         "../scripts/cameras.py"

@@ -52,6 +52,10 @@ wildcard_constraints:
     name="|".join(SUITE) if SUITE else "^$",
 
 
+# The ablation switches (config `ablation`) the physical stage reads; `perturbation` is the visual stage's alone.
+PHYSICAL_SWITCHES = ("extraction", "point_init", "multiview")
+
+
 def scene(wildcards):
     return SCENES[wildcards.scene]
 
@@ -110,11 +114,11 @@ def reference_input(wildcards):
 
 
 def mask_inputs(wildcards):
-    """Masks to import, or (propagated masks, DUSt3R cameras) the dust3r.npz whose depth completes them."""
+    """Masks to import, or (propagated masks, DUSt3R cameras) the geometry stage's depth that completes them."""
     folder = scene(wildcards).get("masks")
     if folder:
         return {"imported": folder}
-    return {"dust3r": scene(wildcards)["dust3r"]} if camera_backend(wildcards) == "dust3r" else {}
+    return {"geometry": checked(f"results/{wildcards.scene}/geometry.h5")} if camera_backend(wildcards) == "dust3r" else {}
 
 
 def dehaze_weights_input(wildcards):
@@ -139,9 +143,24 @@ def camera_backend(wildcards):
     return chosen
 
 
+def dust3r_input(wildcards):
+    """The scene's dust3r.npz, which only the geometry stage reads (scenes whose camera backend is dust3r)."""
+    if camera_backend(wildcards) != "dust3r":
+        raise WorkflowError(f"scene {wildcards.scene!r} has no geometry stage: its camera backend is not dust3r")
+    return scene(wildcards)["dust3r"]
+
+
 def camera_inputs(wildcards):
+    """DUSt3R scenes: the geometry stage's result; calibrated ones: the transforms file; builtin: none."""
     backend = camera_backend(wildcards)
+    if backend == "dust3r":
+        return {"geometry": checked(f"results/{wildcards.scene}/geometry.h5")}
     return {backend: scene(wildcards)[backend]} if backend != "builtin" else {}
+
+
+def transforms_video_name(wildcards):
+    """The clip's file name, the key of its camera in transforms.json (transforms scenes; else None)."""
+    return Path(scene(wildcards)["video"]).name if camera_backend(wildcards) == "transforms" else None
 
 
 def smoke_type(wildcards):

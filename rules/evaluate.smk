@@ -12,7 +12,7 @@ rule evaluate_extraction:
         "benchmarks/{scene}/evaluate_extraction.tsv"
     threads: 1
     params:
-        settings=config["evaluate"],
+        gt_alpha_threshold=config["evaluate"]["gt_alpha_threshold"],
         reference_frame=annotated_frame,
         code=script_digest("evaluate_extraction"),
     script:

@@ -1,5 +1,5 @@
 checkpoint masks:
-    """Propagate the reference mask to every frame (completed by DUSt3R's depth; or import masks), smooth, decide smoke type.
+    """Propagate the reference mask to every frame (completed by the geometry stage's depth; or import masks), smooth, decide smoke type.
 
     A checkpoint: for `smoke: auto` the smoke type it stores decides whether dehaze runs.
     """
@@ -20,7 +20,6 @@ checkpoint masks:
         smoke=lambda w: scene(w)["smoke"],
         reference_frame=annotated_frame,
         settings=config["masks"],
-        conf_threshold=config["cameras"].get("conf_threshold"),  # of the DUSt3R depth that completes the masks
         code=script_digest("masks"),
     script:
         "../scripts/masks.py"

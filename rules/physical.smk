@@ -17,7 +17,7 @@ rule physical:
     threads: 1
     params:
         settings=config["physical"],
-        switches=config["ablation"],
+        switches={k: config["ablation"][k] for k in PHYSICAL_SWITCHES},
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("physical"),

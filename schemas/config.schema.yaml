@@ -75,6 +75,13 @@ properties:
       change_gain: {maximum: 20.0, minimum: 0.0, type: number}
       change_ratio: {maximum: 100.0, minimum: 1.0, type: number}
       change_sigma_px: {maximum: 8.0, minimum: 0.0, type: number}
+  geometry:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: GeometryConfig fields (wildsmoke/cameras/pointmaps.py), the geometry stage of DUSt3R scenes
+    properties:
+      conf_threshold: {type: number, minimum: 1.0, default: 2.0, description: "a DUSt3R pointmap pixel is measured (depth, smoke points) where its raw confidence is above this"}
   cameras:
     type: object
     additionalProperties: false
@@ -91,7 +98,6 @@ properties:
       outlier_factor: {type: number}
       level_world: {type: boolean}
       seed: {type: integer}
-      conf_threshold: {type: number}
       frame_points: {type: integer}
       conf_steps: {type: integer}
       consistency_vote: {type: number}

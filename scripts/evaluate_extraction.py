@@ -36,7 +36,7 @@ metrics = extraction_metrics(
     gt_alpha,
     gt_smoke,
     gt_background,
-    snakemake.params.settings["gt_alpha_threshold"],
+    snakemake.params.gt_alpha_threshold,
     snakemake.params.reference_frame,
 )
 metrics["smoke_type"] = smoke_type

@@ -572,3 +572,127 @@ def test_vertical_axis_depths_put_the_rows_on_a_vertical_line():
     up = np.eye(4)
     up[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # looking straight up: no vertical plane faces it
     assert np.allclose(-up[:3, 2], [0, 1, 0]) and np.allclose(vertical_axis_depths(up, K, 80, 2.5), 2.5)
+
+
+# ---------------------------------------------------------------------------------------------
+# The geometry stage: DUSt3R read once, cameras and depth in the flipped DUSt3R world
+# ---------------------------------------------------------------------------------------------
+def test_geometry_is_the_cameras_and_depth_of_the_dust3r_backend_before_normalisation(scene):
+    from wildsmoke.cameras.dust3r import cameras_from_geometry
+    from wildsmoke.cameras.pointmaps import dust3r_geometry
+
+    d, w, h = scene["npz"], scene["w"], scene["h"]
+    geometry = dust3r_geometry(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], (w, h))
+    n = len(d["poses"])
+    assert geometry.c2w.shape == (n, 4, 4) and geometry.K.shape == (n, 3, 3) and geometry.depth.shape == (n, h, w)
+    assert geometry.depth.dtype == np.float32 and np.isfinite(geometry.depth).all() and (geometry.depth > 0).all()
+    np.testing.assert_array_equal(geometry.c2w, opencv_to_opengl(d["poses"]))
+    # the backend in one call and in two (the geometry stage, then the cameras stage) agree exactly
+    once = run_dust3r(scene)
+    twice = cameras_from_geometry(geometry, scene["masks"])
+    for name in ("c2w", "K", "points", "source_to_world", "depth"):
+        np.testing.assert_array_equal(getattr(once, name), getattr(twice, name), err_msg=name)
+    assert once.notes == twice.notes
+    # the same depth up to the normalised world's scale: the masks' completion sees the same surfaces
+    s = np.cbrt(np.linalg.det(once.source_to_world[:3, :3]))
+    np.testing.assert_allclose(once.depth, s * geometry.depth, rtol=1e-6)
+    moved, _ = apply_similarity(geometry.c2w, np.zeros((0, 3)), once.source_to_world)
+    np.testing.assert_allclose(once.c2w, moved, atol=1e-9)
+
+
+def test_geometry_depth_keeps_the_threshold_where_the_point_fallback_lowers_it(scene):
+    """The one case where the masks' depth differs from the cameras stage's: a smoke too unconfident
+    for min_points points lowers the cameras' threshold (their depth gains those pixels), never the geometry's."""
+    from wildsmoke.cameras.pointmaps import GeometryConfig, dust3r_geometry
+
+    d = dict(scene["npz"])
+    smoke = scene["masks"] > 0.5
+    d["conf"] = np.where(smoke, 1.3, 6.0).astype(np.float16)  # smoke below 2.0
+    geometry = dust3r_geometry(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], (scene["w"], scene["h"]))
+    cam = from_dust3r(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], scene["masks"], (scene["w"], scene["h"]))
+    assert any("threshold lowered" in n for n in cam.notes)
+    assert np.isnan(geometry.depth[smoke]).all() and np.isfinite(cam.depth[smoke]).all()
+    assert np.isfinite(geometry.depth[~smoke]).all()
+    with pytest.raises(ValueError, match=r"geometry\.conf_threshold = 0\.5: expected at least 1"):
+        dust3r_geometry(d["poses"], d["focals"], d["pp"], d["pts3d"], d["conf"], (8, 8), GeometryConfig(0.5))
+
+
+def _write_frames(tmp_path, n, h, w):
+    from wildsmoke.io.h5 import write_h5
+
+    frames = np.full((n, h, w, 3), 0.5, np.float32)
+    write_h5(tmp_path / "frames.h5", {"frames": frames}, {"stage": "test"}, attrs={"source_height": h, "source_width": w})
+    return tmp_path / "frames.h5"
+
+
+def _run_geometry(monkeypatch, tmp_path, settings=None):
+    from tests.test_annotate import run_stage_script
+
+    run_stage_script(
+        monkeypatch,
+        "geometry",
+        input={"frames": str(tmp_path / "frames.h5"), "dust3r": str(tmp_path / "dust3r.npz")},
+        output={"geometry": str(tmp_path / "geometry.h5")},
+        params={"settings": settings or {}},
+        log={"log": str(tmp_path / "geometry.log")},
+    )
+
+
+def test_geometry_and_cameras_scripts_make_the_dust3r_cameras_from_one_read(scene, tmp_path, monkeypatch):
+    """geometry.h5 holds what the cameras stage needs; the cameras script never opens dust3r.npz."""
+    from tests.test_annotate import run_stage_script
+    from wildsmoke.io import dust3r as io_dust3r
+    from wildsmoke.io.geometry import read_geometry
+    from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+
+    d, w, h = scene["npz"], scene["w"], scene["h"]
+    n = len(d["poses"])
+    np.savez(tmp_path / "dust3r.npz", **d)
+    _write_frames(tmp_path, n, h, w)
+    write_h5(tmp_path / "masks.h5", {"masks": scene["masks"]}, {"stage": "test"})
+    _run_geometry(monkeypatch, tmp_path, {"conf_threshold": 2.0})
+    geometry = read_geometry(tmp_path / "geometry.h5")
+    assert geometry.depth.shape == (n, h, w) and np.isfinite(geometry.depth).all()
+    assert geometry.pts3d.dtype == d["pts3d"].dtype and geometry.conf.dtype == d["conf"].dtype  # stored as read
+    assert read_attrs(tmp_path / "geometry.h5")["conf_threshold"] == 2.0
+
+    def no_read(*args):
+        raise AssertionError("the cameras stage read dust3r.npz")
+
+    monkeypatch.setattr(io_dust3r, "read_dust3r", no_read)
+    run_stage_script(
+        monkeypatch,
+        "cameras",
+        input={
+            "frames": str(tmp_path / "frames.h5"),
+            "masks": str(tmp_path / "masks.h5"),
+            "geometry": str(tmp_path / "geometry.h5"),
+        },
+        output={
+            "cameras": str(tmp_path / "cameras.h5"),
+            "points": str(tmp_path / "points.h5"),
+            "preview": str(tmp_path / "cameras.png"),
+        },
+        params={"backend": "dust3r", "video_name": None, "settings": {}},
+        log={"log": str(tmp_path / "cameras.log")},
+    )
+    direct = run_dust3r(scene)
+    c2w, k, depth = read_h5(tmp_path / "cameras.h5", "c2w", "K", "depth")
+    (points,) = read_h5(tmp_path / "points.h5", "points")
+    np.testing.assert_array_equal(c2w, direct.c2w)
+    np.testing.assert_array_equal(k, direct.K)
+    np.testing.assert_array_equal(depth, direct.depth)
+    np.testing.assert_array_equal(points, direct.points.astype(np.float32))
+
+
+@pytest.mark.parametrize("name", ["pts3d", "conf"])
+def test_geometry_script_refuses_a_broken_dust3r_file_naming_it(tmp_path, monkeypatch, name):
+    from tests.test_io import dust3r_arrays
+
+    arrays = dust3r_arrays(n=4, h=8, w=8)
+    arrays[name][:] = np.nan
+    np.savez(tmp_path / "dust3r.npz", **arrays)
+    _write_frames(tmp_path, 4, 32, 32)
+    with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels"):
+        _run_geometry(monkeypatch, tmp_path)
+    assert not (tmp_path / "geometry.h5").exists()

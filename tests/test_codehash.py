@@ -83,3 +83,17 @@ def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
 def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generator():
     """On a user's clip that is simulate, then export through its outputs; synthesize makes the suite's scenes."""
     assert stages_covering("simulate/") == {"simulate", "synthesize"}
+
+
+def test_the_geometry_stage_covers_only_the_dust3r_import():
+    """DUSt3R's cameras and depth are made once, by code that needs no mask and no backend."""
+    assert {f for f in covered("geometry") if f.startswith("cameras/")} == {"cameras/__init__.py", "cameras/pointmaps.py"}
+    assert "io/dust3r.py" in covered("geometry")
+    assert stages_covering("io/dust3r.py") == {"geometry"}  # no other stage opens dust3r.npz
+
+
+@pytest.mark.parametrize("part", ["cameras/dust3r.py", "cameras/points.py", "cameras/world.py", "cameras/model.py"])
+def test_an_edit_to_the_dust3r_point_selection_reruns_neither_geometry_nor_masks(part):
+    """The masks read the geometry stage's depth: the cameras stage's backend is not theirs."""
+    assert "cameras" in stages_covering(part)
+    assert not {"geometry", "masks"} & stages_covering(part)

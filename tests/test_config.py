@@ -33,6 +33,12 @@ def test_shipped_config_is_valid(config):
         (lambda c: c.update(extract={"dense_radiance": "haze"}), r"dense_radiance.*extract.*allowed keys"),
         (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),
         (lambda c: c.update(extract={"dense_reveal_method": "pose"}), r"extract\.dense_reveal_method = 'pose': .*depth.*flow"),
+        # a setting that moved is refused with the key it moved to
+        (
+            lambda c: c.update(cameras={"conf_threshold": 3.0}),
+            r"^config: cameras\.conf_threshold = 3\.0: .*now geometry\.conf_threshold",
+        ),
+        (lambda c: c.update(geometry={"conf_threshold": 0.5}), r"geometry\.conf_threshold = 0\.5: .*minimum"),
     ],
 )
 def test_schema_errors_name_key_value_and_expectation(config, edit, message):
@@ -66,6 +72,7 @@ def test_schema_lists_every_stage_setting_with_its_type():
     import typing
 
     from wildsmoke.cameras.model import CameraConfig
+    from wildsmoke.cameras.pointmaps import GeometryConfig
     from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig
     from wildsmoke.clean.extract import ExtractConfig
     from wildsmoke.clean.masks.propagate import MaskConfig
@@ -82,6 +89,7 @@ def test_schema_lists_every_stage_setting_with_its_type():
         ("masks", MaskConfig, set()),
         ("dehaze", DehazeConfig, {"weights"}),
         ("extract", ExtractConfig, set()),
+        ("geometry", GeometryConfig, set()),
         ("cameras", CameraConfig, {"backend"}),
         ("views", ViewsConfig, set()),
         ("physical", PhysicalConfig, {"pbf"}),

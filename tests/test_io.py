@@ -348,3 +348,29 @@ def test_measurement_origin_names_the_commit_or_says_unknown(tmp_path):
     origin = measurement_origin(REPO)
     assert origin["commit"] == (head or "unknown") and "cores" in origin["machine"] and origin["date"].endswith("UTC")
     assert measurement_origin(tmp_path)["commit"] == "unknown"  # not a git checkout
+
+
+def test_geometry_h5_round_trips_and_is_checked_against_its_format(tmp_path):
+    """geometry.h5 (the geometry stage): every dataset declared, read back as written, a broken one named."""
+    import h5py
+
+    from wildsmoke.cameras.pointmaps import dust3r_geometry
+    from wildsmoke.io.formats import dataset_format
+    from wildsmoke.io.geometry import GEOMETRY_DATASETS, read_geometry, read_geometry_depth, write_geometry
+
+    geometry = dust3r_geometry(**dust3r_arrays(n=3, h=6, w=8), working_size=(16, 12))
+    path = tmp_path / "geometry.h5"
+    write_geometry(path, geometry, {"stage": "test"})
+    back = read_geometry(path)
+    for name in GEOMETRY_DATASETS:
+        assert dataset_format(path, name) is not None, name
+        np.testing.assert_array_equal(getattr(back, name), getattr(geometry, name), err_msg=name)
+        assert getattr(back, name).dtype == getattr(geometry, name).dtype, name
+    assert (back.width, back.height, back.conf_threshold, back.notes) == (16, 12, 2.0, geometry.notes)
+    assert back.depth.shape == (3, 12, 16) and back.K.shape == (3, 3, 3)
+    for got, want in zip(read_geometry_depth(path), (geometry.c2w, geometry.K, geometry.depth)):
+        np.testing.assert_array_equal(got, want)
+    with h5py.File(path, "a") as f:
+        f["conf"][0, 0, 0] = 0.5  # not DUSt3R's raw confidence
+    with pytest.raises(ValueError, match=r"geometry\.h5: dataset conf has values down to 0\.5, expected at least 1"):
+        read_geometry(path)

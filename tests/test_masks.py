@@ -317,12 +317,12 @@ def test_masks_from_reference_downscaled_from_a_later_frame_with_and_without_dep
     truth = alpha > SMOKE_ALPHA
     config = dataclasses.replace(FAST, max_side_px=64, change_gain=6.0)  # 96 px frames: propagated on a 64 px grid
     cameras = _plane_cameras(frames, pan_px=2.0)
-    out, lines = masks_from_reference(frames, truth[3], 3, config, lambda m: cameras)
+    out, lines = masks_from_reference(frames, truth[3], 3, config, (cameras.c2w, cameras.K, cameras.depth))
     assert out.shape == truth.shape and np.array_equal(out[3], truth[3])
     assert lines[0].startswith("completion") and lines[1].startswith("change evidence on") and len(lines) == 3
     assert mean_iou(out, truth) > 0.7
     unmeasured = cameras._replace(depth=np.full_like(cameras.depth, np.nan))
-    off, lines = masks_from_reference(frames, truth[3], 3, config, lambda m: unmeasured)
+    off, lines = masks_from_reference(frames, truth[3], 3, config, (unmeasured.c2w, unmeasured.K, unmeasured.depth))
     assert "change evidence off" in lines[1] and len(lines) == 2  # nothing seen elsewhere: one propagation
     np.testing.assert_array_equal(off, propagate_masks(frames, truth[3], 3, config))
     plain, lines = masks_from_reference(frames, truth[3], 3, config)
@@ -341,35 +341,42 @@ def test_toy_scene_acceptance():
     assert classify_smoke_type(frames, out, cfg) == "light"
 
 
-@pytest.mark.parametrize("name", ["pts3d", "conf"])
-def test_masks_script_refuses_a_broken_dust3r_file_before_propagating(tmp_path, monkeypatch, name):
+def test_masks_script_completes_the_masks_with_the_geometry_stages_depth(tmp_path, monkeypatch):
+    """scripts/masks.py reads geometry.h5 (cameras, depth), never dust3r.npz, and writes masks.h5."""
     from tests.test_annotate import run_stage_script
     from tests.test_io import dust3r_arrays
-    from wildsmoke.io.h5 import write_h5
+    from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
     from wildsmoke.io.png import write_png
 
     frames, alpha = synthetic_clip(n_frames=4, size=32)
     write_h5(tmp_path / "frames.h5", {"frames": frames}, {"stage": "test"}, attrs={"source_height": 32, "source_width": 32})
     write_png(tmp_path / "reference_mask.png", (alpha[0] > SMOKE_ALPHA).astype(np.uint8) * 255)
-    arrays = dust3r_arrays(n=4, h=8, w=8)
-    arrays[name][:] = np.nan
-    np.savez(tmp_path / "dust3r.npz", **arrays)
-
-    def propagate(*args, **kwargs):
-        raise AssertionError("the propagation ran before dust3r.npz was checked")
-
-    monkeypatch.setattr(masks_complete, "propagate_masks", propagate)
-    with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels"):
-        run_stage_script(
-            monkeypatch,
-            "masks",
-            input={
-                "frames": str(tmp_path / "frames.h5"),
-                "reference": str(tmp_path / "reference_mask.png"),
-                "dust3r": str(tmp_path / "dust3r.npz"),
-            },
-            output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
-            params={"settings": {}, "smoke": "auto", "conf_threshold": 2.0, "reference_frame": 0},
-            log={"log": str(tmp_path / "masks.log")},
-        )
-    assert not (tmp_path / "masks.h5").exists()
+    np.savez(tmp_path / "dust3r.npz", **dust3r_arrays(n=4, h=8, w=8))
+    run_stage_script(
+        monkeypatch,
+        "geometry",
+        input={"frames": str(tmp_path / "frames.h5"), "dust3r": str(tmp_path / "dust3r.npz")},
+        output={"geometry": str(tmp_path / "geometry.h5")},
+        params={"settings": {}},
+        log={"log": str(tmp_path / "geometry.log")},
+    )
+    seen = []
+    monkeypatch.setattr(masks_complete, "complete_masks", lambda *args: seen.append(args[3:6]) or (args[1], "completion stub"))
+    run_stage_script(
+        monkeypatch,
+        "masks",
+        input={
+            "frames": str(tmp_path / "frames.h5"),
+            "reference": str(tmp_path / "reference_mask.png"),
+            "geometry": str(tmp_path / "geometry.h5"),
+        },
+        output={"masks": str(tmp_path / "masks.h5"), "preview": str(tmp_path / "masks.png")},
+        params={"settings": {}, "smoke": "auto", "reference_frame": 0},
+        log={"log": str(tmp_path / "masks.log")},
+    )
+    (masks,) = read_h5(tmp_path / "masks.h5", "masks")
+    assert masks.shape == (4, 32, 32) and read_attrs(tmp_path / "masks.h5")["smoke_type"] in ("light", "dense")
+    c2w, k, depth = read_h5(tmp_path / "geometry.h5", "c2w", "K", "depth")
+    assert len(seen) == 1  # the completion got the geometry stage's cameras and depth, as stored
+    for given, stored in zip(seen[0], (c2w, k, depth)):
+        np.testing.assert_array_equal(given, stored)

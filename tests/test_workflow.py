@@ -25,6 +25,7 @@ SCENARIOS = ("wind", "obstacle")  # config.yaml's toy scenarios
 ALL_STAGES = {
     "ingest",
     "annotate",
+    "geometry",
     "masks",
     "dehaze",
     "extract",
@@ -185,8 +186,9 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert set(jobs) == {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}
     override.write_text("views: {offsets: [-10, 10]}\n")
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {"views": 1}
-    override.write_text("cameras: {conf_threshold: 3.0}\n")  # the depth that completes the masks and reveals the background
+    override.write_text("geometry: {conf_threshold: 3.0}\n")  # the depth that completes the masks and reveals the background
     assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {
+        "geometry": 1,
         "masks": 1,
         "cameras": 1,
         "dehaze": 1,
@@ -200,9 +202,8 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"asset": 1, "evaluate": 1}
     override.write_text("scenes: {toy: {simulate: {wind: {steps: 5}}}}\n")
     assert planned(snakemake(built, EXPORT, "-n", configs=configs)) == {"simulate": 1, "export": 1}
-    override.write_text("ablation: {perturbation: false}\n")
+    override.write_text("ablation: {perturbation: false}\n")  # the visual stage's switch: the physical stage does not read it
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {
-        "physical": 1,
         "visual": 1,
         "asset": 1,
         "evaluate": 1,
@@ -233,6 +234,7 @@ def test_every_output_carries_provenance(built):
     for name in [
         "frames.h5",
         "reference_mask.png",
+        "geometry.h5",
         "masks.h5",
         "background.h5",
         "dehaze/model.pt",
@@ -301,6 +303,7 @@ def _scene_yaml(name, **entry):
         ({"reference_mask": "bad/small.png"}, "annotate", r"bad/small.png: mask is 10x10 \(WxH\), expected the video's 96x96"),
         ({"reference_mask": "bad/empty.png"}, "annotate", r"bad/empty.png: the reference mask marks no smoke"),
         ({"masks": "bad/masks"}, "masks", r"bad/masks: holds 1 mask PNGs, expected one a frame, frames.total = 32"),
+        ({"dust3r": "bad/broken.npz"}, "geometry", r"bad/broken.npz: not an .npz archive \(not a zip archive, or truncated"),
     ],
 )
 def test_bad_input_gives_one_clear_line_and_keeps_earlier_results(built, tmp_path, entry, stage, message):
@@ -313,6 +316,7 @@ def test_bad_input_gives_one_clear_line_and_keeps_earlier_results(built, tmp_pat
     cv2.imwrite(str(bad / "small.png"), np.full((10, 10), 255, np.uint8))
     cv2.imwrite(str(bad / "empty.png"), np.zeros((96, 96), np.uint8))
     cv2.imwrite(str(bad / "masks" / "0000.png"), np.zeros((96, 96), np.uint8))
+    (bad / "broken.npz").write_bytes(b"not a DUSt3R export")
     before = {p: p.stat().st_mtime_ns for p in (built / "results" / "toy").rglob("*") if p.is_file()}
     override = tmp_path / "bad.yaml"
     override.write_text(_scene_yaml("bad", **entry))

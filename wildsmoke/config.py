@@ -84,11 +84,26 @@ def check_prompts(config: dict) -> None:
             )
 
 
+# Settings that moved to another section: (old section, key) -> the new key, refused by name.
+MOVED_SETTINGS = {
+    ("cameras", "conf_threshold"): "geometry.conf_threshold",  # DUSt3R's confidence, read once by the geometry stage
+}
+
+
+def check_moved(config: dict) -> None:
+    """A setting given under its old section (:data:`MOVED_SETTINGS`) is refused with its new key."""
+    for (section, key), moved in MOVED_SETTINGS.items():
+        given = config.get(section) if isinstance(config, dict) else None
+        if isinstance(given, dict) and key in given:
+            raise ConfigError(f"config: {section}.{key} = {given[key]!r}: this setting is now {moved}; move it there")
+
+
 def schema_errors(config: dict, schema_path: str | os.PathLike) -> None:
     """Raise ConfigError for the most relevant schema violation of ``config``, if any.
 
-    The scenes' prompts are checked first (:func:`check_prompts`).
+    Moved settings (:func:`check_moved`) and the scenes' prompts (:func:`check_prompts`) are checked first.
     """
+    check_moved(config)
     check_prompts(config)
     with open(schema_path) as handle:
         schema = yaml.safe_load(handle)

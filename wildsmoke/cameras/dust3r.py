@@ -1,21 +1,19 @@
 """The DUSt3R backend: a global alignment's poses, focals and pointmaps, in the normalised world.
 
-The caller loads ``dust3r.npz`` (:mod:`wildsmoke.io.dust3r`); here it becomes :class:`Cameras`
-with per-frame depth and smoke surface points. Pure numpy.
+The geometry stage reads ``dust3r.npz`` once (:mod:`wildsmoke.io.dust3r`) and makes its
+:class:`~wildsmoke.cameras.pointmaps.Geometry`; here that geometry and the smoke masks become
+:class:`Cameras` with per-frame depth and smoke surface points. Pure numpy.
 """
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from wildsmoke.cameras.model import CameraConfig, Cameras, check_config
+from wildsmoke.cameras.pointmaps import DUST3R_MIN_CONF, Geometry, GeometryConfig, dust3r_depth, dust3r_geometry
 from wildsmoke.cameras.points import blob_points, consistent_points, resize_masks
 from wildsmoke.cameras.world import fill_points, normalise_world, remove_outliers
-from wildsmoke.core.geometry import MIN_DEPTH, MIN_FOCAL_PX, POINT_FLIP, closest_point_to_rays, opencv_to_opengl
-
-# Smallest raw DUSt3R confidence (DUSt3R's confidence is 1 + exp(x) >= 1).
-DUST3R_MIN_CONF = 1.0
+from wildsmoke.core.geometry import MIN_DEPTH, POINT_FLIP, closest_point_to_rays
 
 # A pointmap pixel inside a smoke mask joins its frame's surface points only if its distance
 # from the camera is within this fraction of the frame's median: masked pixels where the smoke
@@ -35,68 +33,45 @@ def from_dust3r(
     conf: np.ndarray,
     masks: np.ndarray,
     working_size: tuple[int, int],
-    conf_threshold: float | None = None,
+    conf_threshold: float = GeometryConfig.conf_threshold,
     config: CameraConfig = CameraConfig(),
 ) -> Cameras:
-    """Import a DUSt3R global alignment (the arrays of ``dust3r.npz``, format in DESIGN.md).
+    """Import a DUSt3R global alignment (the arrays of ``dust3r.npz``, format in DESIGN.md) in one call.
 
-    poses (N,4,4) OpenCV cam-to-world in DUSt3R's world; focals (N,) or (N,1) and pp (N,2) in
-    px of the pointmap size (h,w); pts3d (N,h,w,3); conf (N,h,w) raw (>= 1); masks (T,H',W')
-    soft smoke masks in [0,1] (T = N); working_size (W,H) px. ``conf_threshold`` overrides
-    ``config.conf_threshold``.
+    :func:`wildsmoke.cameras.pointmaps.dust3r_geometry` at ``conf_threshold`` (arrays, shapes and
+    units there), then :func:`cameras_from_geometry` with ``masks`` (T,H',W') soft smoke masks in
+    [0,1], T = N. The stages make the two steps apart (the geometry stage, then the cameras stage).
+    """
+    geometry = dust3r_geometry(poses, focals, pp, pts3d, conf, working_size, GeometryConfig(conf_threshold))
+    return cameras_from_geometry(geometry, masks, config)
 
-    Cameras: ``C_gl = F C_cv F`` with F = diag(1,-1,-1,1); intrinsics scaled by (W/w, H/h).
+
+def cameras_from_geometry(geometry: Geometry, masks: np.ndarray, config: CameraConfig = CameraConfig()) -> Cameras:
+    """The DUSt3R backend: :class:`Cameras` in the normalised world from a :class:`Geometry` and the smoke masks.
+
+    masks (T,H',W') soft smoke masks in [0,1] (T = the geometry's frames).
     Points: pointmap pixels of the first ``point_frames`` frames (all when 0) where the mask
-    (resized to h,w) > mask_threshold AND conf > threshold (point and conf finite: a NaN pixel,
-    as :func:`wildsmoke.io.dust3r.read_dust3r` leaves a dropped one, is never kept, not even by
-    the fallbacks; its depth is NaN), flipped by diag(1,-1,-1), far
+    (resized to h,w) > mask_threshold AND conf > the geometry's ``conf_threshold`` (point and
+    conf finite: a NaN pixel, as :func:`wildsmoke.io.dust3r.read_dust3r` leaves a dropped one, is
+    never kept, not even by the fallbacks; its depth is NaN), flipped by diag(1,-1,-1), far
     outliers dropped, voxel-downsampled to min_points..max_points.
     Fallbacks (each adds a note): fewer than min_points pixels -> the threshold is lowered,
     halving (threshold - 1) up to ``conf_steps`` times, then every masked pixel is kept; still
     too few -> jittered copies are added; no smoke pixel at all -> a ball at the scene centre.
     Frame points: see :func:`dust3r_frame_points` (the threshold as finally used); depth: see
-    :func:`dust3r_depth` (the same threshold).
+    :func:`wildsmoke.cameras.pointmaps.dust3r_depth` (the same threshold, in the normalised world).
     """
     check_config(config)
-    thr = float(config.conf_threshold if conf_threshold is None else conf_threshold)
-    poses = np.asarray(poses, np.float64)
-    focals = np.asarray(focals, np.float64).reshape(-1)
-    pp = np.asarray(pp, np.float64)
-    pts3d = np.asarray(pts3d)
-    conf = np.asarray(conf)
+    thr = float(geometry.conf_threshold)
+    pts3d, conf, c2w, k = geometry.pts3d, geometry.conf, geometry.c2w, geometry.K
     masks = np.asarray(masks)
-    n = len(poses)
-    if poses.shape != (n, 4, 4):
-        raise ValueError(f"poses must be (N,4,4), got {poses.shape}")
-    if pts3d.ndim != 4 or pts3d.shape[-1] != 3 or min(pts3d.shape[1:3]) < 1:
-        raise ValueError(f"pts3d must be (N,h,w,3) with h, w >= 1, got {pts3d.shape}")
+    n = len(c2w)
     hp, wp = pts3d.shape[1:3]
-    for name, arr, shape in (
-        ("focals", focals, (n,)),
-        ("pp", pp, (n, 2)),
-        ("pts3d", pts3d, (n, hp, wp, 3)),
-        ("conf", conf, (n, hp, wp)),
-    ):
-        if arr.shape != shape:
-            raise ValueError(f"dust3r.npz: {name} has shape {arr.shape}, expected {shape} (N = {n} poses)")
+    width, height = geometry.width, geometry.height
     if masks.ndim != 3 or len(masks) != n:
         raise ValueError(f"masks has shape {masks.shape}: expected (T,H,W) with T = {n} (the dust3r.npz frames)")
-    if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(focals)) and np.all(np.isfinite(pp))):
-        raise ValueError("dust3r.npz: poses, focals or pp contain NaN or inf")
-    if np.any(focals <= MIN_FOCAL_PX):
-        raise ValueError(f"dust3r.npz: focals must be positive, min {focals.min()}")
-    width, height = int(working_size[0]), int(working_size[1])
-    if min(width, height) < 1:
-        raise ValueError(f"working_size must be (W,H) >= 1 px, got {working_size}")
-    notes: list[str] = []
+    notes: list[str] = list(geometry.notes)
     sx, sy = width / wp, height / hp
-    if abs(sx / sy - 1.0) > 0.01:
-        notes.append(f"working aspect differs from the pointmap's ({sx:.3f} vs {sy:.3f}): non-square rescale")
-    k = np.zeros((n, 3, 3))
-    k[:, 0, 0], k[:, 1, 1] = focals * sx, focals * sy
-    k[:, 0, 2], k[:, 1, 2] = pp[:, 0] * sx, pp[:, 1] * sy
-    k[:, 2, 2] = 1.0
-    c2w = opencv_to_opengl(poses)
 
     frames = np.arange(n if config.point_frames <= 0 else min(n, config.point_frames))
     smoke = resize_masks(masks[frames], hp, wp) > config.mask_threshold
@@ -144,33 +119,6 @@ def from_dust3r(
     frame_points = [p @ sim[:3, :3].T + sim[:3, 3] for p in surface]
     depth = dust3r_depth(pts3d, conf, c2w, sim, thr, (width, height))
     return Cameras(c2w, k, points, width, height, "dust3r", notes + n2, sim, frame_points, depth)
-
-
-def dust3r_depth(
-    pts3d: np.ndarray,
-    conf: np.ndarray,
-    c2w: np.ndarray,
-    source_to_world: np.ndarray,
-    conf_threshold: float,
-    working_size: tuple[int, int],
-) -> np.ndarray:
-    """Each pixel's depth (T,H,W) float32 along its camera's view axis, world units, from the pointmaps.
-
-    pts3d (T,h,w,3) DUSt3R (OpenCV) world; conf (T,h,w) raw; c2w (T,4,4) OpenGL cameras in the
-    normalised world, ``source_to_world`` the similarity from the flipped DUSt3R world to it;
-    working_size (W,H). Pixels with conf <= ``conf_threshold``, non-finite points or points on or
-    behind the camera are NaN. A pointmap of another size is resampled to the nearest pixel
-    (interpolating would blend the smoke's depth with the background's across its edge).
-    """
-    width, height = int(working_size[0]), int(working_size[1])
-    out = np.full((len(pts3d), height, width), np.nan, np.float32)
-    for t in range(len(pts3d)):
-        world = (pts3d[t].astype(np.float64) * POINT_FLIP) @ source_to_world[:3, :3].T + source_to_world[:3, 3]
-        depth = -((world - c2w[t, :3, 3]) @ c2w[t, :3, :3])[..., 2]
-        good = (conf[t] > conf_threshold) & np.isfinite(depth) & (depth > MIN_DEPTH)
-        depth = np.where(good, depth, np.nan).astype(np.float32)
-        out[t] = depth if depth.shape == (height, width) else cv2.resize(depth, (width, height), interpolation=cv2.INTER_NEAREST)
-    return out
 
 
 def dust3r_frame_points(

@@ -56,8 +56,7 @@ class CameraConfig:
     seed: int = 0  # random generator seed (subsampling, jitter), any int
 
     # -- from_dust3r
-    conf_threshold: float = 2.0  # keep pixels with raw DUSt3R confidence above this, [1, inf)
-    conf_steps: int = 6  # fallback: halve (threshold - 1) this many times, [0, 20]
+    conf_steps: int = 6  # fallback: halve (geometry.conf_threshold - 1) this many times, [0, 20]
     frame_points: int = 400  # most surface points kept per frame (random subset), [0, 10^5]; 0 = none
 
     # -- from_transforms / single-view fallback

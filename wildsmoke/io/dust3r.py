@@ -1,7 +1,7 @@
 """Reading DUSt3R's exported npz (DESIGN.md).
 
-Apart from :mod:`wildsmoke.io.scene` so that the masks and cameras stages, which read it, do not
-import the particle code (their code digests, :mod:`wildsmoke.io.codehash`, would cover it).
+Apart from :mod:`wildsmoke.io.scene` so that the geometry stage, the one stage that reads it, does
+not import the particle code (its code digest, :mod:`wildsmoke.io.codehash`, would cover it).
 
 :func:`read_dust3r` checks the whole file where it is first read, before any stage's costly
 work: an archive of numeric arrays (never pickles), every array present with the shapes of
@@ -17,7 +17,7 @@ import zlib
 
 import numpy as np
 
-from wildsmoke.cameras.dust3r import DUST3R_MIN_CONF
+from wildsmoke.cameras.pointmaps import DUST3R_MIN_CONF
 from wildsmoke.core.geometry import MIN_FOCAL_PX
 
 DUST3R_ARRAYS = ("poses", "focals", "pp", "pts3d", "conf")  # dust3r.npz (DESIGN.md)
@@ -165,7 +165,7 @@ def read_dust3r(path: str | os.PathLike, frames: int) -> Dust3rArrays:
     confidences below 1, and pts3d or conf finite at fewer than DUST3R_MIN_FINITE_FRACTION of
     the clip's pixels. Above that, a pixel whose point or confidence is not finite is dropped:
     its point is NaN and its confidence DUST3R_MIN_CONF, which no confidence threshold keeps
-    (:func:`wildsmoke.cameras.dust3r.from_dust3r`). The fractions are logged and returned (attributes
+    (:mod:`wildsmoke.cameras.pointmaps`). The fractions are logged and returned (attributes
     of the result, :class:`Dust3rArrays`).
     """
     arrays = _read_arrays(path)

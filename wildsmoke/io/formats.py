@@ -73,6 +73,21 @@ FORMATS: dict[tuple[str, str], DatasetFormat] = {
         0.0,
         nan_allowed=True,
     ),
+    ("geometry.h5", "c2w"): DatasetFormat(
+        "T,4,4", "camera-to-world, OpenGL, DUSt3R's world flipped by F (cameras.h5's source_to_world maps it)", "(T, 4, 4)"
+    ),
+    ("geometry.h5", "K"): DatasetFormat("T,3,3", "intrinsics in px of the working size", "(T, 3, 3)"),
+    ("geometry.h5", "depth"): DatasetFormat(
+        "T,H,W",
+        "depth of each pixel's surface along the camera's view axis, DUSt3R's world units; NaN = not confident",
+        "(T, H, W)",
+        0.0,
+        nan_allowed=True,
+    ),
+    ("geometry.h5", "pts3d"): DatasetFormat(
+        "T,h,w,3", "DUSt3R's pointmap in its own (OpenCV) world; NaN = a dropped pixel", "(T, h, w, 3)", nan_allowed=True
+    ),
+    ("geometry.h5", "conf"): DatasetFormat("T,h,w", "DUSt3R's raw confidence (>= 1)", "(T, h, w)", 1.0),
     ("points.h5", "points"): DatasetFormat("N,3", "world units, smoke centroid at the origin", "(N, 3)"),
     ("points.h5", "frame_points"): DatasetFormat(
         "P,3", "world units; frame t's smoke surface points are rows frame_offsets[t]:frame_offsets[t+1]", "(P, 3)"

@@ -6,6 +6,7 @@ snakemake would otherwise leave it running as an orphan that writes its outputs 
 sweeps the temporary files an interrupted earlier run of the rule left beside its outputs.
 """
 
+import contextlib
 import logging
 import os
 import select
@@ -126,6 +127,17 @@ def sweep_stale_temporaries(outputs) -> list[Path]:
 def progress(total: int, description: str) -> tqdm.tqdm:
     """A progress bar on the log (stderr), updated at most every 2 s."""
     return tqdm.tqdm(total=total, desc=description, file=sys.stderr, mininterval=2.0)
+
+
+def progress_bars(total: int):
+    """``bars(description)``: a context manager yielding the ``update(n)`` of a :func:`progress` bar of ``total``."""
+
+    @contextlib.contextmanager
+    def bars(description: str):
+        with progress(total, description) as shown:
+            yield shown.update
+
+    return bars
 
 
 def set_threads(threads: int) -> None:

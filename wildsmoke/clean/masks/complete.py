@@ -9,7 +9,7 @@ masks stage's whole sequence. Pure numpy / OpenCV.
 from __future__ import annotations
 
 import contextlib
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -25,10 +25,6 @@ from wildsmoke.clean.masks.propagate import (
 )
 from wildsmoke.clean.reveal import reveal_by_depth, smoke_free
 from wildsmoke.core.imaging import disk
-
-if TYPE_CHECKING:
-    from wildsmoke.cameras.model import Cameras
-
 
 # Floor for the background contrast in ``smoke_visibility``: frames whose ring around the
 # mask has less band-pass contrast than this (flat or black background) carry no
@@ -133,8 +129,9 @@ def complete_masks(
     """Add the faint smoke next to the masks that the background seen in other frames reveals (module docs).
 
     frames (T,H,W,3) RGB in [0,1]; masks (T,H,W) bool; OpenGL cameras ``c2w (T,4,4)``, ``k (T,3,3)``
-    px and ``depth (T,H,W)`` (world units, NaN where not measured) as ``cameras.from_dust3r``
-    gives them. The reference frame's mask is kept as annotated. Returns the completed masks
+    px and ``depth (T,H,W)`` (world units, NaN where not measured) as the geometry stage
+    gives them (``geometry.h5``, :func:`wildsmoke.cameras.pointmaps.dust3r_geometry`). The
+    reference frame's mask is kept as annotated. Returns the completed masks
     (T,H,W) bool and a line for the log; the masks are returned unchanged when the completion is
     off or the background is too uniform in colour to fit the smoke's grey.
     """
@@ -213,16 +210,16 @@ def masks_from_reference(
     reference_mask: np.ndarray,
     reference_index: int,
     config: MaskConfig,
-    cameras_for: Callable[[np.ndarray], Cameras] | None = None,
+    geometry: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     progress: Callable[[str], contextlib.AbstractContextManager] | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """The built-in masks of a clip, as the masks stage makes them: (masks (T,H,W) bool, lines for the log).
 
-    Propagation from ``reference_mask`` of frame ``reference_index``; with ``cameras_for`` (the
-    cameras, with DUSt3R's per-pixel depth, that those masks give: ``cameras.from_dust3r``),
-    completion, then (``change_gain`` > 0 and some pixel seen elsewhere) a second propagation with
-    the change evidence from those masks and its completion. ``progress(description)``, if given, is a
-    context manager yielding the ``progress(n)`` callable of one propagation.
+    Propagation from ``reference_mask`` of frame ``reference_index``; with ``geometry`` (c2w, K,
+    depth: the geometry stage's DUSt3R cameras and per-pixel depth, as :func:`complete_masks`
+    takes them), completion, then (``change_gain`` > 0 and some pixel seen elsewhere) a second
+    propagation with the change evidence from those masks and its completion. ``progress(description)``,
+    if given, is a context manager yielding the ``progress(n)`` callable of one propagation.
     """
 
     def propagate(description: str, change: np.ndarray | None = None) -> np.ndarray:
@@ -230,18 +227,16 @@ def masks_from_reference(
             return propagate_masks(frames, reference_mask, reference_index, config, progress=update, change=change)
 
     masks = propagate("propagating masks")
-    if cameras_for is None:
+    if geometry is None:
         return masks, []
-    cameras = cameras_for(masks)
-    masks, line = complete_masks(frames, masks, reference_index, cameras.c2w, cameras.K, cameras.depth, config)
+    c2w, k, depth = geometry
+    masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config)
     lines = [line]
     if config.change_gain > 0:
-        cameras = cameras_for(masks)
-        change, line = change_evidence(frames, masks, cameras.c2w, cameras.K, cameras.depth, config)
+        change, line = change_evidence(frames, masks, c2w, k, depth, config)
         lines.append(line)
         if change.any():
             masks = propagate("propagating masks with the change from the background", change)
-            cameras = cameras_for(masks)
-            masks, line = complete_masks(frames, masks, reference_index, cameras.c2w, cameras.K, cameras.depth, config)
+            masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config)
             lines.append(line)
     return masks, lines

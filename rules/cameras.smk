@@ -17,7 +17,7 @@ rule cameras:
     params:
         backend=camera_backend,
         video_name=transforms_video_name,
-        settings={k: v for k, v in config["cameras"].items() if k != "backend"},  # backend: its own param
+        settings=lambda w: backend_settings(camera_backend(w), config["cameras"]),  # only what its backend reads
         code=script_digest("cameras"),
     script:
         "../scripts/cameras.py"

@@ -6,6 +6,7 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
+from wildsmoke.cameras.model import backend_settings
 from wildsmoke.config import (
     SUITE_FILE,
     SUITE_STAGE_FILES,

@@ -696,3 +696,72 @@ def test_geometry_script_refuses_a_broken_dust3r_file_naming_it(tmp_path, monkey
     with pytest.raises(ValueError, match=rf"dust3r\.npz: {name} is finite at 0\.0% of its pixels"):
         _run_geometry(monkeypatch, tmp_path)
     assert not (tmp_path / "geometry.h5").exists()
+
+
+@pytest.mark.parametrize(
+    "backend, entry", [("dust3r", "cameras_from_geometry"), ("transforms", "from_transforms"), ("builtin", "builtin")]
+)
+def test_each_backend_is_passed_exactly_the_settings_it_reads(backend, entry):
+    """BACKEND_SETTINGS (what the cameras rule passes) = the ``config.X`` read by the functions of
+    wildsmoke/cameras/ that the backend's entry calls, followed by name (``config`` is every function's name for it)."""
+    import ast
+    import dataclasses
+    from pathlib import Path
+
+    import wildsmoke.cameras
+    from wildsmoke.cameras.model import BACKEND_SETTINGS, backend_settings
+
+    functions = {}
+    for file in Path(wildsmoke.cameras.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.FunctionDef):
+                functions.setdefault(node.name, []).append(node)
+    read, seen, todo = set(), set(), [entry]
+    while todo:
+        name = todo.pop()
+        if name in seen or name not in functions:
+            continue
+        seen.add(name)
+        for node in (n for f in functions[name] for n in ast.walk(f)):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "config":
+                read.add(node.attr)
+            elif isinstance(node, ast.Call):
+                todo.append(getattr(node.func, "id", getattr(node.func, "attr", None)))
+    assert read == BACKEND_SETTINGS[backend]
+    fields = {f.name for f in dataclasses.fields(CameraConfig)}
+    assert BACKEND_SETTINGS[backend] <= fields
+    assert backend_settings(backend, {"backend": "auto", **{k: 0 for k in fields}}).keys() == BACKEND_SETTINGS[backend]
+
+
+def test_cameras_script_reads_a_transforms_scenes_camera_by_the_videos_file_name(scene, tmp_path, monkeypatch):
+    import json
+
+    from tests.test_annotate import run_stage_script
+    from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
+
+    w, h = scene["w"], scene["h"]
+    angle = 2 * np.arctan(0.5 * w / 60.0)
+    entry = {"file_name": "clip.mp4", "camera_angle_x": angle, "transform_matrix": scene["gt"].tolist()}
+    (tmp_path / "info.json").write_text(json.dumps({"train_videos": [entry]}))
+    _write_frames(tmp_path, len(scene["gt"]), h, w)
+    write_h5(tmp_path / "masks.h5", {"masks": scene["masks"]}, {"stage": "test"})
+    run_stage_script(
+        monkeypatch,
+        "cameras",
+        input={
+            "frames": str(tmp_path / "frames.h5"),
+            "masks": str(tmp_path / "masks.h5"),
+            "transforms": str(tmp_path / "info.json"),
+        },
+        output={
+            "cameras": str(tmp_path / "cameras.h5"),
+            "points": str(tmp_path / "points.h5"),
+            "preview": str(tmp_path / "cameras.png"),
+        },
+        params={"backend": "transforms", "video_name": "clip.mp4", "settings": {}},
+        log={"log": str(tmp_path / "cameras.log")},
+    )
+    direct = from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
+    (c2w,) = read_h5(tmp_path / "cameras.h5", "c2w")
+    np.testing.assert_array_equal(c2w, direct.c2w)
+    assert read_attrs(tmp_path / "cameras.h5")["backend"] == "transforms"

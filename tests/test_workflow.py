@@ -196,6 +196,10 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
         "evaluate_extraction": 1,
         "views": 1,
     }
+    override.write_text("cameras: {sift_features: 500}\n")  # the built-in SfM's: a DUSt3R scene's cameras do not read it
+    assert planned(snakemake(built, TARGET, VIEWS, "-n", configs=configs)) == {}
+    override.write_text("evaluate: {view_frame_stride: 3}\n")  # the views' scores only
+    assert planned(snakemake(built, TARGET, "-n", configs=configs)) == {}
     override.write_text("visual: {copies_per_point: 2, first_frame_iterations: 10, iterations_per_frame: 3}\n")
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
     override.write_text("asset: {grid_resolution: 20}\n")

@@ -28,7 +28,7 @@ report and draw the result.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -123,6 +123,23 @@ class Cameras:
     source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     frame_points: list[np.ndarray] | None = None
     depth: np.ndarray | None = None
+
+
+# The CameraConfig fields each backend reads (tests/test_cameras.py follows the calls from each
+# backend's entry and holds these equal): the cameras rule passes a scene only its backend's, so
+# a setting of another backend does not rerun its cameras.
+_POINTS = ("min_points", "max_points", "target_points", "mask_threshold", "point_frames", "min_occupancy", "seed")
+_CONSISTENCY = ("consistency_vote", "consistency_dilate", "frame_points")
+BACKEND_SETTINGS: dict[str, frozenset[str]] = {
+    "dust3r": frozenset(_POINTS + _CONSISTENCY + ("outlier_factor", "level_world", "conf_steps")),
+    "transforms": frozenset(_POINTS + _CONSISTENCY + ("single_view_depth", "axis_views", "silhouette_shrink")),
+    "builtin": frozenset(f.name for f in fields(CameraConfig)) - {"outlier_factor", "conf_steps"},
+}
+
+
+def backend_settings(backend: str, section: dict) -> dict:
+    """The settings of config section ``cameras`` (``section``) that ``backend`` reads (:data:`BACKEND_SETTINGS`)."""
+    return {k: v for k, v in section.items() if k in BACKEND_SETTINGS[backend]}
 
 
 def check_config(config: CameraConfig) -> None:

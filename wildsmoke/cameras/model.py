@@ -1,6 +1,7 @@
 """Cameras and initial smoke points for every frame of a clip (paper Sec. 3.2, App. A.2-A.3).
 
-Pure numpy / scipy / OpenCV, no file I/O: the caller loads ``dust3r.npz`` or ``info.json``.
+Pure numpy / scipy / OpenCV, no file I/O: the caller reads ``geometry.h5`` (the geometry stage's
+import of ``dust3r.npz``) or ``info.json``.
 
 Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the OpenGL convention
 (x right, y up, the camera looks along -z), ``K (T,3,3)`` in pixels of the working size

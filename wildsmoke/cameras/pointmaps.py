@@ -4,7 +4,10 @@ The geometry stage makes this once from ``dust3r.npz`` (:mod:`wildsmoke.io.dust3
 checks the file); the masks stage completes its masks with the depth and the cameras stage
 picks its smoke points from the pointmap (:func:`wildsmoke.cameras.dust3r.cameras_from_geometry`).
 Everything here is in DUSt3R's own world flipped by F (the world that ``cameras.h5``'s
-``source_to_world`` maps to the normalised one): it needs no smoke mask. Pure numpy / OpenCV.
+``source_to_world`` maps to the normalised one): it needs no smoke mask. The depth keeps
+``conf_threshold``: the cameras stage's fallback for too few smoke points (``cameras.conf_steps``)
+lowers its own threshold only, so its ``cameras.h5`` depth may measure more pixels than this one.
+Pure numpy / OpenCV.
 """
 
 from __future__ import annotations

@@ -38,6 +38,14 @@ properties:
     description: 'Box prompt: generated from wildsmoke.clean.annotate.AnnotateConfig'
     properties:
       grabcut_iterations: {type: integer, minimum: 1, maximum: 50, default: 5, description: GrabCut iterations for a box prompt}
+  geometry:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: 'DUSt3R geometry import (paper 3.2): generated from wildsmoke.cameras.pointmaps.GeometryConfig'
+    properties:
+      conf_threshold: {type: number, minimum: 1.0, default: 2.0, description: a pointmap pixel is measured where DUSt3R's raw confidence
+          is above this}
   masks:
     type: object
     additionalProperties: false
@@ -136,8 +144,8 @@ properties:
           of max(W,H)'}
       level_world: {type: boolean, default: true, description: level "up" from the cameras' x axes (wildsmoke/cameras/model.py)}
       seed: {type: integer, minimum: 0, default: 0, description: 'random generator seed (subsampling, jitter)'}
-      conf_threshold: {type: number, minimum: 1, default: 2.0, description: keep pixels with raw DUSt3R confidence above this}
-      conf_steps: {type: integer, minimum: 0, maximum: 20, default: 6, description: 'fallback: halve (threshold - 1) this many times'}
+      conf_steps: {type: integer, minimum: 0, maximum: 20, default: 6, description: 'fallback: halve (geometry.conf_threshold - 1) this
+          many times'}
       frame_points: {type: integer, minimum: 0, maximum: 100000, default: 400, description: most surface points kept per frame (random
           subset); 0 = none}
       single_view_depth: {type: number, minimum: 0, default: 0.0, description: smoke depth (source world units) when one view cannot

@@ -33,6 +33,12 @@ def test_shipped_config_is_valid(config):
         (lambda c: c.update(extract={"dense_radiance": "haze"}), r"dense_radiance.*extract.*allowed keys"),
         (lambda c: c.update(dehaze={"reveal_method": "dust3r"}), r"dehaze\.reveal_method = 'dust3r': .*depth.*flow"),
         (lambda c: c.update(extract={"dense_reveal_method": "pose"}), r"extract\.dense_reveal_method = 'pose': .*depth.*flow"),
+        # a setting that moved is refused with the key it moved to
+        (
+            lambda c: c.update(cameras={"conf_threshold": 3.0}),
+            r"^config: cameras\.conf_threshold = 3\.0: .*now geometry\.conf_threshold",
+        ),
+        (lambda c: c.update(geometry={"conf_threshold": 0.5}), r"geometry\.conf_threshold = 0\.5: .*minimum"),
     ],
 )
 def test_schema_errors_name_key_value_and_expectation(config, edit, message):
@@ -92,7 +98,10 @@ def test_a_setting_outside_its_range_is_refused_in_the_config_and_in_the_library
 
     bad = copy.deepcopy(config)
     bad["visual"] = {"position_lr": 0.0}
-    with pytest.raises(ConfigError, match=r"^config: visual\.position_lr = 0\.0: .*less than or equal to the minimum of 0\.0 \(Adam learning rate"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^config: visual\.position_lr = 0\.0: .*less than or equal to the minimum of 0\.0 \(Adam learning rate",
+    ):
         schema_errors(bad, SCHEMA)
     with pytest.raises(ValueError, match=r"VisualConfig\.position_lr = 0\.0: expected > 0\.0"):
         VisualConfig(position_lr=0.0)

@@ -14,6 +14,7 @@ import yaml
 
 from wildsmoke.asset.grids import AssetConfig
 from wildsmoke.cameras.model import CameraConfig
+from wildsmoke.cameras.pointmaps import GeometryConfig
 from wildsmoke.clean.annotate import AnnotateConfig
 from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig
 from wildsmoke.clean.extract import ExtractConfig
@@ -35,6 +36,7 @@ DOCS_PATH = ROOT / "docs" / "config.md"
 SECTIONS = {
     "ingest": ("The clip", (IngestConfig,), {}),
     "annotate": ("Box prompt", (AnnotateConfig,), {}),
+    "geometry": ("DUSt3R geometry import (paper 3.2)", (GeometryConfig,), {}),
     "masks": ("Mask propagation (paper 3.1)", (MaskConfig,), {}),
     "cameras": ("Cameras and initial points (paper 3.2)", (CameraBackend, CameraConfig), {}),
     "views": ("Generated views (paper 3.3)", (ViewsConfig,), {}),

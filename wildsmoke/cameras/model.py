@@ -1,6 +1,7 @@
 """Cameras and initial smoke points for every frame of a clip (paper Sec. 3.2, App. A.2-A.3).
 
-Pure numpy / scipy / OpenCV, no file I/O: the caller loads ``dust3r.npz`` or ``info.json``.
+Pure numpy / scipy / OpenCV, no file I/O: the caller reads ``geometry.h5`` (the geometry stage's
+import of ``dust3r.npz``) or ``info.json``.
 
 Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the OpenGL convention
 (x right, y up, the camera looks along -z), ``K (T,3,3)`` in pixels of the working size
@@ -28,7 +29,7 @@ report and draw the result.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from wildsmoke.settings import check_settings, setting
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Settings of the camera stage. Units and ranges in the comment of each field."""
+    """Settings of the camera stage (``cameras:`` in the config)."""
 
     # -- points (all backends)
     min_points: int = setting(100, "fewest initial smoke points", minimum=1)
@@ -70,8 +71,7 @@ class CameraConfig:
     seed: int = setting(0, "random generator seed (subsampling, jitter)", minimum=0)
 
     # -- from_dust3r
-    conf_threshold: float = setting(2.0, "keep pixels with raw DUSt3R confidence above this", minimum=1)
-    conf_steps: int = setting(6, "fallback: halve (threshold - 1) this many times", minimum=0, maximum=20)
+    conf_steps: int = setting(6, "fallback: halve (geometry.conf_threshold - 1) this many times", minimum=0, maximum=20)
     frame_points: int = setting(400, "most surface points kept per frame (random subset); 0 = none", minimum=0, maximum=100000)
 
     # -- from_transforms / single-view fallback
@@ -153,3 +153,20 @@ class Cameras:
     source_to_world: np.ndarray = field(default_factory=lambda: np.eye(4))
     frame_points: list[np.ndarray] | None = None
     depth: np.ndarray | None = None
+
+
+# The CameraConfig fields each backend reads (tests/test_cameras.py follows the calls from each
+# backend's entry and holds these equal): the cameras rule passes a scene only its backend's, so
+# a setting of another backend does not rerun its cameras.
+_POINTS = ("min_points", "max_points", "target_points", "mask_threshold", "point_frames", "min_occupancy", "seed")
+_CONSISTENCY = ("consistency_vote", "consistency_dilate")
+BACKEND_SETTINGS: dict[str, frozenset[str]] = {
+    "dust3r": frozenset(_POINTS + _CONSISTENCY + ("frame_points", "outlier_factor", "level_world", "conf_steps")),
+    "transforms": frozenset(_POINTS + _CONSISTENCY + ("single_view_depth", "axis_views", "silhouette_shrink")),
+    "builtin": frozenset(f.name for f in fields(CameraConfig)) - {"frame_points", "outlier_factor", "conf_steps"},
+}
+
+
+def backend_settings(backend: str, section: dict) -> dict:
+    """The settings of config section ``cameras`` (``section``) that ``backend`` reads (:data:`BACKEND_SETTINGS`)."""
+    return {k: v for k, v in section.items() if k in BACKEND_SETTINGS[backend]}

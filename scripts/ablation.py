@@ -5,11 +5,9 @@ The rows and their scoring: wildsmoke/particles/ablation.py.
 
 import json
 
-import numpy as np
-
 from wildsmoke.config import stage_config, stage_configs
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.gt import read_gt
+from wildsmoke.io.gt import read_gt_smoke
 from wildsmoke.io.h5 import read_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -30,7 +28,7 @@ visual_config = stage_config(VisualConfig, dict(snakemake.params.visual), "visua
 train, total = snakemake.params.train, snakemake.params.total
 (points,) = read_h5(snakemake.input.points, "points")
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
-gt = read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the ablation")
+gt = read_gt_smoke(snakemake.input.gt, total, "the ablation")
 inputs = snakemake.input
 
 
@@ -40,7 +38,7 @@ def supervision_for(switches):
 
 with progress(len(ROWS) * 2 * total, "ablation") as bar:
     rows = run_ablation(
-        supervision_for, points, c2w, K, gt["smoke_input"].astype(np.float32), gt["smoke_novel"].astype(np.float32), train,
+        supervision_for, points, c2w, K, gt["smoke_input"], gt["smoke_novel"], train,
         (physical_config, pbf_config, visual_config), on_frame=lambda t: bar.update(1),
         on_row=lambda row: log.info("%s: %s", row["row"], json.dumps(row["scores"])),
     )  # fmt: skip

@@ -8,12 +8,10 @@ and the composite (render over the recovered background) against the real frames
 
 import json
 
-import numpy as np
-
 from wildsmoke.asset.evaluation import evaluate_predictions, render_predictions
 from wildsmoke.io.asset import read_cameras, read_frames_of
 from wildsmoke.io.atomic import atomic_path
-from wildsmoke.io.gt import read_gt
+from wildsmoke.io.gt import read_gt_smoke
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, set_threads, start
@@ -28,12 +26,8 @@ init(snakemake.threads)
 c2w, K, width, height, fps, train = read_cameras(snakemake.input.asset)
 frames = read_frames_of(snakemake.input.asset, "visual")
 total = len(frames)
-truth = None  # the ground truth, checked before the renders
-if "gt" in snakemake.input.keys():
-    truth = {
-        k: v.astype(np.float32)
-        for k, v in read_gt(snakemake.input.gt, ("smoke_input", "smoke_novel"), total, "the evaluate stage").items()
-    }
+# the ground truth, checked before the renders
+truth = read_gt_smoke(snakemake.input.gt, total, "the evaluate stage") if "gt" in snakemake.input.keys() else None
 
 with progress(total, "rendering") as bar:
     outputs = render_predictions(frames, c2w, K, width, height, on_frame=lambda t: bar.update(1))

@@ -1,7 +1,5 @@
 """physical: PBF particles fitted to the smoke, then simulated into the future -> physical.h5, physical.png."""
 
-import numpy as np
-
 from wildsmoke.config import stage_config, stage_configs
 from wildsmoke.core.preview import curve
 from wildsmoke.io.h5 import read_h5, write_h5
@@ -11,7 +9,7 @@ from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles.gaussians import Switches
 from wildsmoke.particles.pbf.solver import PBFConfig
-from wildsmoke.particles.physical import PhysicalConfig, train_physical
+from wildsmoke.particles.physical import PhysicalConfig, physical_file, physical_summary, train_physical
 
 log = start(snakemake.log[0], "physical", snakemake.output)
 set_threads(snakemake.threads)
@@ -30,40 +28,10 @@ supervision, fps = read_supervision(
 
 with progress(total, "physical frames") as bar:
     result = train_physical(supervision, points, fps, config, pbf_config, switches, total, on_frame=lambda t: bar.update(1))
-log.info(
-    "buoyancy %.4g (PBF units), world scale %.4g, %d particles, final loss %.4f",
-    result.buoyancy,
-    result.world_scale,
-    result.positions.shape[1],
-    float(result.losses[-1]),
-)
-if total > train:
-    log.info(
-        "future starts from the smoke's flow: mean speed %.4g world units / s (last fitted step: %.4g)",
-        float(np.linalg.norm(result.future_start_velocity, axis=1).mean()),
-        float(np.linalg.norm(result.velocities[train - 1], axis=1).mean()),
-    )
+for line in physical_summary(result, train, total):
+    log.info("%s", line)
 
 provenance = make_provenance("physical", dict(snakemake.params.items()), dict(snakemake.input.items()))
-write_h5(
-    snakemake.output.physical,
-    {
-        "positions": result.positions,
-        "velocities": result.velocities,
-        "future_start_velocity": result.future_start_velocity,
-        "losses": result.losses,
-        "frame_of_step": result.frame_of_step,
-        "buoyancy_per_frame": result.buoyancy_per_frame,
-    },
-    provenance,
-    attrs={
-        "buoyancy": result.buoyancy,
-        "world_scale": result.world_scale,
-        "render_scale": result.render_scale,
-        "kernel_radius": result.kernel_radius,
-        "train_frames": train,
-        "fps": fps,
-        "pbf_dt": pbf_config.dt,
-    },
-)
+datasets, attrs = physical_file(result, train, fps, pbf_config)
+write_h5(snakemake.output.physical, datasets, provenance, attrs=attrs)
 write_png(snakemake.output.preview, curve(result.losses.tolist()), provenance)

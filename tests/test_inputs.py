@@ -22,7 +22,7 @@ from wildsmoke.clean.dehaze.network import dehazeformer_t
 from wildsmoke.io.checkpoint import load_dehaze_weights, read_torch_checkpoint
 from wildsmoke.io.gt import GT_SHAPES, read_gt
 from wildsmoke.io.png import read_mask_folder, write_png
-from wildsmoke.io.sv4d import sv4d_files
+from wildsmoke.io.sv4d import sv4d_clips, sv4d_files
 from wildsmoke.io.transforms import RIGID_TOLERANCE, parse_transforms, read_transforms
 from wildsmoke.io.video import MIN_FRAME_SIDE_PX, read_frames
 from wildsmoke.views.schedule import clips
@@ -357,6 +357,20 @@ def test_sv4d_folder_good_and_input_view_allowed(tmp_path):
         ["000000_v001.mp4", "000000_v002.mp4"],
         ["000020_v001.mp4", "000020_v002.mp4"],
     ]
+
+
+def test_sv4d_clips_checks_every_file_first_then_decodes_a_clip_by_offset(tmp_path, monkeypatch):
+    folder = sv4d_folder(tmp_path)
+    clip_videos = sv4d_clips(folder, CLIPS, OFFSETS)
+    videos = clip_videos(20, 24)  # the last clip: its first 5 frames of each video
+    assert list(videos) == list(OFFSETS)
+    for frames in videos.values():
+        assert frames.shape == (5, 32, 32, 3) and frames.dtype == np.float32
+        assert np.allclose(frames, 200 / 255.0, atol=4 / 255.0)  # mp4v is lossy
+    (folder / "000020_v002.mp4").unlink()
+    monkeypatch.setattr(sv4d_io, "_probe", no_call("opening a video"))
+    with pytest.raises(ValueError, match="missing 1 of 4 SV4D videos"):
+        sv4d_clips(folder, CLIPS, OFFSETS)  # before any clip is asked for
 
 
 def test_sv4d_missing_folder(tmp_path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from wildsmoke.io.ply import PROPERTIES, SH_C0, read_splat_ply, write_splat_ply
+from wildsmoke.io.ply import PROPERTIES, SH_C0, read_splat_ply, write_splat_ply, write_splat_sequence
 
 
 def _gaussians(n: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -25,6 +25,16 @@ def test_round_trip_within_float32_tolerance(tmp_path):
     for name, value in gaussians.items():
         assert back[name].shape == value.shape
         assert np.allclose(back[name], value, rtol=1e-5, atol=1e-6), name  # float32 storage, ~6e-8 relative
+
+
+def test_a_sequence_is_one_file_a_frame_each_as_write_splat_ply_writes_it(tmp_path):
+    frames = [_gaussians(5, seed=1), _gaussians(0), _gaussians(3, seed=2)]
+    report = write_splat_sequence(tmp_path / "ply", frames)
+    names = ["frame.0001.ply", "frame.0002.ply", "frame.0003.ply"]
+    assert sorted(p.name for p in (tmp_path / "ply").iterdir()) == names
+    assert report == {"files": 3, "first": str(tmp_path / "ply" / names[0]), "splats": [5, 0, 3]}
+    write_splat_ply(tmp_path / "single.ply", **frames[2])
+    assert (tmp_path / "ply" / names[2]).read_bytes() == (tmp_path / "single.ply").read_bytes()
 
 
 def test_header_lists_exactly_the_standard_properties_in_order(tmp_path):

@@ -20,6 +20,7 @@ from wildsmoke.io.vdb import (
     _Stream,
     _Tree,
     read_vdb,
+    verify_vdb_sequence,
     write_vdb_sequence,
 )
 
@@ -74,6 +75,25 @@ def test_round_trip_of_a_sparse_and_an_empty_frame(tmp_path):
     world = grid.translation + (grid.index_min + [1, 2, 3]) * grid.voxel_size
     assert np.allclose(world, ORIGIN + (np.array([8 + 1, 6 + 2, 5 + 3]) + 0.5) * VOXEL)
     assert grid.values[1, 2, 3] == density[2, 9, 8, 8]
+
+
+def test_a_sequence_verified_against_what_was_written_reports_it_and_a_changed_frame_is_refused(tmp_path):
+    density, velocity = _fields()
+    paths = write_vdb_sequence(tmp_path / "vdb", density, velocity, ORIGIN, VOXEL)
+    ticks = []
+    report = verify_vdb_sequence(paths, density, velocity, ORIGIN, VOXEL, on_file=ticks.append)
+    assert report == {
+        "files": 3,
+        "first": str(paths[0]),
+        "voxel_size": VOXEL,
+        "origin": ORIGIN.tolist(),
+        "max_value_error": {"density": 0.0, "vel": 0.0},
+    }
+    assert ticks == [1, 1, 1]
+    changed = density.copy()
+    changed[2, 9, 8, 8] += 0.25
+    with pytest.raises(ValueError, match="density.0003.vdb: grid density read back differs"):
+        verify_vdb_sequence(paths, changed, velocity, ORIGIN, VOXEL)
 
 
 def test_reads_pyopenvdb_level_sets_half_floats_tiles_and_scale_maps(tmp_path):

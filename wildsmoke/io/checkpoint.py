@@ -1,4 +1,4 @@
-"""Reading a torch checkpoint file (the official DehazeFormer weights, ``dehaze: {weights: ...}``)."""
+"""Torch checkpoint files: reading the official DehazeFormer weights (``dehaze: {weights: ...}``), writing the fine-tuned one."""
 
 import os
 import pickle
@@ -6,6 +6,8 @@ import re
 from pathlib import Path
 
 import torch
+
+from wildsmoke.io.atomic import atomic_path
 
 ZIP_SIGNATURE = b"PK\x03\x04"  # torch.save's format since torch 1.6
 PICKLE_PROTOCOL_2 = b"\x80"  # legacy torch files are pickles, protocol 2 or later
@@ -69,3 +71,9 @@ def load_dehaze_weights(model: torch.nn.Module, path: str | os.PathLike) -> None
         load_official_weights(model, raw)
     except ValueError as error:
         raise ValueError(f"{path}: {error}") from None
+
+
+def write_dehaze_model(path: str | os.PathLike, model: torch.nn.Module, provenance: dict, losses: list[float]) -> None:
+    """The fine-tuned network, atomically: ``{"state_dict", "provenance", "losses"}`` by torch.save."""
+    with atomic_path(path) as tmp:
+        torch.save({"state_dict": model.state_dict(), "provenance": provenance, "losses": losses}, tmp)

@@ -113,3 +113,8 @@ def read_gt(
                 array = array[:frames]
             out[name] = array
     return out
+
+
+def read_gt_smoke(path: str | os.PathLike, frames: int, purpose: str) -> dict[str, np.ndarray]:
+    """The true smoke at the input and at the novel view, ``smoke_input`` and ``smoke_novel`` (T,H,W) float32, checked."""
+    return {k: v.astype(np.float32) for k, v in read_gt(path, ("smoke_input", "smoke_novel"), frames, purpose).items()}

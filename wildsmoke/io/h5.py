@@ -77,6 +77,15 @@ def split_rows(values: np.ndarray, offsets: np.ndarray) -> list[np.ndarray]:
     return [values[offsets[t] : offsets[t + 1]] for t in range(len(offsets) - 1)]
 
 
+def read_points(path: str | os.PathLike) -> tuple[np.ndarray, list[np.ndarray] | None]:
+    """A ``points.h5``'s ``points`` (N,3) and, where the cameras backend measured them, each frame's own (P_t,3), else None."""
+    (points,) = read_h5(path, "points")
+    if "frame_points" not in dataset_names(path):
+        return points, None
+    surface, offsets = read_h5(path, "frame_points", "frame_offsets")
+    return points, split_rows(surface, offsets)
+
+
 def dataset_names(path: str | os.PathLike) -> set[str]:
     """Names of the root datasets of ``path`` (to read the optional ones that are there)."""
     with open_h5(path) as f:

@@ -81,6 +81,23 @@ def write_splat_ply(
         tmp.write_bytes(("\n".join(header) + "\n").encode("ascii") + HEADER_END + data.tobytes())
 
 
+def write_splat_sequence(folder: str | os.PathLike, frames: list[dict[str, np.ndarray]]) -> dict:
+    """``folder/frame.0001.ply``, ... one a frame (dicts of positions, colors, scales, opacities, rotations, as
+    :func:`write_splat_ply` takes them) -> the export report's entry: files, first, splats a frame."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for t, frame in enumerate(frames):
+        write_splat_ply(
+            folder / f"frame.{t + 1:04d}.ply",
+            frame["positions"],
+            frame["colors"],
+            frame["scales"],
+            frame["opacities"],
+            frame["rotations"],
+        )
+    return {"files": len(frames), "first": str(folder / "frame.0001.ply"), "splats": [len(f["positions"]) for f in frames]}
+
+
 def read_splat_ply(path: str | os.PathLike) -> dict:
     """A splat .ply's Gaussians, activations undone: positions (N,3), colors (N,) (grey: the mean of the
     three f_dc channels), scales (N,3), opacities (N,), rotations (N,4) as stored; plus ``properties``,

@@ -8,12 +8,14 @@ is allowed and not read.
 
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from wildsmoke.io.listing import LISTED, few
-from wildsmoke.io.video import MIN_FRAME_SIDE_PX
+from wildsmoke.io.video import MIN_FRAME_SIDE_PX, read_frames
 
 SV4D_NAME = re.compile(r"^(\d{6})_v(\d{3})\.mp4$")
 INPUT_VIEW = 0  # v000: the conditioning (input) view, not one of the generated offsets
@@ -104,3 +106,20 @@ def sv4d_files(folder: str | os.PathLike, clips: list[tuple[int, int]], offsets:
             _probe(path, last - first + 1)
         out[first] = paths
     return out
+
+
+def sv4d_clips(
+    folder: str | os.PathLike, clips: list[tuple[int, int]], offsets: tuple[float, ...]
+) -> Callable[[int, int], dict[float, np.ndarray]]:
+    """``clip_videos`` for :func:`wildsmoke.views.sv4d.import_clips`, every file checked first (:func:`sv4d_files`).
+
+    ``clip_videos(first, last)`` decodes the clip starting at ``first``: ``{offset: (last - first + 1, h, w, 3)}``
+    RGB float32 in [0, 1].
+    """
+    files = sv4d_files(folder, clips, offsets)
+
+    def clip_videos(first: int, last: int) -> dict[float, np.ndarray]:
+        decoded = {offset: read_frames(path, last - first + 1)[0] for offset, path in zip(offsets, files[first])}
+        return {offset: frames.astype(np.float32) / 255.0 for offset, frames in decoded.items()}
+
+    return clip_videos

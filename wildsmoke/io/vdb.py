@@ -13,6 +13,7 @@ import struct
 import subprocess
 import tempfile
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -157,6 +158,33 @@ def verify_vdb_file(
             "active_voxels": int(grid.active.sum()) if grid.values.size else 0,
         }
     return report
+
+
+def verify_vdb_sequence(
+    paths: list[Path],
+    density: np.ndarray,
+    velocity: np.ndarray,
+    origin: np.ndarray,
+    voxel_size: float,
+    on_file: Callable[[int], object] | None = None,
+) -> dict:
+    """:func:`verify_vdb_file` on each of ``paths`` (frame t of ``density`` (S,X,Y,Z), ``velocity`` (S,X,Y,Z,3))
+    -> the export report's entry: files, first, voxel_size, origin, the largest value error of each grid.
+    ``on_file(1)`` is called after each file."""
+    worst = {"density": 0.0, "vel": 0.0}
+    for t, path in enumerate(paths):
+        checked = verify_vdb_file(path, density[t], velocity[t], origin, voxel_size)
+        for grid in worst:
+            worst[grid] = max(worst[grid], checked[grid]["value_error"])
+        if on_file is not None:
+            on_file(1)
+    return {
+        "files": len(paths),
+        "first": str(paths[0]),
+        "voxel_size": voxel_size,
+        "origin": np.asarray(origin).tolist(),
+        "max_value_error": worst,
+    }
 
 
 @dataclass(frozen=True)

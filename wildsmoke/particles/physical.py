@@ -176,6 +176,43 @@ class PhysicalResult:
     frame_of_step: np.ndarray  # (steps,)
 
 
+def physical_summary(result: PhysicalResult, train: int, total: int) -> list[str]:
+    """Lines for the log: the fitted buoyancy, scale and loss; with a future, the speed it starts from."""
+    lines = [
+        f"buoyancy {result.buoyancy:.4g} (PBF units), world scale {result.world_scale:.4g}, "
+        f"{result.positions.shape[1]} particles, final loss {float(result.losses[-1]):.4f}"
+    ]
+    if total > train:
+        lines.append(
+            "future starts from the smoke's flow: mean speed "
+            f"{float(np.linalg.norm(result.future_start_velocity, axis=1).mean()):.4g} world units / s "
+            f"(last fitted step: {float(np.linalg.norm(result.velocities[train - 1], axis=1).mean()):.4g})"
+        )
+    return lines
+
+
+def physical_file(result: PhysicalResult, train: int, fps: float, pbf_config: PBFConfig) -> tuple[dict, dict]:
+    """The datasets and attributes of ``physical.h5`` (formats: io/formats.py)."""
+    datasets = {
+        "positions": result.positions,
+        "velocities": result.velocities,
+        "future_start_velocity": result.future_start_velocity,
+        "losses": result.losses,
+        "frame_of_step": result.frame_of_step,
+        "buoyancy_per_frame": result.buoyancy_per_frame,
+    }
+    attrs = {
+        "buoyancy": result.buoyancy,
+        "world_scale": result.world_scale,
+        "render_scale": result.render_scale,
+        "kernel_radius": result.kernel_radius,
+        "train_frames": train,
+        "fps": fps,
+        "pbf_dt": pbf_config.dt,
+    }
+    return datasets, attrs
+
+
 def _across_sight(velocity: np.ndarray, positions: np.ndarray, c2w: np.ndarray) -> np.ndarray:
     """Velocities (M,3): the part of ``velocity`` across each point's line of sight from camera ``c2w``."""
     sight = positions - c2w[:3, 3]

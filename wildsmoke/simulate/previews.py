@@ -4,10 +4,13 @@ Pure numpy / torch (the renders are :func:`wildsmoke.render.volume.render_densit
 """
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
+from wildsmoke.core.preview import letterbox, strip
 from wildsmoke.render.volume import render_density
+from wildsmoke.simulate.scenarios import Scenario, top_view
 
 PREVIEW_FRAMES = 48  # states shown in each MP4
 PREVIEW_LONG_SIDE = 256  # px of the camera render's long side
@@ -45,3 +48,35 @@ def camera_previews(
             progress(1)
     renders = np.stack(renders)
     return renders / max(float(renders.max()), BRIGHTNESS_FLOOR)
+
+
+class Previews(NamedTuple):
+    """A run's previews: ``camera`` (S,h,w) and ``top`` (S,Y,X) in [0, 1], both at ``fps``; ``strip`` the two side by side."""
+
+    camera: np.ndarray
+    top: np.ndarray
+    fps: float
+    strip: np.ndarray
+
+
+def simulation_previews(
+    result: dict,
+    scenario: Scenario,
+    shown: np.ndarray,
+    c2w: np.ndarray,
+    k: np.ndarray,
+    width: int,
+    height: int,
+    fps: float,
+    progress: Callable[[int], object] | None = None,
+) -> Previews:
+    """The states ``shown`` of a :func:`wildsmoke.simulate.scenarios.run` result from camera ``c2w``, ``k`` and from the top.
+
+    The MP4s play in the simulation's own time: ``fps`` is the video's, scaled by the states shown
+    per simulated frame. ``progress(1)`` is called after each camera render.
+    """
+    density, origin, voxel = result["density"], result["origin"], result["voxel_size"]
+    camera = camera_previews(density, origin, voxel, c2w, k, width, height, shown, progress)
+    top = top_view(density[shown], scenario.obstacle)
+    preview_fps = fps * (len(shown) - 1) / (scenario.steps * scenario.dt)
+    return Previews(camera, top, preview_fps, strip([camera, letterbox(top, *camera.shape[1:])]))

@@ -8,6 +8,7 @@ and radii are cells. The simulation grid is the asset's grid with ``padding`` ce
 added on every side, so the smoke has room to move; its origin moves out by as much.
 """
 
+import json
 import math
 from dataclasses import dataclass, field
 
@@ -18,6 +19,7 @@ from wildsmoke.simulate.eulerian.state import Effects, SolverConfig, Sphere
 
 DISPLAY_FLOOR = 1e-6  # previews are divided by their maximum, floored here
 OUTLINE_HALF_WIDTH = 0.5  # cells: pixels this close to an obstacle's rim are drawn as its outline
+LAYOUT = "cell (i,j,k) centre = origin + (i+0.5, j+0.5, k+0.5) * voxel_size; y up"  # the asset grid's, io/asset.py
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,10 @@ class Scenario:
             obstacle=Obstacle(tuple(obstacle["centre"]), obstacle.get("radius", Obstacle.radius)) if obstacle else None,
             solver=SolverConfig(**settings.get("solver", {})),
         )
+
+    def start_frame(self, train_frames: int) -> int:
+        """The asset frame the simulation starts from: ``frame``, or the last of ``train_frames``."""
+        return train_frames - 1 if self.frame is None else self.frame
 
 
 def pad_grids(
@@ -178,3 +184,39 @@ def cfl_summary(cfl: np.ndarray, substeps: np.ndarray) -> str:
         if math.isfinite(worst)
         else "CFL not finite"
     )
+
+
+def run_summary(result: dict) -> list[str]:
+    """Lines for the log on a :func:`run` result: grid, operators, CFL, CG iterations; the density sum at start and end."""
+    density, iterations = result["density"], result["cg_iterations"]
+    mass = density.reshape(len(density), -1).sum(axis=1)
+    return [
+        f"grid {density.shape[1:]}, operators {result['operators']}; {cfl_summary(result['cfl'], result['substeps'])}; "
+        f"CG iterations per step median {int(np.median(iterations))}, max {int(iterations.max())}",
+        f"density sum: start {mass[0]:.6g}, end {mass[-1]:.6g}",
+    ]
+
+
+def simulation_file(result: dict, scenario: Scenario, start_frame: int, fps: float) -> tuple[dict, dict]:
+    """The datasets and root attributes of ``sim/{scenario}.h5`` (formats: io/formats.py) for a :func:`run` result."""
+    effects = result["effects"]
+    datasets = {
+        "density": result["density"],
+        "velocity": result["velocity"].astype(np.float32),
+        "cg_iterations": result["cg_iterations"],
+        "substeps": result["substeps"],
+        "cfl": result["cfl"],
+    }
+    attrs = {
+        "origin": result["origin"],
+        "voxel_size": result["voxel_size"],
+        "layout": LAYOUT,
+        "up_axis": "y",
+        "fps": fps,
+        "start_frame": start_frame,
+        "steps": scenario.steps,
+        "dt_frames": scenario.dt,
+        "operators": json.dumps(result["operators"]),
+        "buoyancy_cells_per_frame2": -1.0 if effects.buoyancy is None else effects.buoyancy,
+    }
+    return datasets, attrs

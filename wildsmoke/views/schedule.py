@@ -143,3 +143,19 @@ def frame_weights(total: int, length: int = 21, decay: float = 0.02, min_weight:
         t0[first : last + 1] = first  # a later clip overwrites the frame it shares with this one
     t = np.arange(total)
     return (min_weight + (1.0 - min_weight) * np.exp(-decay * (t - t0))).astype(np.float32)
+
+
+def views_file(views: Views, config: ViewsConfig, backend: str) -> tuple[dict, dict]:
+    """The datasets and attributes of ``views.h5`` (formats: io/formats.py): the views, their cameras and loss weights."""
+    total = len(views.images)
+    weights = np.repeat(
+        frame_weights(total, config.clip_length, config.decay, config.min_weight)[:, None], len(config.offsets), axis=1
+    )
+    datasets = {
+        "images": views.images,
+        "alpha": views.alpha,
+        "c2w": views.c2w,
+        "azimuth_deg": np.asarray(config.offsets, np.float32),
+        "weights": weights.astype(np.float32),
+    }
+    return datasets, {"backend": backend, "clip_length": config.clip_length, "elevation_deg": config.elevation_deg}

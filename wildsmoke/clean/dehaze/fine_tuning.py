@@ -30,6 +30,7 @@ from wildsmoke.clean.reveal import (
     smoke_free,
 )
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
+from wildsmoke.core.preview import overlay
 
 # --- named constants (thresholds and guards) -------------------------------------------
 # Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
@@ -198,6 +199,11 @@ def coarse_opacity(frames: np.ndarray, masks: np.ndarray, A: np.ndarray, config:
 
 
 # --- fine-tuning on synthetic blends ------------------------------------------------------------------
+def working_device() -> torch.device:
+    """Where the network is fine-tuned and run: the GPU where torch sees one, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
 def _to_net(images: np.ndarray, device: torch.device) -> torch.Tensor:
     """``(B, H, W, 3)`` in [0, 1] -> ``(B, 3, H, W)`` in the network's [-1, 1]."""
     return torch.from_numpy(np.ascontiguousarray(images)).to(device).permute(0, 3, 1, 2) * 2.0 - 1.0
@@ -411,3 +417,11 @@ def blend_revealed(
             revealed = align_to_frames(frames, revealed, hidden.found, config.reveal_align_px)
     blend = combine_backgrounds(frames, masks, network_background, revealed, hidden.found, weight)
     return RevealedBackground(blend, revealed, hidden.found, hidden.summary())
+
+
+def preview_rows(frames: np.ndarray, network_background: np.ndarray, blended: RevealedBackground | None) -> list[np.ndarray]:
+    """The dehaze preview's rows: the frames, the network's background and, with a reveal, what it found (tinted), the blend."""
+    rows = [frames, network_background]
+    if blended is not None:
+        rows += [overlay(blended.revealed, blended.found), blended.background]
+    return rows

@@ -25,12 +25,6 @@ include: "rules/export.smk"
 include: "rules/suite.smk"
 
 
-# A --cache run takes results from the between-workflow cache, where Snakemake allows no
-# benchmark (rules/common.smk).
-if CACHING:
-    drop_benchmarks(workflow.rules)
-
-
 rule all:
     """The asset, its evaluation and its export (with every scenario simulated) for every scene; stage metrics where it has ground truth."""
     default_target: True

@@ -4,7 +4,7 @@
 
 Runs the real workflow (default settings) in a fresh copy of the checkout, so nothing is
 reused from earlier runs: `snakemake --cores 2 results/{scene}/metrics.json`. Writes
-bench/results/asset.{json,md}: per-stage seconds (Snakemake benchmarks), wall time, and the
+bench/results/asset.{json,md}: per-stage seconds (the time each stage's log ends with), wall time, and the
 evaluate stage's metrics (PSNR / SSIM, all-black PSNR for scale).
 """
 

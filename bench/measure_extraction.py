@@ -14,7 +14,6 @@ Writes a JSON and a Markdown table.
 """
 
 import argparse
-import csv
 import json
 import os
 import shutil
@@ -79,13 +78,14 @@ def scene_entry(name: str, dust3r: bool = True) -> dict:
 
 
 def stage_seconds(workdir: Path, scene: str, stages: list[str] = STAGES) -> dict:
-    """Seconds of each stage's Snakemake benchmark for ``scene`` (stages without one are left out)."""
+    """Wall seconds of each stage for ``scene``, from the time its log ends with (stages without one are left out)."""
+    from wildsmoke.io.runlog import logged_usage
+
     times = {}
     for stage in stages:
-        path = workdir / "benchmarks" / scene / f"{stage}.tsv"
-        if path.exists():
-            with open(path) as handle:
-                times[stage] = float(next(csv.DictReader(handle, delimiter="\t"))["s"])
+        usage = logged_usage(workdir / "logs" / scene / f"{stage}.log")
+        if usage is not None:
+            times[stage] = usage["s"]
     return times
 
 

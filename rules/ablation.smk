@@ -12,8 +12,6 @@ rule ablation:
         json="results/{scene}/ablation.json",
     log:
         "logs/{scene}/ablation.log",
-    benchmark:
-        "benchmarks/{scene}/ablation.tsv"
     threads: 1
     params:
         physical=config["physical"],

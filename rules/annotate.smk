@@ -8,8 +8,6 @@ rule annotate:
         preview="results/{scene}/reference_overlay.png",
     log:
         "logs/{scene}/annotate.log",
-    benchmark:
-        "benchmarks/{scene}/annotate.tsv"
     cache: CACHING
     threads: 1
     params:

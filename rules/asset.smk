@@ -9,8 +9,6 @@ rule asset:
         preview="results/{scene}/asset.png",
     log:
         "logs/{scene}/asset.log",
-    benchmark:
-        "benchmarks/{scene}/asset.tsv"
     cache: CACHING
     threads: 1
     params:

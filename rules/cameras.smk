@@ -10,8 +10,6 @@ rule cameras:
         preview="results/{scene}/cameras.png",
     log:
         "logs/{scene}/cameras.log",
-    benchmark:
-        "benchmarks/{scene}/cameras.tsv"
     cache: CACHING
     threads: 1
     params:

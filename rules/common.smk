@@ -33,17 +33,11 @@ SCENES = config["scenes"]
 SUITE = config["suite"]
 
 # Stage results are shared between workflows (scenes, checkouts) through Snakemake's
-# between-workflow cache when a run asks for it with --cache. Snakemake refuses a benchmark
-# on a cache-eligible rule (a result taken from the cache has no timing), so a run is either
-# cached (rules eligible, benchmarks dropped) or benchmarked (no rule eligible).
+# between-workflow cache when a run asks for it with --cache; only then are the rules eligible
+# (otherwise Snakemake warns once per rule). Snakemake refuses a benchmark on a cache-eligible
+# rule, so the rules declare none; each stage's log ends with its time and memory instead
+# (wildsmoke/io/runlog.py).
 CACHING = workflow.workflow_settings is not None and workflow.workflow_settings.cache is not None
-
-
-def drop_benchmarks(rules):
-    """For a --cache run: remove the benchmark of every cache-eligible rule."""
-    for eligible in rules:
-        if eligible.cache and eligible.cache.output:
-            eligible._benchmark = None
 
 
 wildcard_constraints:

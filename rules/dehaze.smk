@@ -12,8 +12,6 @@ rule dehaze:
         curve="results/{scene}/dehaze/loss.png",
     log:
         "logs/{scene}/dehaze.log",
-    benchmark:
-        "benchmarks/{scene}/dehaze.tsv"
     cache: CACHING
     threads: 1
     params:

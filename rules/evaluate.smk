@@ -8,8 +8,6 @@ rule evaluate_extraction:
         metrics="results/{scene}/extraction_metrics.json",
     log:
         "logs/{scene}/evaluate_extraction.log",
-    benchmark:
-        "benchmarks/{scene}/evaluate_extraction.tsv"
     threads: 1
     params:
         settings=config["evaluate"],
@@ -29,8 +27,6 @@ rule evaluate_cameras:
         metrics="results/{scene}/camera_metrics.json",
     log:
         "logs/{scene}/evaluate_cameras.log",
-    benchmark:
-        "benchmarks/{scene}/evaluate_cameras.tsv"
     threads: 1
     params:
         code=script_digest("evaluate_cameras"),
@@ -49,8 +45,6 @@ rule evaluate_views:
         metrics="results/{scene}/view_metrics.json",
     log:
         "logs/{scene}/evaluate_views.log",
-    benchmark:
-        "benchmarks/{scene}/evaluate_views.tsv"
     threads: 1
     params:
         frame_stride=config["evaluate"]["view_frame_stride"],
@@ -73,8 +67,6 @@ rule evaluate:
         novel_movie="results/{scene}/novel_view.mp4",
     log:
         "logs/{scene}/evaluate.log",
-    benchmark:
-        "benchmarks/{scene}/evaluate.tsv"
     threads: 1
     params:
         code=script_digest("evaluate"),

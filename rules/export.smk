@@ -9,8 +9,6 @@ rule export:
         ply=directory("results/{scene}/ply"),
     log:
         "logs/{scene}/export.log",
-    benchmark:
-        "benchmarks/{scene}/export.tsv"
     threads: 1
     params:
         code=script_digest("export"),

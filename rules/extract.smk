@@ -7,8 +7,6 @@ rule extract:
         preview="results/{scene}/smoke.png",
     log:
         "logs/{scene}/extract.log",
-    benchmark:
-        "benchmarks/{scene}/extract.tsv"
     cache: CACHING
     threads: 1
     params:

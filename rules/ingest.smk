@@ -7,8 +7,6 @@ rule ingest:
         preview="results/{scene}/frames.png",
     log:
         "logs/{scene}/ingest.log",
-    benchmark:
-        "benchmarks/{scene}/ingest.tsv"
     cache: CACHING
     threads: 1
     params:

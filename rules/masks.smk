@@ -12,8 +12,6 @@ checkpoint masks:
         preview="results/{scene}/masks.png",
     log:
         "logs/{scene}/masks.log",
-    benchmark:
-        "benchmarks/{scene}/masks.tsv"
     cache: CACHING
     threads: 1
     params:

@@ -11,8 +11,6 @@ rule physical:
         preview="results/{scene}/physical.png",
     log:
         "logs/{scene}/physical.log",
-    benchmark:
-        "benchmarks/{scene}/physical.tsv"
     cache: CACHING
     threads: 1
     params:

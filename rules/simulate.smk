@@ -9,8 +9,6 @@ rule simulate:
         preview="results/{scene}/sim/{scenario}.png",
     log:
         "logs/{scene}/simulate_{scenario}.log",
-    benchmark:
-        "benchmarks/{scene}/simulate_{scenario}.tsv"
     cache: CACHING
     threads: 2
     params:

@@ -12,8 +12,6 @@ rule synthesize:
         scene=SUITE_FILE.format(name="{name}", file="scene.yaml"),
     log:
         "logs/synthetic/{name}/synthesize.log",
-    benchmark:
-        "benchmarks/synthetic/{name}/synthesize.tsv"
     threads: 1
     params:
         settings=lambda w: SUITE[w.name],
@@ -32,8 +30,6 @@ rule suite_report:
         json="results/suite/suite.json",
     log:
         "logs/suite/suite_report.log",
-    benchmark:
-        "benchmarks/suite/suite_report.tsv"
     threads: 1
     params:
         stages=list(SUITE_STAGE_FILES),
@@ -55,8 +51,6 @@ rule suite_extraction_report:
         json="results/suite/extraction.json",
     log:
         "logs/suite/suite_extraction_report.log",
-    benchmark:
-        "benchmarks/suite/suite_extraction_report.tsv"
     threads: 1
     params:
         stages=["extraction"],

@@ -10,8 +10,6 @@ rule views:
         preview="results/{scene}/views.png",
     log:
         "logs/{scene}/views.log",
-    benchmark:
-        "benchmarks/{scene}/views.tsv"
     cache: CACHING
     threads: 1
     params:

@@ -12,8 +12,6 @@ rule visual:
         preview="results/{scene}/visual.png",
     log:
         "logs/{scene}/visual.log",
-    benchmark:
-        "benchmarks/{scene}/visual.tsv"
     cache: CACHING
     threads: 1
     params:

@@ -21,7 +21,7 @@ from tests.test_workflow import checkout, run, snakemake
 from wildsmoke.io.atomic import stale_temporaries
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.integrity import ReadCheck, h5_problem, png_problem
-from wildsmoke.io.runlog import sweep_stale_temporaries
+from wildsmoke.io.runlog import logged_usage, sweep_stale_temporaries
 
 GONE_WITHIN_S = 15.0  # a stage script must be gone this long after its snakemake died (watcher + unwinding)
 
@@ -54,6 +54,30 @@ def test_sweep_removes_only_the_temp_files_of_the_given_outputs(tmp_path):
     assert sweep_stale_temporaries([output, tmp_path / "missing" / "x.h5"]) == sorted(stale)
     assert not any(p.exists() for p in stale) and all(p.exists() for p in kept) and output.read_bytes() == b"good"
     assert other.exists() is False and stale_temporaries(other) == [kept[0]]
+
+
+STAGE = textwrap.dedent("""
+    import sys
+    from wildsmoke.io.runlog import start
+    log = start(sys.argv[1], "stage")
+    log.info("working: %d", sum(range(10**6)))
+    if sys.argv[2] == "fails":
+        raise ValueError("bad input")
+""")
+
+
+@pytest.mark.parametrize("ending", ["succeeds", "fails"])
+def test_a_stage_log_ends_with_the_jobs_time_and_memory(tmp_path, ending):
+    """The rules have no benchmark: (Snakemake forbids one with --cache); the log's last line stands in for it."""
+    log = tmp_path / "logs" / "stage.log"
+    done = subprocess.run(
+        [sys.executable, "-c", STAGE, str(log), ending], cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True
+    )
+    assert done.returncode == (0 if ending == "succeeds" else 1)
+    usage = logged_usage(log)
+    assert usage is not None and usage["s"] >= 0 and usage["cpu_s"] > 0 and usage["max_rss_mib"] > 1
+    assert log.read_text().splitlines()[-1].endswith(" MiB")
+    assert logged_usage(tmp_path / "logs" / "other.log") is None
 
 
 CHILD = textwrap.dedent("""

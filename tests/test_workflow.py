@@ -1,6 +1,6 @@
 """The real DAG on the toy scene: content-addressed stages, provenance, the between-workflow cache.
 
-Each test module run makes the toy scene's clean smoke twice (once benchmarked, once through
+Each test module run makes the toy scene's clean smoke twice (once run, once taken from
 the cache) in copies of this checkout, with a short dehazing fine-tune (tests/fast.yaml).
 """
 
@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO
+from wildsmoke.io.runlog import logged_usage
 
 SHIPPED = ["Snakefile", "rules", "scripts", "schemas", "profiles", "wildsmoke", "config.yaml", "data/toy", "tests/fast.yaml"]
 TARGET = "results/toy/extraction_metrics.json"
@@ -83,10 +84,10 @@ def built(tmp_path_factory):
     return root
 
 
-def test_first_run_makes_every_stage_with_logs_benchmarks_and_previews(built):
+def test_first_run_makes_every_stage_with_logs_timings_and_previews(built):
     for stage in ALL_STAGES:
-        assert (built / "logs" / "toy" / f"{stage}.log").exists(), stage
-        assert (built / "benchmarks" / "toy" / f"{stage}.tsv").exists(), stage
+        usage = logged_usage(built / "logs" / "toy" / f"{stage}.log")
+        assert usage is not None and usage["s"] > 0 and usage["max_rss_mib"] > 0, stage
     for preview in [
         "frames.png",
         "reference_overlay.png",

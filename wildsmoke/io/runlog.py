@@ -2,16 +2,23 @@
 
 Every stage script calls :func:`start` first. It sends stderr (and so tqdm and tracebacks) to the
 rule's log, makes the script end when the snakemake that started it dies (a ``kill -9`` of
-snakemake would otherwise leave it running as an orphan that writes its outputs later), and
-sweeps the temporary files an interrupted earlier run of the rule left beside its outputs.
+snakemake would otherwise leave it running as an orphan that writes its outputs later), sweeps
+the temporary files an interrupted earlier run of the rule left beside its outputs, and ends the
+log with the job's time and memory (:data:`USAGE`, read back by :func:`logged_usage`). The rules
+have no ``benchmark:``: Snakemake forbids one on a rule eligible for the between-workflow cache
+(``--cache``), and a result taken from the cache runs no script, so its log stays empty.
 """
 
+import atexit
 import logging
 import os
+import re
+import resource
 import select
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 import tqdm
@@ -21,6 +28,8 @@ from wildsmoke.io.atomic import stale_temporaries
 PARENT_POLL_S = 0.5  # where pidfd is missing: how often the script checks that its snakemake still runs
 EXIT_GRACE_S = 10.0  # after the workflow died: time for the main thread to unwind (temp files removed) before a hard exit
 SIGTERM_STATUS = 128 + signal.SIGTERM  # the shell's status for a process ended by SIGTERM
+USAGE = "ran %.2f s wall, %.2f s CPU; peak resident memory %.1f MiB"  # the log's last line, written at exit
+USAGE_LINE = re.compile(r"ran (?P<s>[0-9.]+) s wall, (?P<cpu_s>[0-9.]+) s CPU; peak resident memory (?P<max_rss_mib>[0-9.]+) MiB")
 
 
 def start(log_path: str | os.PathLike, stage: str, outputs=()) -> logging.Logger:
@@ -44,10 +53,27 @@ def start(log_path: str | os.PathLike, stage: str, outputs=()) -> logging.Logger
         sys.__excepthook__(kind, error, trace)
 
     sys.excepthook = report
+    began = time.perf_counter()
+    atexit.register(lambda: log.info(USAGE, *usage(began)))  # runs before logging's own exit handler closes the log
     end_with_parent(log)
     for stale in sweep_stale_temporaries(outputs):
         log.info("removed %s, left by an interrupted run", stale)
     return log
+
+
+def usage(began: float) -> tuple[float, float, float]:
+    """Wall seconds since ``began`` (``time.perf_counter``); CPU seconds and peak resident MiB of this process and the
+    children it waited for (the VDB writer): their sum, and the larger peak. Wall time counts from start(), after the imports."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    return time.perf_counter() - began, cpu, max(own.ru_maxrss, children.ru_maxrss) / 1024.0  # ru_maxrss: KiB on Linux
+
+
+def logged_usage(log_path: str | os.PathLike) -> dict[str, float] | None:
+    """``{"s", "cpu_s", "max_rss_mib"}`` from a stage log's :data:`USAGE` line; None where it has none (not run, or cut short)."""
+    path = Path(log_path)
+    matches = USAGE_LINE.findall(path.read_text()) if path.is_file() else []
+    return None if not matches else dict(zip(("s", "cpu_s", "max_rss_mib"), map(float, matches[-1])))
 
 
 def end_with_parent(log: logging.Logger) -> None:

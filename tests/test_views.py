@@ -10,7 +10,7 @@ from scipy.ndimage import map_coordinates
 from tests.conftest import SHARED_DATA
 from wildsmoke.core.imaging import resize_stack
 from wildsmoke.core.metrics import psnr
-from wildsmoke.render.volume import SHADING_AMBIENT, SHADING_LIGHT, fit_shading, light_transmittance, render_density
+from wildsmoke.render.volume import fit_shading, light_transmittance, render_density
 from wildsmoke.views.lift import MIN_FRAME_POINTS, builtin
 from wildsmoke.views.schedule import ViewsConfig, clips, frame_weights, orbit_pose
 from wildsmoke.views.scores import contact_sheet, view_scores
@@ -428,18 +428,35 @@ def gt_points(gt, count=200, seed=0):
     return gt["grid_lo"] + (pick + rng.random(pick.shape)) * float(gt["voxel"])
 
 
+# SHADING_LIGHT and SHADING_AMBIENT were fitted on dev_light's input frames, so a refit there only
+# restates them. toy (light smoke, seed 1) and dev_dense (dense smoke, seed 3) come from the same
+# independent generator (../shared/data/README.md) and were not used for the fit: they measure how
+# the constants carry over. Our own generator (wildsmoke/suite/synthetic.py) cannot: it renders with
+# render_density and these very constants. Floors (opacity, smoke PSNR, dB) about 3 dB under what
+# 2177105 measured on the frames below: toy 57.7 / 53.5, dev_dense 46.6 / 38.9; the best flat grey
+# (one radiance per unit opacity, no self-shadowing) scores 38.3 and 30.5.
+HELD_OUT_FLOORS = {"toy": (54.0, 50.0), "dev_dense": (43.0, 35.5)}
+SHADOW_GAIN_DB = 6.0  # the top-light shadowing must beat the best flat grey by this much (15.2 and 8.3 dB measured)
+
+
 @pytest.mark.slow
-def test_render_density_reproduces_dev_light_input(dev_light):
-    gt = dev_light
-    frames = range(0, len(gt["c2w"]), 8)
+@pytest.mark.parametrize("scene", sorted(HELD_OUT_FLOORS))
+def test_render_density_shading_fitted_on_dev_light_reproduces_other_scenes(scene):
+    path = SHARED_DATA / scene / "gt.npz"
+    if not path.exists():
+        pytest.skip(f"{path} not found")
+    gt = dict(np.load(path))
+    frames = list(range(0, len(gt["c2w"]), 8))
     h, w = gt["alpha_input"].shape[1:]
     args = (gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"]))
-    renders = [render_density(gt["density"][t], *args, gt["c2w"][t], gt["K"], h, w, light=1.0, ambient=0.0) for t in frames]
-    key, alpha = np.array([r[0] for r in renders]), np.array([r[1] for r in renders])
-    light, ambient = fit_shading(key, alpha, gt["smoke_input"][frames].astype(np.float32))
-    assert psnr(alpha, gt["alpha_input"][frames].astype(np.float32)) > 50.0
-    assert psnr(light * key + ambient * alpha, gt["smoke_input"][frames].astype(np.float32)) > 45.0
-    assert (light, ambient) == pytest.approx((SHADING_LIGHT, SHADING_AMBIENT), abs=0.02)
+    renders = [render_density(gt["density"][t], *args, gt["c2w"][t], gt["K"], h, w) for t in frames]  # default shading
+    smoke, alpha = np.array([r[0] for r in renders]), np.array([r[1] for r in renders])
+    true_smoke, true_alpha = gt["smoke_input"][frames].astype(np.float32), gt["alpha_input"][frames].astype(np.float32)
+    flat_grey = float((alpha * true_smoke).sum() / (alpha**2).sum())  # least squares
+    alpha_floor, smoke_floor = HELD_OUT_FLOORS[scene]
+    assert psnr(alpha, true_alpha) > alpha_floor
+    assert psnr(smoke, true_smoke) > smoke_floor
+    assert psnr(smoke, true_smoke) > psnr(flat_grey * alpha, true_smoke) + SHADOW_GAIN_DB
 
 
 @pytest.mark.slow

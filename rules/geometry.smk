@@ -7,8 +7,6 @@ rule geometry:
         geometry="results/{scene}/geometry.h5",
     log:
         "logs/{scene}/geometry.log",
-    benchmark:
-        "benchmarks/{scene}/geometry.tsv"
     cache: CACHING
     threads: 1
     params:

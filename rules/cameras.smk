@@ -16,6 +16,6 @@ rule cameras:
         backend=camera_backend,
         video_name=transforms_video_name,
         settings=lambda w: backend_settings(camera_backend(w), config["cameras"]),  # only what its backend reads
-        code=script_digest("cameras"),
+        code=cameras_digest,
     script:
         "../scripts/cameras.py"

@@ -6,7 +6,7 @@ from pathlib import Path
 import h5py
 from snakemake.utils import validate
 
-from wildsmoke.cameras.model import backend_settings
+from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES, backend_settings
 from wildsmoke.config import (
     SUITE_FILE,
     SUITE_STAGE_FILES,
@@ -88,6 +88,15 @@ def result(name):
 def script_digest(name):
     """Digest of scripts/{name}.py and the library code it imports (see wildsmoke/io/codehash.py)."""
     return library_digest(Path(workflow.basedir) / "scripts" / f"{name}.py")
+
+
+def cameras_digest(wildcards):
+    """The cameras script's digest over the code the scene's backend runs: the backends' modules
+    (wildsmoke/cameras/model.py CAMERA_BACKEND_MODULES) but that one are left out, so editing the
+    structure from motion reruns no DUSt3R scene's cameras (nor, through cameras.h5, what follows)."""
+    script = Path(workflow.basedir) / "scripts" / "cameras.py"
+    chosen = CAMERA_BACKEND_MODULES[camera_backend(wildcards)]
+    return library_digest(script, skip=tuple(CAMERA_BACKEND_MODULES.values()), also=(chosen,))
 
 
 def video_input(wildcards):

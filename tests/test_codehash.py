@@ -98,3 +98,34 @@ def test_an_edit_to_the_dust3r_point_selection_reruns_neither_geometry_nor_masks
     """The masks read the geometry stage's depth: the cameras stage's backend is not theirs."""
     assert "cameras" in stages_covering(part)
     assert not {"geometry", "masks"} & stages_covering(part)
+
+
+def _cameras_files(backend: str) -> set[str]:
+    """The files the cameras digest of a ``backend`` scene covers (rules/common.smk cameras_digest)."""
+    from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES
+
+    root = Path(wildsmoke.__file__).resolve().parent
+    files = codehash.library_files(
+        SCRIPTS / "cameras.py", skip=tuple(CAMERA_BACKEND_MODULES.values()), also=(CAMERA_BACKEND_MODULES[backend],)
+    )
+    return {p.relative_to(root).as_posix() for p in files if p.is_relative_to(root)}
+
+
+def test_a_dust3r_scenes_cameras_digest_leaves_out_the_structure_from_motion():
+    """So that editing the SfM reruns no DUSt3R scene's cameras, nor dehaze and extract after them."""
+    dust3r, builtin = _cameras_files("dust3r"), _cameras_files("builtin")
+    assert not {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py"} & dust3r
+    assert {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py", "cameras/dust3r.py"} <= builtin | dust3r
+    assert "cameras/transforms.py" in builtin  # the SfM imports it (MIN_FOV): followed whole, not skipped
+    assert "cameras/transforms.py" in _cameras_files("transforms")
+
+
+def test_the_backends_digests_together_cover_all_the_cameras_code():
+    """Nothing the dispatcher imports is dropped from every backend's digest: the skipped modules are
+    exactly the ones it dispatches to."""
+    from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES
+
+    dispatched = codehash._imported_modules((Path(wildsmoke.__file__).parent / "cameras" / "backends.py").read_text())
+    assert set(CAMERA_BACKEND_MODULES.values()) <= dispatched
+    union = set().union(*(_cameras_files(b) for b in CAMERA_BACKEND_MODULES))
+    assert union == covered("cameras")

@@ -221,6 +221,8 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
         # the masks' completion fits the haze model too: masks and all after them
         ("wildsmoke/clean/extract.py", {"masks", "cameras", "dehaze", "extract", "evaluate_extraction"}),
         ("scripts/extract.py", {"extract", "evaluate_extraction"}),
+        # the built-in backend's: the toy (a DUSt3R scene) runs none of it
+        ("wildsmoke/cameras/sfm.py", set()),
     ],
 )
 def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, path, stages):

@@ -167,6 +167,15 @@ BACKEND_SETTINGS: dict[str, frozenset[str]] = {
 }
 
 
+# The module of each backend that wildsmoke/cameras/backends.py dispatches to: a scene's cameras
+# code digest follows only its own backend's (rules/common.smk cameras_digest).
+CAMERA_BACKEND_MODULES = {
+    "dust3r": "wildsmoke.cameras.dust3r",
+    "transforms": "wildsmoke.cameras.transforms",
+    "builtin": "wildsmoke.cameras.sfm",
+}
+
+
 def backend_settings(backend: str, section: dict) -> dict:
     """The settings of config section ``cameras`` (``section``) that ``backend`` reads (:data:`BACKEND_SETTINGS`)."""
     return {k: v for k, v in section.items() if k in BACKEND_SETTINGS[backend]}

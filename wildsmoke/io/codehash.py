@@ -46,31 +46,44 @@ def _module_file(name: str, root: Path) -> Path | None:
     return None
 
 
-def library_files(script: str | os.PathLike) -> list[Path]:
-    """The script and every wildsmoke file it imports, transitively, sorted."""
-    root = Path(wildsmoke.__file__).resolve().parent
+def _walk(files: list[Path], root: Path, skip: tuple[str, ...]) -> set[Path]:
+    """``files`` and every wildsmoke file they import, transitively, except the modules in ``skip``."""
     seen: set[Path] = set()
-    pending = [Path(script).resolve(), root / "__init__.py"]
+    pending = list(files)
     while pending:
         file = pending.pop()
         if file in seen:
             continue
         seen.add(file)
         for name in _imported_modules(file.read_text()):
+            if any(name == s or name.startswith(s + ".") for s in skip):
+                continue
             parts = name.split(".")
             # importing a.b.c runs a/__init__, a/b/__init__ and a/b/c
             for depth in range(1, len(parts) + 1):
                 module = _module_file(".".join(parts[:depth]), root)
                 if module is not None and module not in seen:
                     pending.append(module)
-    return sorted(seen)
+    return seen
 
 
-def library_digest(script: str | os.PathLike) -> str:
-    """SHA-256 over the (name, content) of ``library_files(script)``; the first 16 hex digits."""
+def library_files(script: str | os.PathLike, skip: tuple[str, ...] = (), also: tuple[str, ...] = ()) -> list[Path]:
+    """The script and every wildsmoke file it imports, transitively, sorted.
+
+    For a script that imports code a given scene never runs (the cameras stage's other backends,
+    rules/common.smk): the modules in ``skip`` are not followed, and those in ``also`` are
+    followed whole, wherever the first walk stopped.
+    """
+    root = Path(wildsmoke.__file__).resolve().parent
+    files = _walk([Path(script).resolve(), root / "__init__.py"], root, skip)
+    return sorted(files | _walk([_module_file(name, root) for name in also], root, ()))
+
+
+def library_digest(script: str | os.PathLike, skip: tuple[str, ...] = (), also: tuple[str, ...] = ()) -> str:
+    """SHA-256 over the (name, content) of ``library_files(script, skip, also)``; the first 16 hex digits."""
     root = Path(wildsmoke.__file__).resolve().parent
     digest = hashlib.sha256()
-    for file in library_files(script):
+    for file in library_files(script, skip, also):
         name = file.relative_to(root.parent) if file.is_relative_to(root.parent) else file.name
         digest.update(str(name).encode())
         digest.update(file.read_bytes())

@@ -8,6 +8,7 @@ beside their readers).
 
 import json
 import math
+import re
 
 import cv2
 import numpy as np
@@ -605,6 +606,6 @@ def test_gt_wrong_arrays_are_named(tmp_path, name, value, message):
 def test_evaluation_scripts_use_the_one_reader():
     for script in ("evaluate", "evaluate_cameras", "evaluate_extraction", "evaluate_views", "ablation"):
         text = (REPO / "scripts" / f"{script}.py").read_text()
-        assert "read_gt(" in text and "np.load" not in text, script
+        assert re.search(r"read_gt(_smoke)?\(", text) and "np.load" not in text, script
     evaluate = (REPO / "scripts" / "evaluate.py").read_text()
-    assert evaluate.index("read_gt(") < evaluate.index("render_predictions(")  # before the renders
+    assert evaluate.index("read_gt_smoke(") < evaluate.index("render_predictions(")  # before the renders

@@ -4,7 +4,8 @@
                                    [--out bench/results] [--threads 1]
 
 Per scene: the clip's frames (read_frames, resized to the working size at max_size 512), the
-ground-truth opacity ``alpha_input`` as the soft smoke masks, and depth from (a) the
+smoke masks the reference annotation defines (ground-truth opacity ``alpha_input`` >
+BACKGROUND_ALPHA, as 0/1: what the propagated masks approximate), and depth from (a) the
 ground-truth cameras (gt.npz c2w, K) and (b) the built-in structure from motion
 (wildsmoke.cameras.sfm.builtin on those frames and masks). Reference: the depth of
 ``dust3r.npz`` (wildsmoke.cameras.pointmaps.dust3r_geometry, DUSt3R's frame and scale). Depth
@@ -72,15 +73,16 @@ def measure_scene(folder: Path, config: StereoConfig) -> dict:
     arrays = read_dust3r(folder / "dust3r.npz", n)
     geometry = dust3r_geometry(arrays["poses"], arrays["focals"], arrays["pp"], arrays["pts3d"], arrays["conf"], (width, height))
     background = alpha < BACKGROUND_ALPHA
+    masks = (~background).astype(np.float32)
     k_gt = gt["K"].astype(np.float64).copy()
     k_gt[:2] *= np.array([width / raw.shape[2], height / raw.shape[1]])[:, None]
     start = time.perf_counter()
-    cameras = builtin(frames, alpha, CameraConfig())
+    cameras = builtin(frames, masks, CameraConfig())
     sfm_s = time.perf_counter() - start
     out = {"frames": n, "size": [width, height], "sfm_s": sfm_s, "builtin_notes": list(cameras.notes)}
     for name, (c2w, k) in {"gt_cameras": (gt["c2w"], k_gt), "builtin_cameras": (cameras.c2w, cameras.K)}.items():
         start = time.perf_counter()
-        depth, confidence = plane_sweep_depth(frames, c2w, k, alpha, config)
+        depth, confidence = plane_sweep_depth(frames, c2w, k, masks, config)
         seconds = time.perf_counter() - start
         scores = depth_scores(depth, geometry.depth, background)
         scores["s_per_frame"] = seconds / n
@@ -115,7 +117,7 @@ def main() -> None:
         f"- date: {origin['date']}",
         f"- settings: StereoConfig() defaults {config}",
         "",
-        f"Background: ground-truth opacity < {BACKGROUND_ALPHA} with a DUSt3R depth; masks: the ground-truth opacity.",
+        f"Background: ground-truth opacity < {BACKGROUND_ALPHA} with a DUSt3R depth; masks (SfM and sweep): the rest.",
         "One median scale per scene and camera set. Error and within-5% are over the confident background pixels;",
         "'within 5% of bg' counts them over the whole background; s/frame: the sweep alone, one thread.",
         "",

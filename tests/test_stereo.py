@@ -136,3 +136,15 @@ def test_scene_distance_of_an_orbit_is_its_radius():
         cam[:3, :3] = cv2.Rodrigues(np.array([0.0, a, 0.0]))[0]
         cam[:3, 3] = np.array([0.0, 0.5, 0.0]) + 2.0 * cam[:3, 2]
     assert scene_distance(c2w) == pytest.approx(2.0, rel=1e-6)
+
+
+def test_builtin_cameras_of_a_pure_rotation_carry_no_stereo_depth():
+    """The rotation-only fallback has no baseline: the builtin backend says so and leaves depth None."""
+    from tests.test_cameras import rotating_clip
+    from wildsmoke.cameras.model import CameraConfig
+    from wildsmoke.cameras.sfm import builtin
+
+    frames, masks = rotating_clip()
+    cam = builtin(frames, masks, CameraConfig(stereo_depth=True))
+    assert cam.depth is None
+    assert any("stereo_depth: no baseline" in n for n in cam.notes)

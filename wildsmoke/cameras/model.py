@@ -119,9 +119,7 @@ class CameraConfig:
     )
     strict: bool = setting(False, "builtin: raise ValueError on degenerate motion instead of the fallback")
     # -- builtin: per-pixel depth
-    stereo_depth: bool = setting(
-        False, "builtin: measure the background's per-pixel depth by plane-sweep stereo (cameras/stereo.py), for the depth reveal"
-    )
+    stereo_depth: bool = setting(False, "builtin: per-pixel background depth by plane-sweep stereo (cameras/stereo.py)")
 
     def __post_init__(self):
         check_settings(self)

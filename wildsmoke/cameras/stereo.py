@@ -75,7 +75,11 @@ MIN_SCENE_DISTANCE = 1e-6
 
 @dataclass(frozen=True)
 class StereoConfig:
-    """Settings of the plane-sweep stereo (module docs)."""
+    """Settings of the plane-sweep stereo (module docs).
+
+    The functions here call it ``stereo``, not ``config``: in wildsmoke/cameras/ ``config`` is the
+    CameraConfig whose reads tests/test_cameras.py follows by that name.
+    """
 
     offsets: tuple[int, ...] = setting(
         (-12, -6, -3, 3, 6, 12), "source frames, as offsets from the reference frame (those inside the clip)", min_items=1
@@ -151,13 +155,13 @@ def _box(x: torch.Tensor, window: int) -> torch.Tensor:
     return (x[..., window:, :] - x[..., :-window, :]) / float(window * window)
 
 
-def _smoke(masks: np.ndarray | None, shape: tuple[int, int, int], config: StereoConfig) -> torch.Tensor:
+def _smoke(masks: np.ndarray | None, shape: tuple[int, int, int], stereo: StereoConfig) -> torch.Tensor:
     """(T,1,H,W) float 1 where a pixel is smoke (mask > threshold, dilated), else 0."""
     if masks is None:
         return torch.zeros((shape[0], 1) + shape[1:])
-    smoke = (torch.as_tensor(np.asarray(masks), dtype=torch.float32) > config.mask_threshold).float()[:, None]
-    if config.mask_dilate_px:
-        r = config.mask_dilate_px
+    smoke = (torch.as_tensor(np.asarray(masks), dtype=torch.float32) > stereo.mask_threshold).float()[:, None]
+    if stereo.mask_dilate_px:
+        r = stereo.mask_dilate_px
         smoke = F.max_pool2d(smoke, 2 * r + 1, stride=1, padding=r)
     return smoke
 
@@ -189,11 +193,11 @@ def _sweep_grids(
 
 
 def _source_costs(
-    grey: torch.Tensor, smoke: torch.Tensor, t: int, sources: list[int], cv: np.ndarray, k: np.ndarray, inv_depths, config
+    grey: torch.Tensor, smoke: torch.Tensor, t: int, sources: list[int], cv: np.ndarray, k: np.ndarray, inv_depths, stereo
 ) -> torch.Tensor:
     """Cost volume (S,D,H,W) of the reference frame t against each source: 1 - ZNCC, inf where none."""
     _, _, height, width = grey.shape
-    win = config.window
+    win = stereo.window
     ref = grey[t : t + 1]
     mu_r = _box(ref, win)
     var_r = _box(ref * ref, win) - mu_r * mu_r
@@ -216,15 +220,15 @@ def _source_costs(
     return torch.stack(costs)
 
 
-def _aggregate(costs: torch.Tensor, config: StereoConfig) -> torch.Tensor:
+def _aggregate(costs: torch.Tensor, stereo: StereoConfig) -> torch.Tensor:
     """(D,H,W): mean of the best ``best_fraction`` of the finite source costs (S,D,H,W); inf below min_views."""
     ordered, _ = torch.sort(costs, dim=0)
     finite = torch.isfinite(ordered)
     n_valid = finite.sum(0)
-    keep = torch.clamp(torch.ceil(n_valid.float() * config.best_fraction).long(), min=1)
+    keep = torch.clamp(torch.ceil(n_valid.float() * stereo.best_fraction).long(), min=1)
     summed = torch.cumsum(torch.where(finite, ordered, torch.zeros_like(ordered)), 0)
     mean = torch.gather(summed, 0, (keep - 1)[None])[0] / keep.float()
-    return torch.where(n_valid >= config.min_views, mean, torch.full_like(mean, math.inf))
+    return torch.where(n_valid >= stereo.min_views, mean, torch.full_like(mean, math.inf))
 
 
 def _winner(cost: torch.Tensor, inv_depths: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -248,7 +252,7 @@ def _winner(cost: torch.Tensor, inv_depths: np.ndarray) -> tuple[torch.Tensor, t
     return torch.where(usable, inverse, torch.full_like(inverse, math.nan)), best, torch.where(usable, confidence, 0.0)
 
 
-def _consistency(depth: torch.Tensor, cv: np.ndarray, k: np.ndarray, t: int, sources: list[int], config) -> tuple:
+def _consistency(depth: torch.Tensor, cv: np.ndarray, k: np.ndarray, t: int, sources: list[int], stereo) -> tuple:
     """(agreeing count (H,W), checked count (H,W)) of frame t's depth against its sources' depth."""
     height, width = depth.shape[1:]
     j, i = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
@@ -279,7 +283,7 @@ def _consistency(depth: torch.Tensor, cv: np.ndarray, k: np.ndarray, t: int, sou
         err = torch.hypot(back[0] / zb_safe - pix[0], back[1] / zb_safe - pix[1])
         rel_depth = (zb - d_t).abs() / torch.nan_to_num(d_t, nan=1.0).clamp_min(MIN_DEPTH)
         checked += inside.float()
-        agree += (ok_b & (err < config.consistency_px) & (rel_depth < config.consistency_depth)).float()
+        agree += (ok_b & (err < stereo.consistency_px) & (rel_depth < stereo.consistency_depth)).float()
     return agree.reshape(height, width), checked.reshape(height, width)
 
 
@@ -288,14 +292,14 @@ def plane_sweep_depth(
     c2w: np.ndarray,
     k: np.ndarray,
     masks: np.ndarray | None = None,
-    config: StereoConfig = StereoConfig(),
+    stereo: StereoConfig = StereoConfig(),
     depth_range: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth (T,H,W) float32 (NaN where not confident) and confidence (T,H,W) float32 in [0, 1] (module docs).
 
     frames (T,H,W,3) float RGB in [0, 1]; c2w (T,4,4) OpenGL camera-to-world; k (T,3,3) or (3,3)
     px; masks (T,H,W) soft smoke masks in [0, 1] or None; depth_range (near, far) world units,
-    default ``config.near``, ``config.far`` x :func:`scene_distance`. A clip of one frame, or
+    default ``stereo.near``, ``stereo.far`` x :func:`scene_distance`. A clip of one frame, or
     sources without baseline, give no depth (all NaN, confidence 0): nothing to triangulate.
     """
     frames = np.asarray(frames)
@@ -317,14 +321,14 @@ def plane_sweep_depth(
     if n_frames < 2:
         return depth, confidence
     distance = scene_distance(c2w) if depth_range is None else None
-    near, far = (config.near * distance, config.far * distance) if depth_range is None else map(float, depth_range)
+    near, far = (stereo.near * distance, stereo.far * distance) if depth_range is None else map(float, depth_range)
     if not 0 < near < far:
         raise ValueError(f"plane_sweep_depth: depth_range ({near}, {far}) must satisfy 0 < near < far")
-    inv_depths = np.linspace(1.0 / far, 1.0 / near, config.planes)
+    inv_depths = np.linspace(1.0 / far, 1.0 / near, stereo.planes)
     cv = _gl_to_cv(c2w)
     grey_np = np.asarray(frames, np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
     grey = torch.as_tensor(grey_np)[:, None]
-    smoke = _smoke(masks, (n_frames, height, width), config)
+    smoke = _smoke(masks, (n_frames, height, width), stereo)
     scale = distance if distance is not None else far
     neighbours = []
     raw = torch.full((n_frames, height, width), math.nan)
@@ -332,22 +336,22 @@ def plane_sweep_depth(
     for t in range(n_frames):
         sources = [
             t + o
-            for o in config.offsets
+            for o in stereo.offsets
             if 0 <= t + o < n_frames and np.linalg.norm(c2w[t + o, :3, 3] - c2w[t, :3, 3]) > MIN_BASELINE_FRACTION * scale
         ]
         neighbours.append(sources)
-        if len(sources) < config.min_views:
+        if len(sources) < stereo.min_views:
             continue
         with torch.no_grad():
-            cost = _aggregate(_source_costs(grey, smoke, t, sources, cv, k, inv_depths, config), config)
+            cost = _aggregate(_source_costs(grey, smoke, t, sources, cv, k, inv_depths, stereo), stereo)
             inverse, best, conf = _winner(cost, inv_depths)
-        keep = (best < config.max_cost) & (conf > config.min_confidence) & torch.isfinite(inverse)
+        keep = (best < stereo.max_cost) & (conf > stereo.min_confidence) & torch.isfinite(inverse)
         raw[t] = torch.where(keep, 1.0 / inverse.clamp_min(float(inv_depths[0])), math.nan)
         peak[t] = torch.where(keep, conf, 0.0)
     for t in range(n_frames):
-        if config.min_consistent and neighbours[t]:
-            agree, checked = _consistency(raw, cv, k, t, neighbours[t], config)
-            keep = torch.isfinite(raw[t]) & (agree >= config.min_consistent)
+        if stereo.min_consistent and neighbours[t]:
+            agree, checked = _consistency(raw, cv, k, t, neighbours[t], stereo)
+            keep = torch.isfinite(raw[t]) & (agree >= stereo.min_consistent)
             share = agree / checked.clamp_min(1.0)
         else:
             keep, share = torch.isfinite(raw[t]), torch.ones((height, width))

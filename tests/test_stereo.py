@@ -148,3 +148,28 @@ def test_builtin_cameras_of_a_pure_rotation_carry_no_stereo_depth():
     cam = builtin(frames, masks, CameraConfig(stereo_depth=True))
     assert cam.depth is None
     assert any("stereo_depth: no baseline" in n for n in cam.notes)
+
+
+@pytest.mark.slow
+def test_builtin_cameras_of_the_toy_carry_stereo_depth_that_agrees_with_dust3r():
+    """With stereo_depth the SfM's cameras come with the background's depth, in their own world:
+    after one median scale it matches DUSt3R's exact depth (bench/results/stereo.md measures it)."""
+    from tests.conftest import SHARED_DATA
+    from tests.test_cameras import load_frames, load_scene
+    from wildsmoke.cameras.model import CameraConfig
+    from wildsmoke.cameras.pointmaps import dust3r_geometry
+    from wildsmoke.cameras.sfm import builtin
+    from wildsmoke.io.dust3r import read_dust3r
+
+    gt, masks = load_scene("toy")
+    frames = load_frames("toy")[: len(masks)]
+    cam = builtin(frames, masks, CameraConfig(stereo_depth=True))
+    assert cam.depth.shape == masks.shape and cam.depth.dtype == np.float32
+    assert any("stereo_depth: background depth measured" in n for n in cam.notes)
+    arrays = read_dust3r(SHARED_DATA / "toy" / "dust3r.npz", len(masks))
+    geometry = dust3r_geometry(arrays["poses"], arrays["focals"], arrays["pp"], arrays["pts3d"], arrays["conf"], (96, 96))
+    ok = (masks < 0.5) & np.isfinite(cam.depth) & np.isfinite(geometry.depth)
+    assert ok.sum() > 0.3 * (masks < 0.5).sum()
+    assert np.isnan(cam.depth[masks > 0.5]).all()
+    ratio = cam.depth[ok] / geometry.depth[ok]
+    assert np.mean(np.abs(ratio / np.median(ratio) - 1) < 0.05) > 0.8

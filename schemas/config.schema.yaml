@@ -190,7 +190,6 @@ properties:
       silhouette_shrink: {type: number, maximum: 1, exclusiveMinimum: 0, default: 0.5, description: fill only this inner fraction of
           each silhouette chord}
       strict: {type: boolean, default: false, description: 'builtin: raise ValueError on degenerate motion instead of the fallback'}
-      stereo_depth: {type: boolean, default: false, description: 'builtin: per-pixel background depth by plane-sweep stereo (cameras/stereo.py)'}
   views:
     type: object
     additionalProperties: false

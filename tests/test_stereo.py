@@ -138,22 +138,10 @@ def test_scene_distance_of_an_orbit_is_its_radius():
     assert scene_distance(c2w) == pytest.approx(2.0, rel=1e-6)
 
 
-def test_builtin_cameras_of_a_pure_rotation_carry_no_stereo_depth():
-    """The rotation-only fallback has no baseline: the builtin backend says so and leaves depth None."""
-    from tests.test_cameras import rotating_clip
-    from wildsmoke.cameras.model import CameraConfig
-    from wildsmoke.cameras.sfm import builtin
-
-    frames, masks = rotating_clip()
-    cam = builtin(frames, masks, CameraConfig(stereo_depth=True))
-    assert cam.depth is None
-    assert any("stereo_depth: no baseline" in n for n in cam.notes)
-
-
 @pytest.mark.slow
-def test_builtin_cameras_of_the_toy_carry_stereo_depth_that_agrees_with_dust3r():
-    """With stereo_depth the SfM's cameras come with the background's depth, in their own world:
-    after one median scale it matches DUSt3R's exact depth (bench/results/stereo.md measures it)."""
+def test_stereo_depth_from_the_toys_builtin_cameras_agrees_with_dust3r():
+    """The sweep on the SfM's cameras gives the background's depth in their own world: after one
+    median scale it matches DUSt3R's exact depth (bench/results/stereo.md measures it)."""
     from tests.conftest import SHARED_DATA
     from tests.test_cameras import load_frames, load_scene
     from wildsmoke.cameras.model import CameraConfig
@@ -163,13 +151,13 @@ def test_builtin_cameras_of_the_toy_carry_stereo_depth_that_agrees_with_dust3r()
 
     gt, masks = load_scene("toy")
     frames = load_frames("toy")[: len(masks)]
-    cam = builtin(frames, masks, CameraConfig(stereo_depth=True))
-    assert cam.depth.shape == masks.shape and cam.depth.dtype == np.float32
-    assert any("stereo_depth: background depth measured" in n for n in cam.notes)
+    cam = builtin(frames, masks, CameraConfig())
+    depth, _ = plane_sweep_depth(frames, cam.c2w, cam.K, masks)
+    assert depth.shape == masks.shape and depth.dtype == np.float32
     arrays = read_dust3r(SHARED_DATA / "toy" / "dust3r.npz", len(masks))
     geometry = dust3r_geometry(arrays["poses"], arrays["focals"], arrays["pp"], arrays["pts3d"], arrays["conf"], (96, 96))
-    ok = (masks < 0.5) & np.isfinite(cam.depth) & np.isfinite(geometry.depth)
+    ok = (masks < 0.5) & np.isfinite(depth) & np.isfinite(geometry.depth)
     assert ok.sum() > 0.2 * (masks < 0.5).sum()  # measured 26% (bench/results/stereo.md)
-    assert np.isnan(cam.depth[masks > 0.5]).all()
-    ratio = cam.depth[ok] / geometry.depth[ok]
+    assert np.isnan(depth[masks > 0.5]).all()
+    ratio = depth[ok] / geometry.depth[ok]
     assert np.mean(np.abs(ratio / np.median(ratio) - 1) < 0.05) > 0.7  # measured 79%

@@ -118,8 +118,6 @@ class CameraConfig:
         0.5, "fill only this inner fraction of each silhouette chord", exclusive_minimum=0, maximum=1
     )
     strict: bool = setting(False, "builtin: raise ValueError on degenerate motion instead of the fallback")
-    # -- builtin: per-pixel depth
-    stereo_depth: bool = setting(False, "builtin: per-pixel background depth by plane-sweep stereo (cameras/stereo.py)")
 
     def __post_init__(self):
         check_settings(self)

@@ -16,7 +16,6 @@ import numpy as np
 from wildsmoke.cameras.bundle_adjustment import Reconstruction, bundle_adjust
 from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
-from wildsmoke.cameras.stereo import plane_sweep_depth
 from wildsmoke.cameras.transforms import MIN_FOV
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import (
@@ -569,13 +568,7 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
     notes += n2
     points = fill_points(found, config, notes, "builtin")
     c2w, points, sim, n3 = normalise_world(c2w, points, config.level_world)
-    depth = None
-    if config.stereo_depth and degenerate:
-        notes.append("stereo_depth: no baseline, no per-pixel depth")
-    elif config.stereo_depth:
-        depth, _ = plane_sweep_depth(frames, c2w, k, resize_masks(masks, height, width))
-        notes.append(f"stereo_depth: background depth measured at {100.0 * float(np.isfinite(depth).mean()):.1f}% of the pixels")
-    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim, depth=depth)
+    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim)
 
 
 def _replace(config: CameraConfig, **kw) -> CameraConfig:

@@ -625,6 +625,24 @@ def _write_frames(tmp_path, n, h, w):
     return tmp_path / "frames.h5"
 
 
+def _run_cameras(monkeypatch, tmp_path, backend, backend_input, video_name=None):
+    """The cameras script on tmp_path's frames.h5 and masks.h5 and one backend's input, writing beside them."""
+    from tests.test_annotate import run_stage_script
+
+    run_stage_script(
+        monkeypatch,
+        "cameras",
+        input={"frames": str(tmp_path / "frames.h5"), "masks": str(tmp_path / "masks.h5"), **backend_input},
+        output={
+            "cameras": str(tmp_path / "cameras.h5"),
+            "points": str(tmp_path / "points.h5"),
+            "preview": str(tmp_path / "cameras.png"),
+        },
+        params={"backend": backend, "video_name": video_name, "settings": {}},
+        log={"log": str(tmp_path / "cameras.log")},
+    )
+
+
 def _run_geometry(monkeypatch, tmp_path, settings=None):
     from tests.test_annotate import run_stage_script
 
@@ -640,7 +658,6 @@ def _run_geometry(monkeypatch, tmp_path, settings=None):
 
 def test_geometry_and_cameras_scripts_make_the_dust3r_cameras_from_one_read(scene, tmp_path, monkeypatch):
     """geometry.h5 holds what the cameras stage needs; the cameras script never opens dust3r.npz."""
-    from tests.test_annotate import run_stage_script
     from wildsmoke.io import dust3r as io_dust3r
     from wildsmoke.io.geometry import read_geometry
     from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
@@ -660,22 +677,7 @@ def test_geometry_and_cameras_scripts_make_the_dust3r_cameras_from_one_read(scen
         raise AssertionError("the cameras stage read dust3r.npz")
 
     monkeypatch.setattr(io_dust3r, "read_dust3r", no_read)
-    run_stage_script(
-        monkeypatch,
-        "cameras",
-        input={
-            "frames": str(tmp_path / "frames.h5"),
-            "masks": str(tmp_path / "masks.h5"),
-            "geometry": str(tmp_path / "geometry.h5"),
-        },
-        output={
-            "cameras": str(tmp_path / "cameras.h5"),
-            "points": str(tmp_path / "points.h5"),
-            "preview": str(tmp_path / "cameras.png"),
-        },
-        params={"backend": "dust3r", "video_name": None, "settings": {}},
-        log={"log": str(tmp_path / "cameras.log")},
-    )
+    _run_cameras(monkeypatch, tmp_path, "dust3r", {"geometry": str(tmp_path / "geometry.h5")})
     direct = run_dust3r(scene)
     c2w, k, depth = read_h5(tmp_path / "cameras.h5", "c2w", "K", "depth")
     (points,) = read_h5(tmp_path / "points.h5", "points")
@@ -736,7 +738,6 @@ def test_each_backend_is_passed_exactly_the_settings_it_reads(backend, entry):
 def test_cameras_script_reads_a_transforms_scenes_camera_by_the_videos_file_name(scene, tmp_path, monkeypatch):
     import json
 
-    from tests.test_annotate import run_stage_script
     from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 
     w, h = scene["w"], scene["h"]
@@ -745,22 +746,7 @@ def test_cameras_script_reads_a_transforms_scenes_camera_by_the_videos_file_name
     (tmp_path / "info.json").write_text(json.dumps({"train_videos": [entry]}))
     _write_frames(tmp_path, len(scene["gt"]), h, w)
     write_h5(tmp_path / "masks.h5", {"masks": scene["masks"]}, {"stage": "test"})
-    run_stage_script(
-        monkeypatch,
-        "cameras",
-        input={
-            "frames": str(tmp_path / "frames.h5"),
-            "masks": str(tmp_path / "masks.h5"),
-            "transforms": str(tmp_path / "info.json"),
-        },
-        output={
-            "cameras": str(tmp_path / "cameras.h5"),
-            "points": str(tmp_path / "points.h5"),
-            "preview": str(tmp_path / "cameras.png"),
-        },
-        params={"backend": "transforms", "video_name": "clip.mp4", "settings": {}},
-        log={"log": str(tmp_path / "cameras.log")},
-    )
+    _run_cameras(monkeypatch, tmp_path, "transforms", {"transforms": str(tmp_path / "info.json")}, "clip.mp4")
     direct = from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
     (c2w,) = read_h5(tmp_path / "cameras.h5", "c2w")
     np.testing.assert_array_equal(c2w, direct.c2w)

@@ -21,13 +21,16 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from bench.measure_stereo import BACKGROUND_ALPHA, MAX_SIZE  # noqa: E402
 from wildsmoke.cameras.model import CameraConfig  # noqa: E402
 from wildsmoke.cameras.sfm import builtin  # noqa: E402
 from wildsmoke.cameras.stereo import StereoConfig, plane_sweep_depth  # noqa: E402
 from wildsmoke.core.imaging import resize_stack, working_size  # noqa: E402
 from wildsmoke.io.provenance import measurement_origin  # noqa: E402
 from wildsmoke.io.video import read_frames  # noqa: E402
+
+# As bench/measure_stereo.py: the pipeline's working size, and the ground-truth opacity below which a pixel is background.
+MAX_SIZE = 512
+BACKGROUND_ALPHA = 0.03
 
 
 def score(frames, c2w, k, masks, background, config) -> dict:

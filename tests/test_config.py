@@ -80,11 +80,9 @@ def test_schema_and_settings_docs_are_generated_from_the_dataclasses():
 def test_every_setting_has_a_description_and_a_default_inside_its_range():
     import dataclasses
 
-    from wildsmoke.schema import SECTIONS
+    from wildsmoke.schema import setting_classes
 
-    classes = [c for _, cs, nested in SECTIONS.values() for c in cs] + [
-        c for _, _, nested in SECTIONS.values() for _, sub in nested.values() for c in sub
-    ]
+    classes = setting_classes()
     names = [(c.__name__, f.name) for c in classes for f in dataclasses.fields(c)]
     assert len(names) == len(set(names)) > 180
     for cls in classes:

@@ -151,18 +151,6 @@ properties:
       single_view_depth: {type: number, minimum: 0, default: 0.0, description: smoke depth (source world units) when one view cannot
           triangulate it; 0 = automatic}
       max_keyframes: {type: integer, minimum: 3, default: 64, description: frames used for structure from motion (evenly spaced)}
-      tracker:
-        type: string
-        enum: [klt, sift]
-        default: klt
-        description: 'background observations: klt (every frame tracked) or sift (keyframes matched)'
-      track_corners: {type: integer, minimum: 50, maximum: 20000, default: 1500, description: 'klt: tracks alive at a time'}
-      track_spacing: {type: number, exclusiveMinimum: 0, default: 2.0, description: 'klt: fewest px (working size) between two tracks
-          [px]'}
-      track_window: {type: integer, minimum: 5, maximum: 61, default: 15, description: 'klt: Lucas-Kanade window, px of the upscaled
-          frame'}
-      track_fb_px: {type: number, exclusiveMinimum: 0, default: 0.3, description: 'klt: largest forward-backward error of a kept step,
-          px [px]'}
       feature_size: {type: integer, minimum: 64, maximum: 4096, default: 256, description: long side (px) frames are upscaled to for
           SIFT}
       sift_features: {type: integer, minimum: 50, maximum: 20000, default: 1500, description: SIFT features per keyframe}

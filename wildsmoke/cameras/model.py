@@ -81,13 +81,6 @@ class CameraConfig:
 
     # -- builtin: features and matching
     max_keyframes: int = setting(64, "frames used for structure from motion (evenly spaced)", minimum=3)
-    tracker: str = setting(
-        "klt", "background observations: klt (every frame tracked) or sift (keyframes matched)", choices=("klt", "sift")
-    )
-    track_corners: int = setting(1500, "klt: tracks alive at a time", minimum=50, maximum=20000)
-    track_spacing: float = setting(2.0, "klt: fewest px (working size) between two tracks", unit="px", exclusive_minimum=0)
-    track_window: int = setting(15, "klt: Lucas-Kanade window, px of the upscaled frame", minimum=5, maximum=61)
-    track_fb_px: float = setting(0.3, "klt: largest forward-backward error of a kept step, px", unit="px", exclusive_minimum=0)
     feature_size: int = setting(256, "long side (px) frames are upscaled to for SIFT", minimum=64, maximum=4096)
     sift_features: int = setting(1500, "SIFT features per keyframe", minimum=50, maximum=20000)
     sift_contrast: float = setting(0.02, "SIFT contrast threshold", exclusive_minimum=0, maximum=0.1)

@@ -16,7 +16,6 @@ import numpy as np
 from wildsmoke.cameras.bundle_adjustment import Reconstruction, bundle_adjust
 from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
-from wildsmoke.cameras.tracks import klt_tracks
 from wildsmoke.cameras.transforms import MIN_FOV
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import (
@@ -314,19 +313,21 @@ def _interpolate_poses(known: np.ndarray, c2w_known: np.ndarray, t_all: int) -> 
     return out
 
 
-def _rotation_only(steps: list, size: tuple[int, int], config: CameraConfig, notes: list[str]) -> tuple[np.ndarray, float]:
+def _rotation_only(
+    feats: list, kf: np.ndarray, size: tuple[int, int], config: CameraConfig, notes: list[str]
+) -> tuple[np.ndarray, float]:
     """Pure-rotation fallback: OpenCV camera-to-world rotations (n_kf,3,3) chained from the
-    homographies of consecutive keyframes (``steps``: matched points ((m,2), (m,2)) of keyframes
-    i and i+1, or None), and the focal (px) for which ``K^-1 H K`` is closest to a rotation
-    (``fallback_focal`` when the camera does not turn)."""
+    homographies of consecutive keyframes, and the focal (px) for which ``K^-1 H K`` is
+    closest to a rotation (``fallback_focal`` when the camera does not turn)."""
     width, height = size
     side = max(width, height)
     homs = []
-    for step in steps:
+    for i in range(len(kf) - 1):
+        m = _mutual_matches(feats[i][1], feats[i + 1][1], config.ratio_test)
         hm = None
-        if step is not None and len(step[0]) >= config.min_matches:
+        if len(m) >= config.min_matches:
             try:
-                hm, _ = cv2.findHomography(step[0], step[1], cv2.RANSAC, config.ransac_px)
+                hm, _ = cv2.findHomography(feats[i][0][m[:, 0]], feats[i + 1][0][m[:, 1]], cv2.RANSAC, config.ransac_px)
             except cv2.error:
                 hm = None
         homs.append(hm)
@@ -449,49 +450,6 @@ def _solve_focal_and_poses(
     return rec
 
 
-def _observations(frames: np.ndarray, smoke: np.ndarray, kf: np.ndarray, config: CameraConfig):
-    """Background observations at the keyframes ``kf``, by ``config.tracker``: observations
-    (keyframe (M,), track (M,), uv (M,2)), the number of tracks, the verified keyframe pairs
-    {(a, b): (observation pairs (m,2), parallax px, uv in a (m,2), uv in b (m,2))} and, per
-    consecutive keyframe step, its matched points ((m,2), (m,2)) or None."""
-    n_kf = len(kf)
-    if config.tracker == "klt":
-        cam, trk, uv, n_tracks = klt_tracks(frames, smoke, kf, config)
-        at = [dict(zip(trk[cam == i].tolist(), np.nonzero(cam == i)[0].tolist())) for i in range(n_kf)]
-        pairs: dict = {}
-        steps: list = []
-        for a in range(n_kf):
-            for b in range(a + 1, min(n_kf, a + 1 + config.match_window)):
-                common = sorted(set(at[a]) & set(at[b]))
-                ia = np.array([at[a][t] for t in common], np.int64)
-                ib = np.array([at[b][t] for t in common], np.int64)
-                if b == a + 1:
-                    steps.append((uv[ia], uv[ib]) if len(common) else None)
-                inl, parallax = _verify_pair(uv[ia], uv[ib], config) if len(common) else (None, 0.0)
-                if inl is not None:
-                    pairs[(a, b)] = (np.stack([ia[inl], ib[inl]], 1), parallax, uv[ia[inl]], uv[ib[inl]])
-        return cam, trk, uv, n_tracks, pairs, steps
-    sift = cv2.SIFT_create(nfeatures=config.sift_features, contrastThreshold=config.sift_contrast)
-    feats = [_detect(frames[t], smoke[t], config, sift) for t in kf]
-    pairs = {}
-    for a in range(n_kf):
-        for b in range(a + 1, min(n_kf, a + 1 + config.match_window)):
-            m = _mutual_matches(feats[a][1], feats[b][1], config.ratio_test)
-            if len(m) < config.min_matches:
-                continue
-            p1, p2 = feats[a][0][m[:, 0]], feats[b][0][m[:, 1]]
-            inl, parallax = _verify_pair(p1, p2, config)
-            if inl is None:
-                continue
-            pairs[(a, b)] = (m[inl], parallax, p1[inl], p2[inl])
-    steps = []
-    for i in range(n_kf - 1):
-        m = _mutual_matches(feats[i][1], feats[i + 1][1], config.ratio_test)
-        steps.append((feats[i][0][m[:, 0]], feats[i + 1][0][m[:, 1]]) if len(m) else None)
-    cam, trk, uv, n_tracks = _tracks(feats, pairs)
-    return cam, trk, uv, n_tracks, pairs, steps
-
-
 def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = CameraConfig()) -> Cameras:
     """Cameras from the background alone, then smoke points from the masks.
 
@@ -533,7 +491,20 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
     n_kf = min(t_n, max(3, config.max_keyframes))
     kf = np.unique(np.round(np.linspace(0, t_n - 1, n_kf)).astype(int))
     n_kf = len(kf)
-    cam, trk, uv, n_tracks, pairs, steps = _observations(frames, smoke, kf, config)
+    sift = cv2.SIFT_create(nfeatures=config.sift_features, contrastThreshold=config.sift_contrast)
+    feats = [_detect(frames[t], smoke[t], config, sift) for t in kf]
+    pairs: dict = {}
+    for a in range(n_kf):
+        for b in range(a + 1, min(n_kf, a + 1 + config.match_window)):
+            m = _mutual_matches(feats[a][1], feats[b][1], config.ratio_test)
+            if len(m) < config.min_matches:
+                continue
+            p1, p2 = feats[a][0][m[:, 0]], feats[b][0][m[:, 1]]
+            inl, parallax = _verify_pair(p1, p2, config)
+            if inl is None:
+                continue
+            pairs[(a, b)] = (m[inl], parallax, p1[inl], p2[inl])
+    cam, trk, uv, n_tracks = _tracks(feats, pairs)
     if n_tracks > config.max_tracks:
         length = np.bincount(trk)
         keep_t = np.argsort(-length, kind="stable")[: config.max_tracks]
@@ -572,7 +543,7 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
                 "background matches); no baseline to triangulate the smoke"
             )
         notes.append("no baseline (pure rotation, static camera or too few matches): rotation-only fallback")
-        r_c2w, f = _rotation_only(steps, (width, height), config, notes)
+        r_c2w, f = _rotation_only(feats, kf, (width, height), config, notes)
         c2w_cv = np.tile(np.eye(4), (n_kf, 1, 1))
         c2w_cv[:, :3, :3] = r_c2w
         known = kf

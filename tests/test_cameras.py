@@ -422,6 +422,7 @@ def test_builtin_pure_rotation_falls_back_without_nan():
     cam = builtin(frames, masks)
     assert cam.backend == "builtin"
     assert any("rotation-only fallback" in n for n in cam.notes)
+    assert cam.depth is None and "no baseline: no plane-sweep depth" in cam.notes  # nothing to triangulate
     assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.points))
     assert 100 <= len(cam.points) <= 300
     assert np.ptp(cam.c2w[:, :3, 3], axis=0).max() < 1e-9  # one centre

@@ -181,7 +181,7 @@ def test_smoke_free_grows_the_soft_support_and_reveal_hidden_reveals_it():
     assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 25.0
     assert hidden.summary().startswith(f"revealed {hidden.found.sum()} of {(~clean).sum()} hidden pixels")
     none = reveal_hidden(frames, np.zeros_like(masks), 4, window=12)  # nothing hidden: no division by zero
-    assert none.summary() == "revealed 0 of 0 hidden pixels (0.0%) by flow"
+    assert none.summary() == "revealed 0 of 0 hidden pixels (0.0%): 0 by depth, 0 by flow"
 
 
 # ---- reveal_by_depth ---------------------------------------------------------------------------
@@ -248,8 +248,24 @@ def test_reveal_hidden_by_depth_when_given_cameras():
     masks = np.zeros(frames.shape[:3], np.float32)
     masks[:, :, 24:36] = 1.0
     hidden = reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames))
-    assert hidden.method == "depth" and hidden.summary().endswith("by depth")
+    assert np.array_equal(hidden.by_depth, hidden.found) and hidden.summary().endswith(", 0 by flow")
     assert psnr(hidden.revealed[hidden.found], truth[hidden.found]) > 50.0
+
+
+def test_reveal_hidden_fills_by_flow_what_a_partial_depth_misses():
+    frames, _, truth = panning_scene()
+    masks = np.zeros(frames.shape[:3], np.float32)
+    masks[:, :, 24:36] = 1.0
+    cameras = panning_cameras(frames)
+    cameras.depth[:, 16:] = np.nan  # measured on the top rows only, as a plane sweep's may be
+    full = reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames))
+    hidden = reveal_hidden(frames, masks, 4, window=12, cameras=cameras)
+    by_flow = hidden.found & ~hidden.by_depth
+    assert hidden.by_depth.any() and by_flow.any() and not (hidden.by_depth & ~full.found).any()
+    assert hidden.found.sum() >= 0.9 * full.found.sum()  # the flow finds most of what the depth missed
+    assert psnr(hidden.revealed[hidden.by_depth], truth[hidden.by_depth]) > 50.0
+    assert psnr(hidden.revealed[by_flow], truth[by_flow]) > 25.0
+    assert np.isfinite(hidden.revealed).all()
 
 
 def test_sample_at_takes_more_points_than_remap_takes_rows():

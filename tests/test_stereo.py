@@ -139,8 +139,8 @@ def test_scene_distance_of_an_orbit_is_its_radius():
 
 
 @pytest.mark.slow
-def test_stereo_depth_from_the_toys_builtin_cameras_agrees_with_dust3r():
-    """The sweep on the SfM's cameras gives the background's depth in their own world: after one
+def test_the_toys_builtin_cameras_carry_a_stereo_depth_that_agrees_with_dust3r():
+    """The builtin cameras carry the sweep's depth of the background in their own world: after one
     median scale it matches DUSt3R's exact depth (bench/results/stereo.md measures it)."""
     from tests.conftest import SHARED_DATA
     from tests.test_cameras import load_frames, load_scene
@@ -152,8 +152,10 @@ def test_stereo_depth_from_the_toys_builtin_cameras_agrees_with_dust3r():
     gt, masks = load_scene("toy")
     frames = load_frames("toy")[: len(masks)]
     cam = builtin(frames, masks, CameraConfig())
-    depth, _ = plane_sweep_depth(frames, cam.c2w, cam.K, masks)
+    depth = cam.depth
     assert depth.shape == masks.shape and depth.dtype == np.float32
+    assert any(note.startswith("plane-sweep depth of the background at") for note in cam.notes)
+    assert builtin(frames, masks, CameraConfig(stereo_size=0)).depth is None
     arrays = read_dust3r(SHARED_DATA / "toy" / "dust3r.npz", len(masks))
     geometry = dust3r_geometry(arrays["poses"], arrays["focals"], arrays["pp"], arrays["pts3d"], arrays["conf"], (96, 96))
     ok = (masks < 0.5) & np.isfinite(depth) & np.isfinite(geometry.depth)

@@ -118,6 +118,10 @@ class CameraConfig:
         0.5, "fill only this inner fraction of each silhouette chord", exclusive_minimum=0, maximum=1
     )
     strict: bool = setting(False, "builtin: raise ValueError on degenerate motion instead of the fallback")
+    # -- builtin: per-pixel depth of the background (cameras/stereo.py), for the depth reveal
+    stereo_size: int = setting(
+        128, "builtin: long side (px) the plane sweep runs at, its depth upsampled to the working size; 0 = no sweep", minimum=0
+    )
 
     def __post_init__(self):
         check_settings(self)

@@ -16,6 +16,7 @@ import numpy as np
 from wildsmoke.cameras.bundle_adjustment import Reconstruction, bundle_adjust
 from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
+from wildsmoke.cameras.stereo import plane_sweep_depth
 from wildsmoke.cameras.transforms import MIN_FOV
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import (
@@ -30,6 +31,7 @@ from wildsmoke.core.geometry import (
     rotation_vector,
     unit,
 )
+from wildsmoke.core.imaging import resize_stack, working_size
 
 # Largest ratio between a homography's singular values under which K^-1 H K counts as a
 # rotation (pure-rotation fallback); also guards the division by the smallest one.
@@ -476,6 +478,8 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
        from the masks of up to ``axis_views`` frames, filled as a body of revolution, checked
        against the other masks, voxel downsampled (:func:`points_from_views`); then the
        normalised world (module docstring).
+    6. Depth: plane-sweep stereo of the background (:func:`background_depth`, at ``stereo_size``
+       px), NaN under the smoke and where not confident; none after the fallback.
     """
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3:
@@ -568,7 +572,27 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
     notes += n2
     points = fill_points(found, config, notes, "builtin")
     c2w, points, sim, n3 = normalise_world(c2w, points, config.level_world)
-    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim)
+    depth = None
+    if config.stereo_size > 0 and not degenerate:
+        depth = background_depth(frames, masks, c2w, k, config.stereo_size)
+        n3.append(f"plane-sweep depth of the background at {100.0 * float(np.isfinite(depth).mean()):.1f}% of the pixels")
+    elif config.stereo_size > 0:
+        n3.append("no baseline: no plane-sweep depth")
+    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim, depth=depth)
+
+
+def background_depth(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: np.ndarray, side: int) -> np.ndarray:
+    """(T,H,W) float32 plane-sweep depth (:func:`wildsmoke.cameras.stereo.plane_sweep_depth`, NaN
+    where not confident) of frames (T,H,W,3) in [0,1] with soft masks (T,H',W'), OpenGL c2w
+    (T,4,4) and K (T,3,3) px, swept at ``side`` px on the long side (never upscaled) and
+    upsampled to (H,W) by nearest neighbour, so no NaN blends into a depth."""
+    t_n, height, width = frames.shape[:3]
+    size = working_size(height, width, side)
+    small_k = np.array(k, np.float64, copy=True)
+    small_k[:, :2] *= np.array([size[1] / width, size[0] / height])[None, :, None]
+    small_masks = resize_stack(resize_masks(masks, height, width), size)
+    depth, _ = plane_sweep_depth(resize_stack(frames, size), c2w, small_k, small_masks)
+    return resize_stack(depth, (height, width), nearest=True).astype(np.float32)
 
 
 def _replace(config: CameraConfig, **kw) -> CameraConfig:

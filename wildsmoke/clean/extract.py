@@ -163,7 +163,7 @@ class ExtractConfig:
     )
     dense_reveal_method: str = setting(
         "depth",
-        "dense smoke: background behind it by the cameras' depth where they carry one, else by flow",
+        "dense smoke: background behind it by the cameras' depth where they carry one, the rest by flow",
         choices=REVEAL_METHODS,
     )
     dense_clean_margin_px: int = setting(

@@ -18,7 +18,8 @@ flow: the background is static, so the smoke-free pixels of nearby frames, lifte
 depth and z-buffered into frame ``t`` (the median over the frames), give the depth behind its
 smoke; each hidden pixel is then lifted to that depth and looked up, nearest frame first, where
 another camera sees it smoke-free and unoccluded. Nothing drifts with the distance to the source
-frame, as the chained flow does.
+frame, as the chained flow does. What the depth does not find (it may be measured on part of the
+background only, as the built-in plane sweep's) the flow reveals, as without depth.
 
 Images are float32 RGB in [0, 1], ``(T, H, W, 3)``; ``clean (T, H, W)`` bool marks pixels with
 no smoke at all (the soft masks' support grown by a margin).
@@ -47,7 +48,8 @@ FLOW_MARGIN_PX = 8
 # is above this, i.e. all four source pixels are clean (up to round-off).
 SOURCE_CLEAN_LEVEL = 0.99
 # How the background behind the smoke is revealed (DehazeConfig.reveal_method, the schema's
-# extract.dense_reveal_method): by the cameras' depth where they carry one, or by flow.
+# extract.dense_reveal_method): by the cameras' depth where they carry one and by flow for the
+# rest, or by flow alone.
 REVEAL_METHODS = ("depth", "flow")
 # reveal_by_depth: a hidden pixel lifted to 3D counts as seen by a source frame only when its
 # depth there is within this fraction of the source's own depth at the pixel it lands on;
@@ -298,22 +300,23 @@ def reveal_by_depth(
 
 
 class Hidden(NamedTuple):
-    """What :func:`reveal_hidden` finds: ``revealed (T,H,W,3)``, ``clean`` and ``found (T,H,W)`` bool, and how.
+    """What :func:`reveal_hidden` finds: ``revealed (T,H,W,3)``, ``clean``, ``found`` and ``by_depth (T,H,W)`` bool.
 
-    ``method``: "depth" | "flow".
+    ``by_depth``: the found pixels the cameras' depth revealed; the others in ``found`` the flow did.
     """
 
     revealed: np.ndarray
     clean: np.ndarray
     found: np.ndarray
-    method: str
+    by_depth: np.ndarray
 
     def summary(self) -> str:
         """One line for the log: how many hidden pixels another frame revealed, and how."""
         hidden = int((~self.clean).sum())
         found = int(self.found.sum())
         share = 100.0 * found / max(hidden, 1)  # max: none hidden
-        return f"revealed {found} of {hidden} hidden pixels ({share:.1f}%) by {self.method}"
+        depth = int(self.by_depth.sum())
+        return f"revealed {found} of {hidden} hidden pixels ({share:.1f}%): {depth} by depth, {found - depth} by flow"
 
 
 class DepthCameras(NamedTuple):
@@ -334,15 +337,21 @@ def reveal_hidden(
 ) -> Hidden:
     """Reveal every pixel the soft ``masks (T,H,W)``, grown by ``margin_px``, may cover.
 
-    By :func:`reveal_by_depth` when ``cameras`` ``(c2w, K, depth)`` are given, else by
-    :func:`reveal_background`.
+    By :func:`reveal_by_depth` when ``cameras`` ``(c2w, K, depth)`` are given; the pixels it does
+    not find (a depth measured on part of the background only, as the plane sweep's) and every
+    pixel without cameras, by :func:`reveal_background`.
     """
     clean = smoke_free(masks, margin_px)
+    by_depth = np.zeros(clean.shape, bool)
+    revealed = frames
     if cameras is not None:
-        revealed, found = reveal_by_depth(frames, clean, *cameras, window, progress)
-        return Hidden(revealed, clean, found, "depth")
-    revealed, found = reveal_background(frames, clean, window, progress)
-    return Hidden(revealed, clean, found, "flow")
+        revealed, by_depth = reveal_by_depth(frames, clean, *cameras, window, progress)
+        if by_depth.sum() == (~clean).sum():
+            return Hidden(revealed, clean, by_depth, by_depth)
+    by_flow, flow_found = reveal_background(frames, clean, window, None if cameras is not None else progress)
+    rest = flow_found & ~by_depth
+    revealed = np.where(rest[..., None], by_flow, revealed).astype(np.float32)
+    return Hidden(revealed, clean, by_depth | rest, by_depth)
 
 
 def _normalised_grey(image: np.ndarray) -> np.ndarray:
@@ -383,7 +392,12 @@ def align_to_frames(frames: np.ndarray, revealed: np.ndarray, found: np.ndarray,
 
 
 def combine_backgrounds(
-    frames: np.ndarray, masks: np.ndarray, network: np.ndarray, revealed: np.ndarray, found: np.ndarray, weight: float
+    frames: np.ndarray,
+    masks: np.ndarray,
+    network: np.ndarray,
+    revealed: np.ndarray,
+    found: np.ndarray,
+    weight: float | np.ndarray,
 ) -> np.ndarray:
     """Blend the revealed background into the network's, inside the soft masks.
 
@@ -391,7 +405,9 @@ def combine_backgrounds(
     Where ``found``: ``m ((1 - w) net + w revealed) + (1 - m) I``; elsewhere ``network``. The two
     estimates err differently (the network leaves smoke residue, the revealed one misaligns
     texture), so a blend beats either (DehazeConfig.reveal_weight says how it was chosen).
+    ``weight``: one share, or one per pixel ``(T,H,W)``.
     """
     m = masks[..., None]
+    weight = weight if np.ndim(weight) == 0 else np.asarray(weight)[..., None]
     blended = (1.0 - weight) * network + weight * (m * revealed + (1.0 - m) * frames)
     return np.where(found[..., None], blended, network).astype(np.float32)

@@ -8,6 +8,8 @@ import numpy as np
 from wildsmoke.io.h5 import row_offsets, write_h5
 
 WORLD_UNIT = "mean distance from the camera centres to the smoke points' centroid"
+# What measured cameras.h5's depth, by backend (its attribute ``depth_from``).
+DEPTH_FROM = {"dust3r": "DUSt3R pointmaps", "builtin": "plane-sweep stereo (wildsmoke/cameras/stereo.py)"}
 
 
 def write_cameras(cameras_path: str | os.PathLike, points_path: str | os.PathLike, cameras, provenance: dict) -> None:
@@ -27,6 +29,8 @@ def write_cameras(cameras_path: str | os.PathLike, points_path: str | os.PathLik
         "notes": json.dumps(cameras.notes),
         "world_unit": WORLD_UNIT,
     }
+    if cameras.depth is not None:
+        attrs["depth_from"] = DEPTH_FROM[cameras.backend]
     write_h5(cameras_path, arrays, provenance, attrs=attrs)
     points = {"points": cameras.points.astype(np.float32)}
     if cameras.frame_points is not None:

@@ -68,7 +68,8 @@ FORMATS: dict[tuple[str, str], DatasetFormat] = {
     ("cameras.h5", "source_to_world"): DatasetFormat("4,4", "similarity from the backend's own world", "(4, 4)"),
     ("cameras.h5", "depth"): DatasetFormat(
         "T,H,W",
-        "depth of each pixel's surface along the camera's view axis, world units; NaN = not measured",
+        "depth of each pixel's surface along the camera's view axis, world units; NaN = not measured "
+        "(attribute depth_from: DUSt3R pointmaps or the built-in plane sweep)",
         "(T, H, W)",
         0.0,
         nan_allowed=True,

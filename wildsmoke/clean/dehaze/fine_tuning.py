@@ -111,7 +111,7 @@ class DehazeConfig:
     )
     reveal_method: str = setting(
         "depth",
-        "background behind the smoke by the cameras' depth where they carry one (DUSt3R), else by flow",
+        "background behind the smoke by the cameras' depth where they carry one, the rest by flow; or by flow alone",
         choices=REVEAL_METHODS,
     )
     # not misaligned, so the network adds only its smoke residue: the revealed view alone gave the best smoke
@@ -395,16 +395,19 @@ def blend_revealed(
 ) -> RevealedBackground:
     """Replace or blend the network's background where other frames show it smoke-free.
 
-    ``geometry``: the cameras' per-pixel depth (None: by optical flow). Found by depth, the view
-    gets ``depth_reveal_weight``; by flow it is first re-registered to the frame's own texture
-    (``reveal_align_px``) and gets ``reveal_weight``.
+    ``geometry``: the cameras' per-pixel depth (None: by optical flow alone). Found by depth, a
+    pixel gets ``depth_reveal_weight``; found by flow, it is first re-registered to the frame's own
+    texture (``reveal_align_px``) and gets ``reveal_weight``.
     """
     hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=progress)
-    revealed, weight = hidden.revealed, config.depth_reveal_weight
-    if hidden.method == "flow":
-        weight = config.reveal_weight
-        if config.reveal_align_px > 0:
-            revealed = align_to_frames(frames, revealed, hidden.found, config.reveal_align_px)
+    revealed = hidden.revealed
+    by_flow = hidden.found & ~hidden.by_depth
+    if config.reveal_align_px > 0 and by_flow.any():
+        aligned = align_to_frames(frames, revealed, by_flow, config.reveal_align_px)
+        revealed = np.where(by_flow[..., None], aligned, revealed).astype(np.float32)
+    weight = config.reveal_weight  # one weight while no pixel was found by depth
+    if hidden.by_depth.any():
+        weight = np.where(hidden.by_depth, np.float32(config.depth_reveal_weight), np.float32(config.reveal_weight))
     blend = combine_backgrounds(frames, masks, network_background, revealed, hidden.found, weight)
     return RevealedBackground(blend, revealed, hidden.found, hidden.summary())
 

@@ -190,8 +190,8 @@ properties:
       silhouette_shrink: {type: number, maximum: 1, exclusiveMinimum: 0, default: 0.5, description: fill only this inner fraction of
           each silhouette chord}
       strict: {type: boolean, default: false, description: 'builtin: raise ValueError on degenerate motion instead of the fallback'}
-      stereo_size: {type: integer, minimum: 0, default: 128, description: 'builtin: long side (px) the plane sweep runs at, its depth
-          upsampled to the working size; 0 = no sweep'}
+      stereo_size: {type: integer, minimum: 0, default: 128, description: 'builtin: long side the plane sweep runs at (its depth upsampled
+          to the working size); 0 = no sweep [px]'}
   views:
     type: object
     additionalProperties: false
@@ -276,7 +276,7 @@ properties:
         type: string
         enum: [depth, flow]
         default: depth
-        description: background behind the smoke by the cameras' depth where they carry one, the rest by flow; or by flow alone
+        description: 'background behind the smoke: by the cameras'' depth where measured, the rest by flow; or all by flow'
       depth_reveal_weight: {type: number, minimum: 0, maximum: 1, default: 1.0, description: the depth-revealed background's share in
           the blend with the network's}
   extract:

@@ -120,7 +120,10 @@ class CameraConfig:
     strict: bool = setting(False, "builtin: raise ValueError on degenerate motion instead of the fallback")
     # -- builtin: per-pixel depth of the background (cameras/stereo.py), for the depth reveal
     stereo_size: int = setting(
-        128, "builtin: long side (px) the plane sweep runs at, its depth upsampled to the working size; 0 = no sweep", minimum=0
+        128,
+        "builtin: long side the plane sweep runs at (its depth upsampled to the working size); 0 = no sweep",
+        unit="px",
+        minimum=0,
     )
 
     def __post_init__(self):

@@ -111,7 +111,7 @@ class DehazeConfig:
     )
     reveal_method: str = setting(
         "depth",
-        "background behind the smoke by the cameras' depth where they carry one, the rest by flow; or by flow alone",
+        "background behind the smoke: by the cameras' depth where measured, the rest by flow; or all by flow",
         choices=REVEAL_METHODS,
     )
     # not misaligned, so the network adds only its smoke residue: the revealed view alone gave the best smoke

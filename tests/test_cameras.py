@@ -686,6 +686,7 @@ def test_geometry_and_cameras_scripts_make_the_dust3r_cameras_from_one_read(scen
     np.testing.assert_array_equal(k, direct.K)
     np.testing.assert_array_equal(depth, direct.depth)
     np.testing.assert_array_equal(points, direct.points.astype(np.float32))
+    assert read_attrs(tmp_path / "cameras.h5")["depth_from"] == "DUSt3R pointmaps"
 
 
 @pytest.mark.parametrize("name", ["pts3d", "conf"])
@@ -751,4 +752,5 @@ def test_cameras_script_reads_a_transforms_scenes_camera_by_the_videos_file_name
     direct = from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
     (c2w,) = read_h5(tmp_path / "cameras.h5", "c2w")
     np.testing.assert_array_equal(c2w, direct.c2w)
-    assert read_attrs(tmp_path / "cameras.h5")["backend"] == "transforms"
+    attrs = read_attrs(tmp_path / "cameras.h5")
+    assert attrs["backend"] == "transforms" and "depth_from" not in attrs  # calibrated cameras measure no depth

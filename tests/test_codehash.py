@@ -117,6 +117,7 @@ def test_a_dust3r_scenes_cameras_digest_leaves_out_the_structure_from_motion():
     assert not {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py"} & dust3r
     assert {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py", "cameras/dust3r.py"} <= builtin | dust3r
     assert "cameras/transforms.py" in builtin  # the SfM imports it (MIN_FOV): followed whole, not skipped
+    assert "cameras/stereo.py" in builtin and "cameras/stereo.py" not in dust3r  # the sweep runs on builtin scenes only
     assert "cameras/transforms.py" in _cameras_files("transforms")
 
 

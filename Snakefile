@@ -33,6 +33,7 @@ rule all:
         expand("results/{scene}/asset.h5", scene=SCENES),
         expand("results/{scene}/metrics.json", scene=SCENES),
         expand("results/{scene}/export.done", scene=SCENES),
+        expand("results/{scene}/cost.md", scene=SCENES),
         [
             f"results/{name}/{kind}_metrics.json"
             for name, s in SCENES.items()

@@ -239,3 +239,18 @@ def simulation_outputs(wildcards):
 def suite_inputs(stages):
     """{stage: [results/{name}/<that stage's metrics file> for every suite scene]}."""
     return {stage: [f"results/{name}/{SUITE_STAGE_FILES[stage]}" for name in SUITE] for stage in stages}
+
+
+def stage_logs(wildcards):
+    """{stage: its log} for every stage the scene's asset, simulations, export and evaluation run, in pipeline order."""
+    name = wildcards.scene
+    stages = ["ingest", "annotate"]
+    stages += ["geometry"] if camera_backend(wildcards) == "dust3r" else []
+    stages += ["masks", "cameras"]
+    stages += ["dehaze"] if smoke_type(wildcards) == "light" else []
+    stages += ["extract"]
+    stages += ["views"] if config["ablation"]["multiview"] else []
+    stages += ["physical", "visual", "asset"]
+    stages += [f"simulate_{scenario}" for scenario in scenarios(name)]
+    stages += ["export", "evaluate"]
+    return {stage: f"logs/{name}/{stage}.log" for stage in stages}

@@ -72,3 +72,21 @@ rule evaluate:
         code=script_digest("evaluate"),
     script:
         "../scripts/evaluate.py"
+
+
+rule cost:
+    """What each stage cost (wall and CPU time, threads, peak memory, machine) from the stage logs: a table and a chart."""
+    input:
+        unpack(stage_logs),
+    output:
+        table="results/{scene}/cost.md",
+        json="results/{scene}/cost.json",
+        chart="results/{scene}/cost.png",
+    log:
+        "logs/{scene}/cost.log",
+    threads: 1
+    params:
+        repo=workflow.basedir,
+        code=script_digest("cost"),
+    script:
+        "../scripts/cost.py"

@@ -10,15 +10,14 @@ from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt_smoke
 from wildsmoke.io.h5 import read_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles.ablation import ROWS, ablation_table, run_ablation
 from wildsmoke.particles.pbf.solver import PBFConfig
 from wildsmoke.particles.physical import PhysicalConfig
 from wildsmoke.particles.visual import VisualConfig
 
-log = start(snakemake.log[0], "ablation", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "ablation", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)

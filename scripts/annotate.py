@@ -8,10 +8,9 @@ from wildsmoke.core.preview import overlay
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 
-log = start(snakemake.log[0], "annotate", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "annotate", snakemake.output, snakemake.threads)
 
 (frames,) = read_h5(snakemake.input.frames, "frames")
 attrs = read_attrs(snakemake.input.frames)

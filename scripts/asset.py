@@ -7,12 +7,11 @@ from wildsmoke.io.asset import validate_asset, write_asset
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 
 DISPLAY_FLOOR = 1e-6  # projections are shown divided by their maximum, floored here
 
-log = start(snakemake.log[0], "asset", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "asset", snakemake.output, snakemake.threads)
 
 fields = ("positions", "colors", "scales", "opacities", "rotations")
 visual = dict(zip(fields, read_h5(snakemake.input.visual, *fields)))

@@ -11,11 +11,10 @@ from wildsmoke.io.geometry import read_geometry
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 from wildsmoke.io.transforms import read_transforms
 
-log = start(snakemake.log[0], "cameras", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "cameras", snakemake.output, snakemake.threads)
 
 backend = snakemake.params.backend
 config = stage_config(CameraConfig, snakemake.params.settings, "cameras")

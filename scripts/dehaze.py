@@ -16,10 +16,9 @@ from wildsmoke.io.checkpoint import load_dehaze_weights, write_dehaze_model
 from wildsmoke.io.h5 import read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 
-log = start(snakemake.log[0], "dehaze", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "dehaze", snakemake.output, snakemake.threads)
 
 config = stage_config(DehazeConfig, snakemake.params.settings, "dehaze")
 device = working_device()

@@ -14,11 +14,10 @@ from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt_smoke
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.video import write_mp4
 
-log = start(snakemake.log[0], "evaluate", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "evaluate", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)

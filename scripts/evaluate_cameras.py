@@ -9,10 +9,9 @@ from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 
-log = start(snakemake.log[0], "evaluate_cameras", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "evaluate_cameras", snakemake.output, snakemake.threads)
 
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 (points,) = read_h5(snakemake.input.points, "points")

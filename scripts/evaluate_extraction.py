@@ -10,10 +10,9 @@ from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 
-log = start(snakemake.log[0], "evaluate_extraction", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "evaluate_extraction", snakemake.output, snakemake.threads)
 
 (frames,) = read_h5(snakemake.input.frames, "frames")
 (masks,) = read_h5(snakemake.input.masks, "masks")

@@ -11,11 +11,10 @@ from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.gt import read_gt
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.views.evaluation import evaluate_views
 
-log = start(snakemake.log[0], "evaluate_views", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "evaluate_views", snakemake.output, snakemake.threads)
 
 images, alpha, view_c2w, offsets = read_h5(snakemake.input.views, "images", "alpha", "c2w", "azimuth_deg")
 (c2w,) = read_h5(snakemake.input.cameras, "c2w")

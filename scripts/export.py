@@ -10,7 +10,7 @@ from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.vdb import verify_vdb_sequence, write_vdb_sequence
 
-log = start(snakemake.log[0], "export", snakemake.output)
+log = start(snakemake.log[0], "export", snakemake.output, snakemake.threads)
 vdb_root, ply_root = Path(snakemake.output.vdb), Path(snakemake.output.ply)
 simulations = {name: path for name, path in snakemake.input.items() if name != "asset"}
 

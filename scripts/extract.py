@@ -7,10 +7,9 @@ from wildsmoke.core.preview import strip
 from wildsmoke.io.h5 import read_attrs, read_depth_cameras, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 
-log = start(snakemake.log[0], "extract", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "extract", snakemake.output, snakemake.threads)
 config = stage_config(ExtractConfig, snakemake.params.settings, "extract")
 
 (frames,) = read_h5(snakemake.input.frames, "frames")

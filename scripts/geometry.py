@@ -8,10 +8,9 @@ from wildsmoke.io.dust3r import read_dust3r
 from wildsmoke.io.geometry import write_geometry
 from wildsmoke.io.h5 import read_h5
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 
-log = start(snakemake.log[0], "geometry", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "geometry", snakemake.output, snakemake.threads)
 
 config = stage_config(GeometryConfig, snakemake.params.settings, "geometry")
 (frames,) = read_h5(snakemake.input.frames, "frames")

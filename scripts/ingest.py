@@ -8,11 +8,10 @@ from wildsmoke.core.preview import strip
 from wildsmoke.io.h5 import write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import file_sha256, make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 from wildsmoke.io.video import IngestConfig, read_frames
 
-log = start(snakemake.log[0], "ingest", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "ingest", snakemake.output, snakemake.threads)
 
 config = stage_config(IngestConfig, snakemake.params.settings, "ingest")
 source = snakemake.params.source

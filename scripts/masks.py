@@ -8,10 +8,9 @@ from wildsmoke.io.geometry import read_geometry_depth
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress_bars, set_threads, start
+from wildsmoke.io.runlog import progress_bars, start
 
-log = start(snakemake.log[0], "masks", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "masks", snakemake.output, snakemake.threads)
 
 config = stage_config(MaskConfig, snakemake.params.settings, "masks")
 (frames,) = read_h5(snakemake.input.frames, "frames")

@@ -5,14 +5,13 @@ from wildsmoke.core.preview import curve
 from wildsmoke.io.h5 import read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles.gaussians import Switches
 from wildsmoke.particles.pbf.solver import PBFConfig
 from wildsmoke.particles.physical import PhysicalConfig, physical_file, physical_summary, train_physical
 
-log = start(snakemake.log[0], "physical", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "physical", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)

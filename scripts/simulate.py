@@ -7,13 +7,12 @@ from wildsmoke.io.asset import read_cameras, read_grid
 from wildsmoke.io.h5 import read_attrs, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.video import write_mp4
 from wildsmoke.simulate.previews import PREVIEW_FRAMES, simulation_previews
 from wildsmoke.simulate.scenarios import Scenario, preview_steps, run, run_summary, simulation_file
 
-log = start(snakemake.log[0], "simulate", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "simulate", snakemake.output, snakemake.threads)
 taichi_runtime.init(snakemake.threads)  # taichi ignores OMP_NUM_THREADS: the rule's threads are passed here
 name = snakemake.wildcards.scenario
 settings = dict(snakemake.params.scenario)

@@ -7,7 +7,7 @@ from wildsmoke.io.provenance import measurement_origin
 from wildsmoke.io.runlog import start
 from wildsmoke.suite.report import QUARTER_MIN_FRAMES, markdown, quarter_ious, table
 
-log = start(snakemake.log[0], "suite_report", snakemake.output)
+log = start(snakemake.log[0], "suite_report", snakemake.output, snakemake.threads)
 
 stages = tuple(snakemake.params.stages)
 names = list(snakemake.params.scenes)

@@ -8,12 +8,11 @@ import yaml
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.video import write_mp4
 from wildsmoke.suite.synthetic import Scene, SceneSpec, synthesize
 
-log = start(snakemake.log[0], "synthesize", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "synthesize", snakemake.output, snakemake.threads)
 
 spec = SceneSpec.from_settings(snakemake.params.settings)
 log.info("%s", spec)

@@ -4,15 +4,14 @@ from wildsmoke.config import stage_config
 from wildsmoke.io.h5 import read_h5, read_points, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import set_threads, start
+from wildsmoke.io.runlog import start
 from wildsmoke.io.sv4d import sv4d_clips
 from wildsmoke.views.lift import builtin
 from wildsmoke.views.schedule import ViewsConfig, clips, views_file
 from wildsmoke.views.scores import contact_sheet
 from wildsmoke.views.sv4d import import_clips
 
-log = start(snakemake.log[0], "views", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "views", snakemake.output, snakemake.threads)
 
 settings = dict(snakemake.params.settings)
 if "offsets" in settings:

@@ -8,13 +8,12 @@ from wildsmoke.core.preview import pick_frames, strip
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, set_threads, start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.scene import read_supervision
 from wildsmoke.particles.gaussians import Switches
 from wildsmoke.particles.visual import VisualConfig, train_visual
 
-log = start(snakemake.log[0], "visual", snakemake.output)
-set_threads(snakemake.threads)
+log = start(snakemake.log[0], "visual", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
 init(snakemake.threads)

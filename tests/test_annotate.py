@@ -112,16 +112,15 @@ class Named(dict):
 
 
 def run_stage_script(monkeypatch, name, **fields):
-    """Run scripts/{name}.py with a stand-in ``snakemake`` object; runlog's start and set_threads are
-    stubbed (they would redirect this process's stderr and set its threads)."""
+    """Run scripts/{name}.py with a stand-in ``snakemake`` object; runlog's start is stubbed (it would
+    redirect this process's stderr and set its threads)."""
     import logging
     import runpy
 
     from tests.conftest import REPO
     from wildsmoke.io import runlog
 
-    monkeypatch.setattr(runlog, "start", lambda path, stage, outputs: logging.getLogger(f"wildsmoke.{stage}"))
-    monkeypatch.setattr(runlog, "set_threads", lambda threads: None)
+    monkeypatch.setattr(runlog, "start", lambda path, stage, outputs, threads: logging.getLogger(f"wildsmoke.{stage}"))
     snakemake = Named(threads=1, **{k: Named(v) for k, v in fields.items()})
     return runpy.run_path(str(REPO / "scripts" / f"{name}.py"), init_globals={"snakemake": snakemake})
 

@@ -6,6 +6,7 @@ Snakemake's own advice (--unlock, --rerun-incomplete) then finishes the run.
 """
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -76,7 +77,8 @@ def test_a_stage_log_ends_with_the_jobs_time_and_memory(tmp_path, ending):
     assert done.returncode == (0 if ending == "succeeds" else 1)
     usage = logged_usage(log)
     assert usage is not None and usage["s"] >= 0 and usage["cpu_s"] > 0 and usage["max_rss_mib"] > 1
-    assert log.read_text().splitlines()[-1].endswith(" MiB")
+    assert usage["threads"] == 1 and re.search(r", \d+ cores, ", usage["machine"]), usage
+    assert " peak resident memory " in log.read_text().splitlines()[-1]
     assert logged_usage(tmp_path / "logs" / "other.log") is None
 
 

@@ -22,6 +22,7 @@ TARGET = "results/toy/extraction_metrics.json"
 VIEWS = "results/toy/views.h5"
 ASSET_METRICS = "results/toy/metrics.json"
 EXPORT = "results/toy/export.done"
+COST = "results/toy/cost.md"
 SCENARIOS = ("wind", "obstacle")  # config.yaml's toy scenarios
 ALL_STAGES = {
     "ingest",
@@ -81,7 +82,7 @@ def planned(output):
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = checkout(tmp_path_factory.mktemp("checkout"))
-    snakemake(root, TARGET, VIEWS, ASSET_METRICS, EXPORT)
+    snakemake(root, TARGET, VIEWS, ASSET_METRICS, EXPORT, COST)
     return root
 
 
@@ -110,8 +111,23 @@ def test_first_run_makes_every_stage_with_logs_timings_and_previews(built):
     assert metrics["smoke_type"] == "light"
 
 
+def test_cost_lists_every_stage_the_asset_ran_with_its_figures(built):
+    toy = built / "results" / "toy"
+    report = json.loads((toy / "cost.json").read_text())
+    stages = report["stages"]
+    wanted = ALL_STAGES - {"evaluate_extraction"} | {f"simulate_{name}" for name in SCENARIOS} | {"export"}
+    assert set(stages) == wanted
+    for stage, usage in stages.items():
+        assert usage["s"] > 0 and usage["cpu_s"] > 0 and usage["threads"] >= 1 and "cores" in usage["machine"], stage
+    assert report["totals"]["s"] == pytest.approx(sum(u["s"] for u in stages.values()))
+    assert report["totals"]["max_rss_mib"] == max(u["max_rss_mib"] for u in stages.values())
+    table = (toy / "cost.md").read_text()
+    assert all(f"| {stage} | {stages[stage]['s']:.1f} |" in table for stage in stages)
+    assert (toy / "cost.png").stat().st_size > 0
+
+
 def test_second_run_runs_nothing(built):
-    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS, EXPORT)) == {}
+    assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS, EXPORT, COST)) == {}
 
 
 def test_scenarios_run_only_their_effects_and_export_reads_back(built):

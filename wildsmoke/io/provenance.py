@@ -43,6 +43,16 @@ def dumps(provenance: dict) -> str:
     return json.dumps(provenance, sort_keys=True, default=str)
 
 
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo; elsewhere the platform's word for it)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:  # no /proc (not Linux)
+        text = ""
+    names = [line.split(":", 1)[1].strip() for line in text.splitlines() if line.startswith("model name")]
+    return names[0] if names else platform.processor() or platform.machine() or "unknown CPU"
+
+
 def measurement_origin(repo: str | os.PathLike) -> dict[str, str]:
     """Where a measurement was made, for the head of a report: the checkout's commit, the machine, the date.
 
@@ -56,19 +66,8 @@ def measurement_origin(repo: str | os.PathLike) -> dict[str, str]:
         commit = done.stdout.strip() if done.returncode == 0 else ""
     except (OSError, subprocess.TimeoutExpired):
         commit = ""
-    try:
-        cpu = next(
-            (
-                line.split(":", 1)[1].strip()
-                for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")
-            ),
-            "",
-        )
-    except OSError:  # no /proc (not Linux)
-        cpu = ""
     return {
         "commit": commit or "unknown",
-        "machine": f"{cpu or platform.processor() or 'unknown CPU'}, {os.cpu_count()} cores, {platform.platform()}",
+        "machine": f"{cpu_model()}, {os.cpu_count()} cores, {platform.platform()}",
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
     }

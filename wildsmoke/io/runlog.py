@@ -1,12 +1,13 @@
 """Per-rule start-up for the stage scripts: the log, the rule's threads, and the script's end with its workflow.
 
 Every stage script calls :func:`start` first. It sends stderr (and so tqdm and tracebacks) to the
-rule's log, makes the script end when the snakemake that started it dies (a ``kill -9`` of
-snakemake would otherwise leave it running as an orphan that writes its outputs later), sweeps
-the temporary files an interrupted earlier run of the rule left beside its outputs, and ends the
-log with the job's time and memory (:data:`USAGE`, read back by :func:`logged_usage`). The rules
-have no ``benchmark:``: Snakemake forbids one on a rule eligible for the between-workflow cache
-(``--cache``), and a result taken from the cache runs no script, so its log stays empty.
+rule's log, sets the rule's threads in torch and OpenCV, makes the script end when the snakemake
+that started it dies (a ``kill -9`` of snakemake would otherwise leave it running as an orphan
+that writes its outputs later), sweeps the temporary files an interrupted earlier run of the
+rule left beside its outputs, and ends the log with the job's time, memory, threads and machine
+(:data:`USAGE`, read back by :func:`logged_usage`). The rules have no ``benchmark:``: Snakemake
+forbids one on a rule eligible for the between-workflow cache (``--cache``), and a result taken
+from the cache runs no script, so its log stays empty.
 """
 
 import atexit
@@ -25,16 +26,21 @@ from pathlib import Path
 import tqdm
 
 from wildsmoke.io.atomic import stale_temporaries
+from wildsmoke.io.provenance import cpu_model
 
 PARENT_POLL_S = 0.5  # where pidfd is missing: how often the script checks that its snakemake still runs
 EXIT_GRACE_S = 10.0  # after the workflow died: time for the main thread to unwind (temp files removed) before a hard exit
 SIGTERM_STATUS = 128 + signal.SIGTERM  # the shell's status for a process ended by SIGTERM
-USAGE = "ran %.2f s wall, %.2f s CPU; peak resident memory %.1f MiB"  # the log's last line, written at exit
-USAGE_LINE = re.compile(r"ran (?P<s>[0-9.]+) s wall, (?P<cpu_s>[0-9.]+) s CPU; peak resident memory (?P<max_rss_mib>[0-9.]+) MiB")
+USAGE = "ran %.2f s wall, %.2f s CPU on %d threads; peak resident memory %.1f MiB; machine: %s"  # the log's last line
+USAGE_LINE = re.compile(
+    r"ran (?P<s>[0-9.]+) s wall, (?P<cpu_s>[0-9.]+) s CPU on (?P<threads>[0-9]+) threads; "
+    r"peak resident memory (?P<max_rss_mib>[0-9.]+) MiB; machine: (?P<machine>.+)$",
+    re.MULTILINE,
+)
 
 
-def start(log_path: str | os.PathLike, stage: str, outputs=()) -> logging.Logger:
-    """Start a stage script: its log, its end with the workflow, a sweep of ``outputs``' stale temp files.
+def start(log_path: str | os.PathLike, stage: str, outputs=(), threads: int = 1) -> logging.Logger:
+    """Start a stage script: its log, its rule's ``threads``, its end with the workflow, a sweep of ``outputs``' stale temp files.
 
     A ValueError (bad input: the message names the file and what was expected) ends the
     script with that one line, on the terminal and in the log; other errors keep their traceback.
@@ -54,8 +60,14 @@ def start(log_path: str | os.PathLike, stage: str, outputs=()) -> logging.Logger
         sys.__excepthook__(kind, error, trace)
 
     sys.excepthook = report
+    set_threads(threads)
     began = time.perf_counter()
-    atexit.register(lambda: log.info(USAGE, *usage(began)))  # runs before logging's own exit handler closes the log
+
+    def finish():  # atexit runs it before logging's own handler (registered at import, earlier) closes the log
+        wall, cpu, peak = usage(began)
+        log.info(USAGE, wall, cpu, threads, peak, machine())
+
+    atexit.register(finish)
     end_with_parent(log)
     for stale in sweep_stale_temporaries(outputs):
         log.info("removed %s, left by an interrupted run", stale)
@@ -70,11 +82,29 @@ def usage(began: float) -> tuple[float, float, float]:
     return time.perf_counter() - began, cpu, max(own.ru_maxrss, children.ru_maxrss) / 1024.0  # ru_maxrss: KiB on Linux
 
 
-def logged_usage(log_path: str | os.PathLike) -> dict[str, float] | None:
-    """``{"s", "cpu_s", "max_rss_mib"}`` from a stage log's :data:`USAGE` line; None where it has none (not run, or cut short)."""
+def machine() -> str:
+    """The machine in words: CPU model, its cores, and the GPU where torch sees one."""
+    import torch  # already imported by set_threads
+
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return f"{cpu_model()}, {os.cpu_count()} cores, {gpu}"
+
+
+def logged_usage(log_path: str | os.PathLike) -> dict | None:
+    """``{"s", "cpu_s", "threads", "max_rss_mib", "machine"}`` from a stage log's :data:`USAGE` line; None where it has
+    none (not run, cut short, or taken from the between-workflow cache)."""
     path = Path(log_path)
-    matches = USAGE_LINE.findall(path.read_text()) if path.is_file() else []
-    return None if not matches else dict(zip(("s", "cpu_s", "max_rss_mib"), map(float, matches[-1])))
+    found = list(USAGE_LINE.finditer(path.read_text())) if path.is_file() else []
+    if not found:
+        return None
+    fields = found[-1].groupdict()
+    return {
+        "s": float(fields["s"]),
+        "cpu_s": float(fields["cpu_s"]),
+        "threads": int(fields["threads"]),
+        "max_rss_mib": float(fields["max_rss_mib"]),
+        "machine": fields["machine"].strip(),
+    }
 
 
 def end_with_parent(log: logging.Logger) -> None:

@@ -61,3 +61,23 @@ rule suite_extraction_report:
         code=script_digest("suite_report"),
     script:
         "../scripts/suite_report.py"
+
+
+rule scaling:
+    """How each stage's time and memory grow with frames and long side, over the suite's scenes (bench/scaling.yaml)."""
+    input:
+        costs=[f"results/{name}/cost.json" for name in SUITE],
+    output:
+        table="results/scaling/scaling.md",
+        json="results/scaling/scaling.json",
+        chart="results/scaling/scaling.png",
+    log:
+        "logs/scaling/scaling.log",
+    threads: 1
+    params:
+        scenes=list(SUITE),
+        sizes={name: {"frames": s["frames"], "size": s["size"]} for name, s in SUITE.items()},
+        repo=workflow.basedir,
+        code=script_digest("scaling"),
+    script:
+        "../scripts/scaling.py"

@@ -1,9 +1,15 @@
-"""The per-stage cost report (wildsmoke.suite.cost): figures from the stage logs' usage lines, a table and a chart."""
+"""The per-stage cost report (wildsmoke.suite.cost) and how it grows (wildsmoke.suite.scaling)."""
+
+import math
 
 import numpy as np
+import pytest
 
 from wildsmoke.io.runlog import USAGE, logged_usage
 from wildsmoke.suite.cost import chart, cores_busy, markdown, totals
+from wildsmoke.suite.scaling import chart as scaling_chart
+from wildsmoke.suite.scaling import exponent, growth
+from wildsmoke.suite.scaling import markdown as scaling_markdown
 
 MACHINE = "AMD EPYC, 2 cores, no GPU"
 
@@ -49,3 +55,50 @@ def test_the_chart_is_an_image_even_with_nothing_run():
         assert 0.0 <= image.min() and image.max() <= 1.0
     drawn = chart("toy", {"masks": usage(10.0, 9.0, 500.0)})
     assert (drawn < 0.99).any()  # something was drawn besides the white
+
+
+def power_law_points():
+    """Five scenes like bench/scaling.yaml's: masks ~ frames^1 size^2, visual ~ frames^1.5; peak MiB ~ size^2."""
+    points = []
+    for frames, size in ((64, 128), (135, 128), (270, 128), (64, 256), (64, 512)):
+        stages = {
+            "masks": usage(0.01 * frames * (size / 128) ** 2, 1.0, 100.0 * (size / 128) ** 2),
+            "visual": usage(0.5 * frames**1.5, 1.0, 400.0),
+            "dehaze": None if frames == 135 else usage(5.0, 5.0, 50.0),  # from the cache once: left out
+        }
+        points.append({"frames": frames, "size": size, "stages": stages})
+    return points
+
+
+def test_growth_recovers_the_exponents_of_known_power_laws():
+    report = growth(power_law_points())
+    frames, size = report["frames"], report["size"]
+    assert frames["fixed"] == 128 and frames["x"] == [64, 135, 270]
+    assert size["fixed"] == 64 and size["x"] == [128, 256, 512]
+    assert frames["stages"]["masks"]["time_exponent"] == pytest.approx(1.0)
+    assert frames["stages"]["visual"]["time_exponent"] == pytest.approx(1.5)
+    assert size["stages"]["masks"]["time_exponent"] == pytest.approx(2.0)
+    assert size["stages"]["masks"]["memory_exponent"] == pytest.approx(2.0)
+    assert size["stages"]["visual"]["time_exponent"] == pytest.approx(0.0, abs=1e-9)
+    assert "dehaze" not in frames["stages"] and "dehaze" in size["stages"]
+    assert frames["stages"]["total"]["s"][0] == pytest.approx(0.01 * 64 + 0.5 * 64**1.5 + 5.0)
+
+
+def test_growth_needs_two_sizes_and_survives_zero_costs():
+    single = [{"frames": 64, "size": 128, "stages": {"masks": usage(1.0, 1.0, 10.0)}}]
+    assert growth(single) == {}
+    assert "No axis" in scaling_markdown({}, {}) and np.isfinite(scaling_chart({})).all()
+    zero = [{"frames": f, "size": 128, "stages": {"masks": usage(0.0, 0.0, 0.0)}} for f in (8, 16)]
+    found = growth(zero)["frames"]["stages"]["masks"]
+    assert found["time_exponent"] == pytest.approx(0.0) and math.isfinite(found["memory_exponent"])
+
+
+def test_the_scaling_table_and_chart():
+    report = growth(power_law_points())
+    table = scaling_markdown(report, {"commit": "abc1234"})
+    assert "## Against frames (long side px 128)" in table and "## Against long side px (frames 64)" in table
+    assert "| visual | 256.0 | 784.3 | 2218.3 | 1.50 | 400 | 0.00 |" in table
+    image = scaling_chart(report)
+    assert image.shape[2] == 3 and np.isfinite(image).all() and (image < 0.99).any()
+    assert "-0.00" not in table  # a flat cost reads 0.00
+    assert exponent([1.0, 1.0], [2.0, 3.0]) != exponent([1.0, 1.0], [2.0, 3.0])  # one x: no slope (NaN)

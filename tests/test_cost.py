@@ -1,10 +1,14 @@
 """The per-stage cost report (wildsmoke.suite.cost) and how it grows (wildsmoke.suite.scaling)."""
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+from tests.conftest import REPO
 from wildsmoke.io.runlog import USAGE, logged_usage
 from wildsmoke.suite.cost import chart, cores_busy, markdown, totals
 from wildsmoke.suite.scaling import chart as scaling_chart
@@ -24,6 +28,15 @@ def test_a_usage_line_reads_back_with_its_threads_and_machine(tmp_path):
     assert logged_usage(log) == usage(12.5, 20.25, 812.0, threads=2)
     (tmp_path / "cached.log").write_text("")  # a result from the between-workflow cache leaves its log empty
     assert logged_usage(tmp_path / "cached.log") is None
+
+
+def test_the_logged_wall_time_counts_from_the_process_start(tmp_path):
+    """Imports (torch: seconds) count in the CPU time, so they count in the wall time too."""
+    log = tmp_path / "stage.log"
+    script = "import sys, time; time.sleep(1.0); from wildsmoke.io.runlog import start; start(sys.argv[1], 'stage')"
+    subprocess.run([sys.executable, "-c", script, str(log)], env=dict(os.environ, PYTHONPATH=str(REPO)), check=True)
+    found = logged_usage(log)
+    assert found["s"] >= 1.0 and found["cpu_s"] < found["s"] * 2  # 2 cores at most: CPU / wall stays within them
 
 
 def test_totals_add_the_stages_that_ran_and_take_the_largest_peak():

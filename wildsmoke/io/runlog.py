@@ -4,10 +4,10 @@ Every stage script calls :func:`start` first. It sends stderr (and so tqdm and t
 rule's log, sets the rule's threads in torch and OpenCV, makes the script end when the snakemake
 that started it dies (a ``kill -9`` of snakemake would otherwise leave it running as an orphan
 that writes its outputs later), sweeps the temporary files an interrupted earlier run of the
-rule left beside its outputs, and ends the log with the job's time, memory, threads and machine
-(:data:`USAGE`, read back by :func:`logged_usage`). The rules have no ``benchmark:``: Snakemake
-forbids one on a rule eligible for the between-workflow cache (``--cache``), and a result taken
-from the cache runs no script, so its log stays empty.
+rule left beside its outputs, and ends the log with the job's time (from the process's start, the
+imports included), memory, threads and machine (:data:`USAGE`, read back by :func:`logged_usage`).
+The rules have no ``benchmark:``: Snakemake forbids one on a rule eligible for the between-workflow
+cache (``--cache``), and a result taken from the cache runs no script, so its log stays empty.
 """
 
 import atexit
@@ -61,7 +61,7 @@ def start(log_path: str | os.PathLike, stage: str, outputs=(), threads: int = 1)
 
     sys.excepthook = report
     set_threads(threads)
-    began = time.perf_counter()
+    began = time.perf_counter() - process_age_s()  # the process's start, so the imports count as they do in CPU time
 
     def finish():  # atexit runs it before logging's own handler (registered at import, earlier) closes the log
         wall, cpu, peak = usage(began)
@@ -74,9 +74,19 @@ def start(log_path: str | os.PathLike, stage: str, outputs=(), threads: int = 1)
     return log
 
 
+def process_age_s() -> float:
+    """Seconds since this process started (Linux: /proc, to the clock tick); 0 where /proc is missing."""
+    try:
+        start_ticks = float(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])  # field 22, starttime
+        uptime_s = float(Path("/proc/uptime").read_text().split()[0])
+    except (OSError, IndexError, ValueError):
+        return 0.0
+    return max(0.0, uptime_s - start_ticks / os.sysconf("SC_CLK_TCK"))
+
+
 def usage(began: float) -> tuple[float, float, float]:
-    """Wall seconds since ``began`` (``time.perf_counter``); CPU seconds and peak resident MiB of this process and the
-    children it waited for (the VDB writer): their sum, and the larger peak. Wall time counts from start(), after the imports."""
+    """Wall seconds since ``began`` (``time.perf_counter``: the process's start); CPU seconds and peak resident MiB of
+    this process and the children it waited for (the VDB writer): their sum, and the larger peak."""
     own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
     return time.perf_counter() - began, cpu, max(own.ru_maxrss, children.ru_maxrss) / 1024.0  # ru_maxrss: KiB on Linux

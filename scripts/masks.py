@@ -3,7 +3,7 @@
 from wildsmoke.clean.masks.propagate import MaskConfig
 from wildsmoke.clean.masks.stage import stage_masks
 from wildsmoke.config import stage_config
-from wildsmoke.core.preview import overlay, strip
+from wildsmoke.core.preview import overlay, pick_frames, strip
 from wildsmoke.io.geometry import read_geometry_depth
 from wildsmoke.io.h5 import read_attrs, read_h5, write_h5
 from wildsmoke.io.png import read_mask_folder, read_mask_png, write_png
@@ -45,4 +45,5 @@ attrs = {
     "backend": result.backend,
 }
 write_h5(snakemake.output.masks, {"masks": result.masks}, provenance, attrs=attrs)
-write_png(snakemake.output.preview, strip([overlay(frames, result.masks)]), provenance)
+shown = pick_frames(len(frames))  # the preview's frames, picked before the overlay: it never copies the clip
+write_png(snakemake.output.preview, strip([overlay(frames[shown], result.masks[shown])]), provenance)

@@ -268,3 +268,21 @@ def test_config_refuses_an_unknown_reveal_method_and_weights_out_of_range():
         DehazeConfig(reveal_method="dust3r")
     with pytest.raises(ValueError, match=r"depth_reveal_weight = 1.5: expected <= 1"):
         DehazeConfig(depth_reveal_weight=1.5)
+
+
+def test_the_preview_rows_are_the_strips_frames_and_never_a_copy_of_the_clip():
+    from wildsmoke.clean.dehaze.fine_tuning import RevealedBackground, _check_video, preview_rows
+    from wildsmoke.core.preview import overlay, strip
+
+    rng = np.random.default_rng(4)
+    frames, network = rng.random((20, 6, 8, 3), dtype=np.float32), rng.random((20, 6, 8, 3), dtype=np.float32)
+    background, found = rng.random((20, 6, 8, 3), dtype=np.float32), rng.random((20, 6, 8)) > 0.5
+    blended = RevealedBackground(background, frames[::-1].copy(), found, "")
+    whole = strip([frames, network, overlay(blended.revealed, blended.found), blended.background])
+    np.testing.assert_array_equal(strip(preview_rows(frames, network, blended)), whole)
+    assert all(len(row) == 6 for row in preview_rows(frames, network, blended))
+    masks = rng.random((20, 6, 8), dtype=np.float32)
+    checked, checked_masks = _check_video(frames, masks)
+    assert checked is frames and checked_masks is masks  # within [0, 1]: no copy
+    out_of_range, _ = _check_video(frames * 2.0, masks)
+    assert out_of_range.max() == 1.0 and out_of_range.min() >= 0.0

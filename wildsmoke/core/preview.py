@@ -30,8 +30,8 @@ def as_rgb(images: np.ndarray) -> np.ndarray:
 
 def strip(rows: list[np.ndarray], wanted: int = STRIP_FRAMES) -> np.ndarray:
     """One row per stack (T,H,W[,3]) of equal shape, ``wanted`` frames spread over T."""
-    index = pick_frames(len(rows[0]), wanted)
-    return np.concatenate([np.concatenate(list(as_rgb(r)[index]), axis=1) for r in rows], axis=0)
+    index = pick_frames(len(rows[0]), wanted)  # picked before the float copy: a preview never copies the clip
+    return np.concatenate([np.concatenate(list(as_rgb(np.asarray(r)[index])), axis=1) for r in rows], axis=0)
 
 
 def overlay(frames: np.ndarray, masks: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from wildsmoke.clean.reveal import (
     smoke_free,
 )
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
-from wildsmoke.core.preview import overlay
+from wildsmoke.core.preview import overlay, pick_frames
 from wildsmoke.settings import check_settings, setting
 
 # --- named constants (thresholds and guards) -------------------------------------------
@@ -142,7 +142,12 @@ def _check_video(frames: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.
         raise ValueError(f"masks must be (T, H, W) = {frames.shape[:3]}, got {masks.shape}")
     if not (np.isfinite(frames).all() and np.isfinite(masks).all()):
         raise ValueError("frames and masks must be finite")
-    return np.clip(frames, 0.0, 1.0), np.clip(masks, 0.0, 1.0)
+    return _within_unit(frames), _within_unit(masks)
+
+
+def _within_unit(a: np.ndarray) -> np.ndarray:
+    """``a`` clipped to [0, 1]; ``a`` itself when it is within already (no copy of a whole clip)."""
+    return a if a.size == 0 or (a.min() >= 0.0 and a.max() <= 1.0) else np.clip(a, 0.0, 1.0)
 
 
 def dark_channel(image: np.ndarray, patch: int) -> np.ndarray:
@@ -413,8 +418,10 @@ def blend_revealed(
 
 
 def preview_rows(frames: np.ndarray, network_background: np.ndarray, blended: RevealedBackground | None) -> list[np.ndarray]:
-    """The dehaze preview's rows: the frames, the network's background and, with a reveal, what it found (tinted), the blend."""
-    rows = [frames, network_background]
+    """The dehaze preview's rows, at the frames a strip shows (``preview.pick_frames``): the frames, the network's
+    background and, with a reveal, what it found (tinted), the blend."""
+    shown = pick_frames(len(frames))  # picked first: the tint never copies the whole clip
+    rows = [frames[shown], network_background[shown]]
     if blended is not None:
-        rows += [overlay(blended.revealed, blended.found), blended.background]
+        rows += [overlay(blended.revealed[shown], blended.found[shown]), blended.background[shown]]
     return rows

@@ -5,14 +5,16 @@ values (as the paper's tables); beside each score, the PSNR of an all-black pred
 the scale (smoke is sparse: black already scores high).
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from wildsmoke.core.imaging import resize_stack
 from wildsmoke.core.metrics import psnr, ssim
 
 
-def score(prediction: np.ndarray, target: np.ndarray) -> dict:
-    """Mean per-frame PSNR and SSIM of (T,H,W) stacks, the black frame's PSNR, and the frame count."""
+def score(prediction, target) -> dict:
+    """Mean per-frame PSNR and SSIM of (T,H,W) stacks (arrays or :class:`Frames`), the black frame's PSNR, and the frame count."""
     if len(prediction) == 0:
         return {"frames": 0}
     black = np.zeros_like(target[0])
@@ -25,14 +27,32 @@ def score(prediction: np.ndarray, target: np.ndarray) -> dict:
 
 
 def composite(radiance: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
-    """Premultiplied grey smoke (T,H,W) over an RGB background (T,H,W,3): ``L + (1 - a) B``."""
+    """Premultiplied grey smoke (..., H, W) over an RGB background (..., H, W, 3): ``L + (1 - a) B``."""
     return np.clip(radiance[..., None] + (1.0 - alpha[..., None]) * background, 0.0, 1.0)
 
 
-def side_by_side(*stacks: np.ndarray) -> np.ndarray:
-    """Stacks (T,H,W) or (T,H,W,3) placed left to right, as (T,H,sum W,3)."""
-    rgb = [s if s.ndim == 4 else np.repeat(s[..., None], 3, axis=-1) for s in stacks]
-    return np.concatenate(rgb, axis=2)
+class Frames(Sequence):
+    """A (T, ...) stack made one frame at a time by ``frame(t)``: a movie or a score over it never holds the clip."""
+
+    def __init__(self, count: int, frame):
+        self._count, self._frame = int(count), frame
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, t: int) -> np.ndarray:
+        if not -self._count <= t < self._count:
+            raise IndexError(f"frame {t} of {self._count}")
+        return self._frame(t % self._count)
+
+
+def side_by_side(*stacks: np.ndarray) -> Frames:
+    """Stacks (T,H,W) or (T,H,W,3) placed left to right: frames (H, sum W, 3), made as they are read."""
+
+    def frame(t: int) -> np.ndarray:
+        return np.concatenate([s[t] if s.ndim == 4 else np.repeat(s[t][..., None], 3, axis=-1) for s in stacks], axis=1)
+
+    return Frames(len(stacks[0]), frame)
 
 
 PARTICLE_FIELDS = ("positions", "scales", "rotations", "opacities", "colors")
@@ -111,6 +131,7 @@ def evaluate_predictions(
         metrics["future_input_vs_extracted"] = score(outputs["input_view"][future], smoke[future])
         movies = {"input": side_by_side(outputs["input_view"], smoke), "novel": side_by_side(outputs["novel_view"])}
     if background is not None and video is not None:
-        over = composite(outputs["input_view"], outputs["input_alpha"], background[:total])
-        metrics["composite"] = score(over.mean(axis=-1), video[:total].mean(axis=-1))
+        radiance, alpha = outputs["input_view"], outputs["input_alpha"]
+        over = Frames(total, lambda t: composite(radiance[t], alpha[t], background[t]).mean(axis=-1))
+        metrics["composite"] = score(over, Frames(total, lambda t: video[t].mean(axis=-1)))
     return metrics, movies

@@ -151,17 +151,15 @@ def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, floa
     return np.stack(frames), (float(fps) if fps and fps > 0 else None)
 
 
-def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: float) -> None:
-    """Write (T,H,W) grey or (T,H,W,3) RGB frames in [0,1] as an mp4v MP4, atomically.
+def write_mp4(path: str | os.PathLike, frames, fps: float) -> None:
+    """Write frames (H,W) grey or (H,W,3) RGB in [0,1] (a (T,...) array, or any sequence of them, read one at a
+    time) as an mp4v MP4, atomically.
 
     (OpenCV here writes mp4v, MJPG and FFV1, not H.264; mp4v plays in VLC, Blender and ffmpeg.)
     """
     from wildsmoke.io.atomic import atomic_path
 
-    frames = np.asarray(frames, np.float32)
-    if frames.ndim == 3:
-        frames = np.repeat(frames[..., None], 3, axis=-1)
-    height, width = frames.shape[1:3]
+    height, width = np.shape(frames[0])[:2]
     with atomic_path(path) as tmp:
         target = tmp.with_suffix(".mp4")  # OpenCV picks the container from the suffix
         writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
@@ -169,6 +167,9 @@ def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: float) -> None:
             raise ValueError(f"{path}: OpenCV cannot open an mp4v writer")
         try:
             for frame in frames:
+                frame = np.asarray(frame, np.float32)
+                if frame.ndim == 2:
+                    frame = np.repeat(frame[..., None], 3, axis=-1)
                 writer.write(np.ascontiguousarray((np.clip(frame, 0.0, 1.0) * 255 + 0.5).astype(np.uint8)[..., ::-1]))
         finally:
             writer.release()

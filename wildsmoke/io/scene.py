@@ -20,7 +20,7 @@ def read_supervision(
 ) -> tuple[Supervision, float]:
     """The training frames' supervision and the clip's fps from smoke.h5, frames.h5, cameras.h5 and views.h5."""
     smoke_images, alpha = read_h5(smoke, "smoke", "alpha")
-    (video,) = read_h5(frames, "frames")
+    video = None if switches.extraction else read_h5(frames, "frames")[0]  # only the ablation without extraction fits the video
     c2w, K = read_h5(cameras, "c2w", "K")
     if len(c2w) < train or len(smoke_images) < train:
         raise ValueError(

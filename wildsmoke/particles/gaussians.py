@@ -286,7 +286,7 @@ def random_points(points: np.ndarray, generator: torch.Generator) -> np.ndarray:
 def build_supervision(
     smoke: np.ndarray,
     alpha: np.ndarray,
-    frames: np.ndarray,
+    frames: np.ndarray | None,
     c2w: np.ndarray,
     K: np.ndarray,
     train: int,
@@ -295,17 +295,19 @@ def build_supervision(
 ) -> Supervision:
     """The training frames' supervision under ``switches``.
 
-    ``smoke``/``alpha`` (T,H,W) extracted smoke; ``frames`` (T,H,W,3) the video (used when
-    extraction is off: grey frames, no opacity target); ``views`` the arrays of views.h5
-    (``images``, ``alpha``, ``c2w``, ``weights``), used when multiview is on.
+    ``smoke``/``alpha`` (T,H,W) extracted smoke; ``frames`` (T,H,W,3) the video (needed only when
+    extraction is off: grey frames, no opacity target; else may be None); ``views`` the arrays of
+    views.h5 (``images``, ``alpha``, ``c2w``, ``weights``), used when multiview is on.
     """
     if switches.extraction:
         images, alphas = smoke[:train], alpha[:train]
     else:
+        if frames is None:
+            raise ValueError("build_supervision: the ablation without extraction fits the video frames; none were given")
         images, alphas = frames[:train].astype(np.float32).mean(axis=-1), None
     sup = Supervision(
-        images=images.astype(np.float32),
-        alphas=None if alphas is None else alphas.astype(np.float32),
+        images=np.asarray(images, np.float32),  # a float32 input is not copied
+        alphas=None if alphas is None else np.asarray(alphas, np.float32),
         c2w=c2w[:train],
         K=K[:train],
     )

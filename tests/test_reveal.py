@@ -284,3 +284,15 @@ def test_sample_at_takes_more_points_than_remap_takes_rows():
     np.testing.assert_array_equal(colour, np.concatenate(chunks))
     nearest = sample_at(image[..., 0], np.array([1.2, 48.7], np.float32), np.array([0.4, 38.6], np.float32), cv2.INTER_NEAREST)
     np.testing.assert_array_equal(nearest, [image[0, 1, 0], image[39, 49, 0]])
+
+
+def test_combine_backgrounds_frame_by_frame_is_the_whole_clip_formula():
+    rng = np.random.default_rng(9)
+    frames, network, revealed = (rng.random((5, 6, 7, 3), dtype=np.float32) for _ in range(3))
+    masks, found = rng.random((5, 6, 7), dtype=np.float32), rng.random((5, 6, 7)) > 0.4
+    for weight in (np.float32(0.3), np.where(found, np.float32(0.8), np.float32(0.3))):
+        w = weight if np.ndim(weight) == 0 else weight[..., None]
+        m = masks[..., None]
+        whole = np.where(found[..., None], (1.0 - w) * network + w * (m * revealed + (1.0 - m) * frames), network)
+        out = combine_backgrounds(frames, masks, network, revealed, found, weight)
+        np.testing.assert_array_equal(out, whole.astype(np.float32))

@@ -405,9 +405,12 @@ def combine_backgrounds(
     Where ``found``: ``m ((1 - w) net + w revealed) + (1 - m) I``; elsewhere ``network``. The two
     estimates err differently (the network leaves smoke residue, the revealed one misaligns
     texture), so a blend beats either (DehazeConfig.reveal_weight says how it was chosen).
-    ``weight``: one share, or one per pixel ``(T,H,W)``.
+    ``weight``: one share, or one per pixel ``(T,H,W)``. Frame by frame: no temporary holds the clip.
     """
-    m = masks[..., None]
-    weight = weight if np.ndim(weight) == 0 else np.asarray(weight)[..., None]
-    blended = (1.0 - weight) * network + weight * (m * revealed + (1.0 - m) * frames)
-    return np.where(found[..., None], blended, network).astype(np.float32)
+    out = np.empty(network.shape, np.float32)
+    for t in range(len(network)):
+        m = masks[t][..., None]
+        share = weight if np.ndim(weight) == 0 else np.asarray(weight[t])[..., None]
+        blended = (1.0 - share) * network[t] + share * (m * revealed[t] + (1.0 - m) * frames[t])
+        out[t] = np.where(found[t][..., None], blended, network[t])
+    return out

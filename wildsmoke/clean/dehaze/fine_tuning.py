@@ -410,6 +410,7 @@ def blend_revealed(
     if config.reveal_align_px > 0 and by_flow.any():
         aligned = align_to_frames(frames, revealed, by_flow, config.reveal_align_px)
         revealed = np.where(by_flow[..., None], aligned, revealed).astype(np.float32)
+        del aligned  # a clip-sized array, not needed past here
     weight = config.reveal_weight  # one weight while no pixel was found by depth
     if hidden.by_depth.any():
         weight = np.where(hidden.by_depth, np.float32(config.depth_reveal_weight), np.float32(config.reveal_weight))

@@ -1,3 +1,4 @@
+import cv2
 import h5py
 import numpy as np
 import pytest
@@ -374,3 +375,29 @@ def test_geometry_h5_round_trips_and_is_checked_against_its_format(tmp_path):
         f["conf"][0, 0, 0] = 0.5  # not DUSt3R's raw confidence
     with pytest.raises(ValueError, match=r"geometry\.h5: dataset conf has values down to 0\.5, expected at least 1"):
         read_geometry(path)
+
+
+@pytest.mark.parametrize("kind", ["video", "folder"])
+def test_read_clip_is_read_frames_brought_to_the_working_size(tmp_path, kind):
+    from wildsmoke.core.imaging import resize_stack, working_size
+    from wildsmoke.io.video import read_clip
+
+    rng = np.random.default_rng(1)
+    clip = (rng.random((5, 60, 90, 3)) * 255).astype(np.uint8)
+    if kind == "video":
+        source = tmp_path / "clip.avi"
+        writer = cv2.VideoWriter(str(source), cv2.VideoWriter_fourcc(*"MJPG"), 12.0, (90, 60))
+        for frame in clip:
+            writer.write(frame[..., ::-1])
+        writer.release()
+    else:
+        source = tmp_path / "frames"
+        source.mkdir()
+        for t, frame in enumerate(clip):
+            cv2.imwrite(str(source / f"{t:03d}.png"), frame[..., ::-1])
+    raw, fps = read_frames(source, 4)
+    read = read_clip(source, 4, max_size=45)
+    assert read.source_size == (60, 90) and read.fps == fps and read.frames.dtype == np.float32
+    np.testing.assert_array_equal(read.frames, resize_stack(raw, working_size(60, 90, 45)).astype(np.float32) / 255.0)
+    with pytest.raises(ValueError, match="expected at least frames.total = 9"):
+        read_clip(source, 9, max_size=45)

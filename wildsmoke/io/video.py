@@ -1,12 +1,15 @@
 """Reading the input clip: a video file (mp4/avi/mov) or a folder of png/jpg frames."""
 
+import contextlib
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from wildsmoke.core.imaging import resize_stack, working_size
 from wildsmoke.io.listing import few
 from wildsmoke.settings import check_settings, setting
 
@@ -86,7 +89,8 @@ def _decode_frame(file: Path) -> np.ndarray:
     return image[..., ::-1]
 
 
-def _read_folder(source: Path, count: int) -> np.ndarray:
+def _folder_frames(source: Path, count: int) -> Iterator[np.ndarray]:
+    """The first ``count`` frames of a folder, decoded one at a time (every file's type checked first)."""
     files = frame_files(source)
     if len(files) < count:
         others = sorted(p.name for p in source.iterdir() if p.suffix.lower() not in FRAME_SUFFIXES)
@@ -97,18 +101,60 @@ def _read_folder(source: Path, count: int) -> np.ndarray:
     files = files[:count]
     for file in files:  # every file's type before decoding any
         _check_frame_file(file)
-    frames = []
+    first = None
     for file in files:
         image = _decode_frame(file)
-        if frames and image.shape != frames[0].shape:
+        if first is None:
+            _check_size(file, *image.shape[:2])
+            first = image.shape
+        elif image.shape != first:
             raise ValueError(
                 f"{file}: size {image.shape[1]}x{image.shape[0]} px (WxH) differs from the first frame's "
-                f"{frames[0].shape[1]}x{frames[0].shape[0]} ({files[0].name}): expected one size for all frames"
+                f"{first[1]}x{first[0]} ({files[0].name}): expected one size for all frames"
             )
-        if not frames:
-            _check_size(file, *image.shape[:2])
-        frames.append(image)
-    return np.stack(frames)
+        yield image
+
+
+def _video_frames(source: Path, count: int, capture: cv2.VideoCapture) -> Iterator[np.ndarray]:
+    """The first ``count`` frames of an opened video, decoded one at a time."""
+    decoded = 0
+    while decoded < count:
+        ok, image = capture.read()
+        if not ok:
+            break
+        if decoded == 0:
+            _check_size(source, *image.shape[:2])
+        decoded += 1
+        yield image[..., ::-1]
+    if decoded == 0:
+        raise ValueError(f"{source}: no frame could be decoded (corrupt or unsupported codec)")
+    if decoded < count:
+        raise ValueError(f"{source}: decoded {decoded} frames, expected at least frames.total = {count}")
+
+
+@contextlib.contextmanager
+def _decoded(source: str | os.PathLike, count: int):
+    """``(frames, fps or None)``: an iterator over the first ``count`` frames of ``source`` ((H,W,3) uint8 RGB,
+    each checked as it comes) and the clip's frame rate; the checks of :func:`read_frames`."""
+    source = Path(source)
+    _check_count(source, count)
+    if not source.exists():
+        raise ValueError(f"{source}: no such video file or frame folder")
+    if source.is_dir():
+        yield _folder_frames(source, count), None
+        return
+    if source.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(f"{source}: unsupported video type, expected one of {VIDEO_SUFFIXES} or a frame folder")
+    if source.stat().st_size == 0:
+        raise ValueError(f"{source}: empty file (0 bytes): expected a video ({'/'.join(VIDEO_SUFFIXES)})")
+    capture = cv2.VideoCapture(str(source))
+    try:
+        if not capture.isOpened():
+            raise ValueError(f"{source}: cannot open as a video (corrupt or unsupported codec)")
+        fps = capture.get(cv2.CAP_PROP_FPS)
+        yield _video_frames(source, count, capture), (float(fps) if fps and fps > 0 else None)
+    finally:
+        capture.release()
 
 
 def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, float | None]:
@@ -119,36 +165,34 @@ def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, floa
     Frames smaller than ``MIN_FRAME_SIDE_PX`` on a side are refused.
     Raises ValueError naming the file when it cannot be read or holds fewer frames.
     """
-    source = Path(source)
-    _check_count(source, count)
-    if not source.exists():
-        raise ValueError(f"{source}: no such video file or frame folder")
-    if source.is_dir():
-        return _read_folder(source, count), None
-    if source.suffix.lower() not in VIDEO_SUFFIXES:
-        raise ValueError(f"{source}: unsupported video type, expected one of {VIDEO_SUFFIXES} or a frame folder")
-    if source.stat().st_size == 0:
-        raise ValueError(f"{source}: empty file (0 bytes): expected a video ({'/'.join(VIDEO_SUFFIXES)})")
-    capture = cv2.VideoCapture(str(source))
-    try:
-        if not capture.isOpened():
-            raise ValueError(f"{source}: cannot open as a video (corrupt or unsupported codec)")
-        fps = capture.get(cv2.CAP_PROP_FPS)
-        frames = []
-        while len(frames) < count:
-            ok, image = capture.read()
-            if not ok:
-                break
-            if not frames:
-                _check_size(source, *image.shape[:2])
-            frames.append(image[..., ::-1])
-    finally:
-        capture.release()
-    if len(frames) == 0:
-        raise ValueError(f"{source}: no frame could be decoded (corrupt or unsupported codec)")
-    if len(frames) < count:
-        raise ValueError(f"{source}: decoded {len(frames)} frames, expected at least frames.total = {count}")
-    return np.stack(frames), (float(fps) if fps and fps > 0 else None)
+    with _decoded(source, count) as (frames, fps):
+        return np.stack(list(frames)), fps
+
+
+@dataclass(frozen=True)
+class Clip:
+    """The clip at its working size: ``frames (T,H,W,3)`` float32 RGB in [0, 1], ``fps`` (None: not known), and the
+    source's ``(H, W)`` px."""
+
+    frames: np.ndarray
+    fps: float | None
+    source_size: tuple[int, int]
+
+
+def read_clip(source: str | os.PathLike, count: int, max_size: int) -> Clip:
+    """The first ``count`` frames of ``source`` brought to the working size (long side at most ``max_size`` px, area
+    averaging) as they are decoded: the clip is held once, at the working size, whatever the source's (the checks of
+    :func:`read_frames`; the same values as ``resize_stack(read_frames(...)) / 255``)."""
+    with _decoded(source, count) as (frames, fps):
+        out = None
+        for t, image in enumerate(frames):
+            if out is None:
+                source_size = image.shape[:2]
+                size = working_size(*source_size, max_size)
+                out = np.empty((count, *size, 3), np.float32)
+            small = resize_stack(image[None], size)[0]
+            out[t] = small.astype(np.float32) / 255.0
+    return Clip(out, fps, (int(source_size[0]), int(source_size[1])))
 
 
 def write_mp4(path: str | os.PathLike, frames, fps: float) -> None:

@@ -75,9 +75,12 @@ rule evaluate:
 
 
 rule cost:
-    """What each stage cost (wall and CPU time, threads, peak memory, machine) from the stage logs: a table and a chart."""
+    """What each stage cost (wall and CPU time, threads, peak memory, machine) from the stage logs: a table and a chart.
+    Its inputs are the scene's last products (every stage ran for them); the logs are read, not required: a deleted
+    log is shown as not run instead of rerunning its stage."""
     input:
-        unpack(stage_logs),
+        export="results/{scene}/export.done",
+        metrics="results/{scene}/metrics.json",
     output:
         table="results/{scene}/cost.md",
         json="results/{scene}/cost.json",
@@ -86,6 +89,7 @@ rule cost:
         "logs/{scene}/cost.log",
     threads: 1
     params:
+        logs=stage_logs,
         repo=workflow.basedir,
         code=script_digest("cost"),
     script:

@@ -4,6 +4,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -34,9 +35,11 @@ def test_the_logged_wall_time_counts_from_the_process_start(tmp_path):
     """Imports (torch: seconds) count in the CPU time, so they count in the wall time too."""
     log = tmp_path / "stage.log"
     script = "import sys, time; time.sleep(1.0); from wildsmoke.io.runlog import start; start(sys.argv[1], 'stage')"
+    began = time.perf_counter()
     subprocess.run([sys.executable, "-c", script, str(log)], env=dict(os.environ, PYTHONPATH=str(REPO)), check=True)
+    elapsed = time.perf_counter() - began
     found = logged_usage(log)
-    assert found["s"] >= 1.0 and found["cpu_s"] < found["s"] * 2  # 2 cores at most: CPU / wall stays within them
+    assert 1.0 <= found["s"] <= elapsed  # the sleep before start() counts; no more than the process lived
 
 
 def test_totals_add_the_stages_that_ran_and_take_the_largest_peak():
@@ -56,7 +59,7 @@ def test_the_table_has_a_row_per_stage_in_order_and_names_the_machine():
     rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| stage")]
     assert [row.split(" | ")[0][2:] for row in rows] == ["masks", "dehaze", "visual", "**total**"]
     assert "| visual | 30.0 | 75% | 57.0 | 1.90 | 2 | 1200 |" in table
-    assert "| dehaze | from the cache |" in table
+    assert "| dehaze | no usage logged (from the cache, or the log is gone) |" in table
     assert "| **total** | 40.0 | 100% | 66.0 | 1.65 | – | 1200 |" in table
     assert MACHINE in table and "abc1234" in table
 
@@ -94,7 +97,8 @@ def test_growth_recovers_the_exponents_of_known_power_laws():
     assert size["stages"]["masks"]["memory_exponent"] == pytest.approx(2.0)
     assert size["stages"]["visual"]["time_exponent"] == pytest.approx(0.0, abs=1e-9)
     assert "dehaze" not in frames["stages"] and "dehaze" in size["stages"]
-    assert frames["stages"]["total"]["s"][0] == pytest.approx(0.01 * 64 + 0.5 * 64**1.5 + 5.0)
+    assert frames["stages"]["total"]["s"][0] == pytest.approx(0.01 * 64 + 0.5 * 64**1.5)  # the stages compared only
+    assert size["stages"]["total"]["s"][0] == pytest.approx(0.01 * 64 + 0.5 * 64**1.5 + 5.0)
 
 
 def test_growth_needs_two_sizes_and_survives_zero_costs():
@@ -114,4 +118,4 @@ def test_the_scaling_table_and_chart():
     image = scaling_chart(report)
     assert image.shape[2] == 3 and np.isfinite(image).all() and (image < 0.99).any()
     assert "-0.00" not in table  # a flat cost reads 0.00
-    assert exponent([1.0, 1.0], [2.0, 3.0]) != exponent([1.0, 1.0], [2.0, 3.0])  # one x: no slope (NaN)
+    assert math.isnan(exponent([1.0, 1.0], [2.0, 3.0]))  # one x: no slope

@@ -1,6 +1,7 @@
 """Training losses: photometric, FFT (zero amplitude is the hard case), warm-up."""
 
 import numpy as np
+import pytest
 import torch
 
 from wildsmoke.core.metrics import ssim
@@ -59,3 +60,14 @@ def test_fft_loss_decreases_under_gradient_descent():
 
 def test_warmup_is_linear_then_one():
     assert warmup(0, 100) == 0.0 and warmup(50, 100) == 0.5 and warmup(500, 100) == 1.0 and warmup(3, 0) == 1.0
+
+
+def test_ssim_map_of_a_batch_is_the_map_of_each_image():
+    g = torch.Generator().manual_seed(2)
+    a, b = torch.rand(5, 20, 24, generator=g, dtype=torch.float64), torch.rand(5, 20, 24, generator=g, dtype=torch.float64)
+    batch = ssim_map(a, b)
+    for i in range(5):
+        torch.testing.assert_close(batch[i], ssim_map(a[i], b[i]), rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="one shape"):
+        ssim_map(a, b[0])
+    assert ssim_map(a[:0], b[:0]).shape == (0, 20, 24)

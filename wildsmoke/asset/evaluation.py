@@ -5,7 +5,7 @@ values (as the paper's tables); beside each score, the PSNR of an all-black pred
 the scale (smoke is sparse: black already scores high).
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -34,11 +34,14 @@ def composite(radiance: np.ndarray, alpha: np.ndarray, background: np.ndarray) -
 class Frames(Sequence):
     """A (T, ...) stack made one frame at a time by ``frame(t)``: a movie or a score over it never holds the clip."""
 
-    def __init__(self, count: int, frame):
+    def __init__(self, count: int, frame: Callable[[int], np.ndarray]):
         self._count, self._frame = int(count), frame
 
     def __len__(self) -> int:
         return self._count
+
+    def __iter__(self) -> Iterator[np.ndarray]:  # every frame: an IndexError inside frame(t) is an error, not the end
+        return (self._frame(t) for t in range(self._count))
 
     def __getitem__(self, t: int) -> np.ndarray:
         if not -self._count <= t < self._count:
@@ -49,10 +52,14 @@ class Frames(Sequence):
 def side_by_side(*stacks: np.ndarray) -> Frames:
     """Stacks (T,H,W) or (T,H,W,3) placed left to right: frames (H, sum W, 3), made as they are read."""
 
+    lengths = [len(s) for s in stacks]
+    if len(set(lengths)) != 1:
+        raise ValueError(f"side_by_side: stacks of {lengths} frames; expected one length")
+
     def frame(t: int) -> np.ndarray:
         return np.concatenate([s[t] if s.ndim == 4 else np.repeat(s[t][..., None], 3, axis=-1) for s in stacks], axis=1)
 
-    return Frames(len(stacks[0]), frame)
+    return Frames(lengths[0], frame)
 
 
 PARTICLE_FIELDS = ("positions", "scales", "rotations", "opacities", "colors")
@@ -132,6 +139,8 @@ def evaluate_predictions(
         movies = {"input": side_by_side(outputs["input_view"], smoke), "novel": side_by_side(outputs["novel_view"])}
     if background is not None and video is not None:
         radiance, alpha = outputs["input_view"], outputs["input_alpha"]
+        if min(len(background), len(video)) < total:
+            raise ValueError(f"evaluate: {len(background)} background and {len(video)} video frames; expected {total}")
         over = Frames(total, lambda t: composite(radiance[t], alpha[t], background[t]).mean(axis=-1))
         metrics["composite"] = score(over, Frames(total, lambda t: video[t].mean(axis=-1)))
     return metrics, movies

@@ -96,7 +96,10 @@ def machine() -> str:
     """The machine in words: CPU model, its cores, and the GPU where torch sees one."""
     import torch  # already imported by set_threads
 
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    try:
+        gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    except RuntimeError:  # a driver that answers is_available but not the name: the usage line must still be written
+        gpu = "a GPU torch cannot name"
     return f"{cpu_model()}, {os.cpu_count()} cores, {gpu}"
 
 

@@ -30,12 +30,15 @@ def _gaussian_window(device, dtype) -> torch.Tensor:
 
 
 def ssim_map(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Per-pixel SSIM of images (..., H, W), reflect-padded so the map has the input's shape.
+    """Per-pixel SSIM of images ``a``, ``b`` (..., H, W) of one shape, reflect-padded so the map has that shape.
 
-    The Gaussian blurs are depthwise convolutions (every image a channel of one batch, ``groups``):
-    on the CPU about 3x faster, forward and backward, than a batch of one-channel images.
+    The Gaussian blurs are depthwise convolutions: every image is a channel of one batch (``groups``).
     """
+    if a.shape != b.shape:
+        raise ValueError(f"ssim_map: images of shapes {tuple(a.shape)} and {tuple(b.shape)}; expected one shape")
     shape = a.shape
+    if a.numel() == 0:
+        return torch.ones_like(a)  # no pixel: nothing differs
     a = a.reshape(1, -1, *shape[-2:])
     b = b.reshape(1, -1, *shape[-2:])
     images = a.shape[1]

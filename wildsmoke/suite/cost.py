@@ -2,8 +2,8 @@
 
 The figures come from the usage line each stage script ends its log with
 (``wildsmoke.io.runlog.logged_usage``: ``{"s", "cpu_s", "threads", "max_rss_mib", "machine"}``).
-A stage without one (its result taken from the between-workflow cache, so no script ran) is
-listed with no figures and left out of the totals.
+A stage without one (its result taken from the between-workflow cache, so no script ran, or
+its log deleted) is listed with no figures and left out of the totals.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def markdown(scene: str, stages: dict[str, dict | None], header: dict[str, str])
     machines = sorted({u["machine"] for u in stages.values() if u is not None})
     lines = [f"# What scene {scene} cost, stage by stage", ""]
     lines += [f"- {key}: {value}" for key, value in header.items()]
-    lines.append(f"- stages ran on: {'; '.join(machines) if machines else 'none (every result from the cache)'}")
+    lines.append(f"- stages ran on: {'; '.join(machines) if machines else 'none logged (every result from the cache)'}")
     lines += [
         "- wall and CPU time from each stage's log; CPU / wall is how many cores the stage kept busy;",
         "  peak memory is the stage's largest resident set. The total adds the stages one after another,",
@@ -58,15 +58,15 @@ def markdown(scene: str, stages: dict[str, dict | None], header: dict[str, str])
     ]
     for stage, usage in stages.items():
         if usage is None:
-            lines.append(f"| {stage} | from the cache | – | – | – | – | – |")
+            lines.append(f"| {stage} | no usage logged (from the cache, or the log is gone) | – | – | – | – | – |")
             continue
         share = usage["s"] / whole["s"] if whole["s"] > MIN_WALL_S else 0.0
         lines.append(
             f"| {stage} | {usage['s']:.1f} | {share:.0%} | {usage['cpu_s']:.1f} | {cores_busy(usage):.2f} | "
             f"{usage['threads']} | {usage['max_rss_mib']:.0f} |"
         )
-    busy = cores_busy(whole) if whole["s"] > MIN_WALL_S else 0.0
-    lines.append(f"| **total** | {whole['s']:.1f} | 100% | {whole['cpu_s']:.1f} | {busy:.2f} | – | {whole['max_rss_mib']:.0f} |")
+    busy, peak = cores_busy(whole), whole["max_rss_mib"]
+    lines.append(f"| **total** | {whole['s']:.1f} | 100% | {whole['cpu_s']:.1f} | {busy:.2f} | – | {peak:.0f} |")
     return "\n".join(lines) + "\n"
 
 

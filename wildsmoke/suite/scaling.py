@@ -17,6 +17,7 @@ AXES = {"frames": "frames", "size": "long side px"}
 MIN_COST = 1e-3  # seconds or MiB: a cost at or below this is taken at this floor before the log
 MIN_POINTS = 2  # distinct values an axis needs for a slope
 PANEL = (260, 360)  # (H, W) px of one axis's chart
+MIN_LOG_SPAN = 1e-6  # decades: a chart axis spans at least this, so one value or equal ones do not divide by zero
 PANEL_MARGIN = 36  # px
 
 
@@ -42,8 +43,9 @@ def exponent(x: list[float], y: list[float]) -> float:
 
 
 def growth(points: list[dict]) -> dict:
-    """Per axis: the fixed value of the other axis, the x values, and per stage (and "total") its seconds and
-    peak MiB at each x with the fitted exponents. A stage missing at some point (not run, from the cache) is left out."""
+    """Per axis: the fixed value of the other axis, the x values, and per stage (and "total", over those stages) its
+    seconds and peak MiB at each x with the fitted exponents. A stage missing at some point (not run, from the cache)
+    is left out of both."""
     report = {}
     for axis in AXES:
         series, fixed = axis_series(points, axis)
@@ -53,7 +55,8 @@ def growth(points: list[dict]) -> dict:
         stage_names = [s for s in series[0]["stages"] if all(p["stages"].get(s) is not None for p in series)]
         stages = {}
         for stage in [*stage_names, "total"]:
-            usages = [totals(p["stages"]) if stage == "total" else p["stages"][stage] for p in series]
+            compared = [{n: p["stages"][n] for n in stage_names} for p in series]
+            usages = [totals(c) if stage == "total" else c[stage] for c in compared]
             seconds, mib = [u["s"] for u in usages], [u["max_rss_mib"] for u in usages]
             stages[stage] = {
                 "s": seconds,
@@ -100,7 +103,7 @@ def chart(report: dict) -> np.ndarray:
         image = np.full((height, width, 3), 255, np.uint8)
         lx = np.log10(np.asarray(found["x"], float))
         ly_all = np.log10(np.maximum(np.concatenate([f["s"] for f in found["stages"].values()]), MIN_COST))
-        x_span, y_span = max(np.ptp(lx), MIN_COST), max(np.ptp(ly_all), MIN_COST)
+        x_span, y_span = max(np.ptp(lx), MIN_LOG_SPAN), max(np.ptp(ly_all), MIN_LOG_SPAN)
 
         def to_px(x, y):
             px = PANEL_MARGIN + (x - lx.min()) / x_span * (width - 2 * PANEL_MARGIN)

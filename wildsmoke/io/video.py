@@ -1,6 +1,7 @@
 """Reading the input clip: a video file (mp4/avi/mov) or a folder of png/jpg frames."""
 
 import contextlib
+import itertools
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -184,15 +185,13 @@ def read_clip(source: str | os.PathLike, count: int, max_size: int) -> Clip:
     averaging) as they are decoded: the clip is held once, at the working size, whatever the source's (the checks of
     :func:`read_frames`; the same values as ``resize_stack(read_frames(...)) / 255``)."""
     with _decoded(source, count) as (frames, fps):
-        out = None
-        for t, image in enumerate(frames):
-            if out is None:
-                source_size = image.shape[:2]
-                size = working_size(*source_size, max_size)
-                out = np.empty((count, *size, 3), np.float32)
-            small = resize_stack(image[None], size)[0]
-            out[t] = small.astype(np.float32) / 255.0
-    return Clip(out, fps, (int(source_size[0]), int(source_size[1])))
+        first = next(frames)  # the iterator refuses a clip without frames before it would stop
+        source_size = (int(first.shape[0]), int(first.shape[1]))
+        size = working_size(*source_size, max_size)
+        out = np.empty((count, *size, 3), np.float32)
+        for t, image in enumerate(itertools.chain([first], frames)):
+            out[t] = resize_stack(image[None], size)[0].astype(np.float32) / 255.0
+    return Clip(out, fps, source_size)
 
 
 def write_mp4(path: str | os.PathLike, frames, fps: float) -> None:

@@ -53,9 +53,9 @@ def growth(points: list[dict]) -> dict:
             continue
         x = [p[axis] for p in series]
         stage_names = [s for s in series[0]["stages"] if all(p["stages"].get(s) is not None for p in series)]
+        compared = [{n: p["stages"][n] for n in stage_names} for p in series]
         stages = {}
         for stage in [*stage_names, "total"]:
-            compared = [{n: p["stages"][n] for n in stage_names} for p in series]
             usages = [totals(c) if stage == "total" else c[stage] for c in compared]
             seconds, mib = [u["s"] for u in usages], [u["max_rss_mib"] for u in usages]
             stages[stage] = {

@@ -14,8 +14,8 @@ rule ablation:
         "logs/{scene}/ablation.log",
     threads: 1
     params:
-        physical=config["physical"],
-        visual=config["visual"],
+        physical=stage_settings("physical"),
+        visual=stage_settings("visual"),
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("ablation"),

@@ -13,7 +13,7 @@ rule annotate:
     params:
         box=lambda w: scene(w).get("box"),
         reference_frame=annotated_frame,
-        settings=config["annotate"],
+        settings=stage_settings("annotate"),
         code=script_digest("annotate"),
     script:
         "../scripts/annotate.py"

@@ -12,7 +12,7 @@ rule asset:
     cache: CACHING
     threads: 1
     params:
-        settings=config["asset"],
+        settings=stage_settings("asset"),
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],
         code=script_digest("asset"),

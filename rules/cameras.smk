@@ -15,7 +15,7 @@ rule cameras:
     params:
         backend=camera_backend,
         video_name=transforms_video_name,
-        settings=lambda w: backend_settings(camera_backend(w), config["cameras"]),  # only what its backend reads
+        settings=lambda w: backend_settings(camera_backend(w), settings_of(w, "cameras")),  # only what its backend reads
         code=cameras_digest,
     script:
         "../scripts/cameras.py"

@@ -8,15 +8,21 @@ from snakemake.utils import validate
 
 from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES, backend_settings
 from wildsmoke.config import (
+    SCENE_CHOICES,
     SUITE_FILE,
     SUITE_STAGE_FILES,
     ConfigError,
+    GivenSettings,
     add_suite_scenes,
+    add_tradeoff_scenes,
     check_scenes,
     reference_frame,
+    scene_section,
     schema_errors,
+    tradeoff_points,
     train_frames,
 )
+from wildsmoke.presets import PRESETS
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
 
@@ -25,9 +31,11 @@ SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
 try:
     schema_errors(config, SCHEMA)
     add_suite_scenes(config)
+    add_tradeoff_scenes(config)
     check_scenes(config)
 except ConfigError as error:
     raise WorkflowError(str(error)) from None
+GIVEN = GivenSettings.of(config)  # before the defaults: a setting the config writes beats a preset
 validate(config, SCHEMA, set_default=True)
 
 SCENES = config["scenes"]
@@ -53,6 +61,16 @@ PHYSICAL_SWITCHES = ("extraction", "point_init", "multiview")
 
 def scene(wildcards):
     return SCENES[wildcards.scene]
+
+
+def settings_of(wildcards, stage):
+    """The settings of ``stage`` the job's scene runs with: its section, preset and own settings (wildsmoke.config.scene_section)."""
+    return scene_section(config, GIVEN, PRESETS, wildcards.scene, stage)
+
+
+def stage_settings(stage):
+    """Params function: :func:`settings_of` ``stage`` for the job's scene."""
+    return lambda wildcards: settings_of(wildcards, stage)
 
 
 # Earlier stages' outputs are read through once per version before a job that reads them is
@@ -127,7 +145,7 @@ def mask_inputs(wildcards):
 
 def dehaze_weights_input(wildcards):
     """Official DehazeFormer weights to start fine-tuning from, when config gives them."""
-    weights = config["dehaze"].get("weights")
+    weights = settings_of(wildcards, "dehaze").get("weights")
     return {"weights": weights} if weights else {}
 
 
@@ -138,7 +156,7 @@ def views_import_input(wildcards):
 
 def camera_backend(wildcards):
     """dust3r | transforms | builtin: config's choice, or (auto) the best input the scene has."""
-    chosen = config["cameras"]["backend"]
+    chosen = settings_of(wildcards, "cameras")["backend"]
     entry = scene(wildcards)
     if chosen == "auto":
         return "dust3r" if entry.get("dust3r") else "transforms" if entry.get("transforms") else "builtin"

@@ -15,7 +15,7 @@ rule dehaze:
     cache: CACHING
     threads: 1
     params:
-        settings={k: v for k, v in config["dehaze"].items() if k != "weights"},
+        settings=lambda w: {k: v for k, v in settings_of(w, "dehaze").items() if k != "weights"},
         code=script_digest("dehaze"),
     script:
         "../scripts/dehaze.py"

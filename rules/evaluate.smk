@@ -10,7 +10,7 @@ rule evaluate_extraction:
         "logs/{scene}/evaluate_extraction.log",
     threads: 1
     params:
-        gt_alpha_threshold=config["evaluate"]["gt_alpha_threshold"],
+        gt_alpha_threshold=lambda w: settings_of(w, "evaluate")["gt_alpha_threshold"],
         reference_frame=annotated_frame,
         code=script_digest("evaluate_extraction"),
     script:
@@ -47,7 +47,7 @@ rule evaluate_views:
         "logs/{scene}/evaluate_views.log",
     threads: 1
     params:
-        frame_stride=config["evaluate"]["view_frame_stride"],
+        frame_stride=lambda w: settings_of(w, "evaluate")["view_frame_stride"],
         code=script_digest("evaluate_views"),
     script:
         "../scripts/evaluate_views.py"

@@ -10,7 +10,7 @@ rule extract:
     cache: CACHING
     threads: 1
     params:
-        settings=config["extract"],
+        settings=stage_settings("extract"),
         code=script_digest("extract"),
     script:
         "../scripts/extract.py"

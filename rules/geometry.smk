@@ -10,7 +10,7 @@ rule geometry:
     cache: CACHING
     threads: 1
     params:
-        settings=config["geometry"],
+        settings=stage_settings("geometry"),
         code=script_digest("geometry"),
     script:
         "../scripts/geometry.py"

@@ -12,7 +12,7 @@ rule ingest:
     params:
         total=lambda w: scene(w)["frames"]["total"],
         source=lambda w: scene(w)["video"],
-        settings=config["ingest"],
+        settings=stage_settings("ingest"),
         code=script_digest("ingest"),
     script:
         "../scripts/ingest.py"

@@ -17,7 +17,7 @@ checkpoint masks:
     params:
         smoke=lambda w: scene(w)["smoke"],
         reference_frame=annotated_frame,
-        settings=config["masks"],
+        settings=stage_settings("masks"),
         code=script_digest("masks"),
     script:
         "../scripts/masks.py"

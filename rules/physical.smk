@@ -14,7 +14,7 @@ rule physical:
     cache: CACHING
     threads: 1
     params:
-        settings=config["physical"],
+        settings=stage_settings("physical"),
         switches={k: config["ablation"][k] for k in PHYSICAL_SWITCHES},
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],

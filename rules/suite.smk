@@ -14,7 +14,7 @@ rule synthesize:
         "logs/synthetic/{name}/synthesize.log",
     threads: 1
     params:
-        settings=lambda w: SUITE[w.name],
+        settings=lambda w: {k: v for k, v in SUITE[w.name].items() if k not in SCENE_CHOICES},
         frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
         code=script_digest("synthesize"),
     script:
@@ -81,3 +81,25 @@ rule scaling:
         code=script_digest("scaling"),
     script:
         "../scripts/scaling.py"
+
+
+rule tradeoff:
+    """Accuracy against time: every trade-off point's scene run through the workflow, its PSNR against its time (bench/tradeoff.yaml)."""
+    input:
+        costs=[f"results/{p['name']}/cost.json" for p in tradeoff_points(config)],
+        metrics=[f"results/{p['name']}/metrics.json" for p in tradeoff_points(config)],
+    output:
+        table="results/tradeoff/tradeoff.md",
+        csv="results/tradeoff/tradeoff.csv",
+        json="results/tradeoff/tradeoff.json",
+        chart="results/tradeoff/tradeoff.png",
+    log:
+        "logs/tradeoff/tradeoff.log",
+    threads: 1
+    params:
+        points=tradeoff_points(config),
+        settings={p["name"]: config["tradeoff"].get("points", {}).get(p["point"], {}) for p in tradeoff_points(config)},
+        repo=workflow.basedir,
+        code=script_digest("tradeoff"),
+    script:
+        "../scripts/tradeoff.py"

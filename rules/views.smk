@@ -13,7 +13,7 @@ rule views:
     cache: CACHING
     threads: 1
     params:
-        settings=config["views"],
+        settings=stage_settings("views"),
         code=script_digest("views"),
     script:
         "../scripts/views.py"

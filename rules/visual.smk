@@ -15,7 +15,7 @@ rule visual:
     cache: CACHING
     threads: 1
     params:
-        settings=config["visual"],
+        settings=stage_settings("visual"),
         switches=config["ablation"],
         train=lambda w: frame_counts(w)[0],
         total=lambda w: frame_counts(w)[1],

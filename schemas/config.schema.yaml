@@ -21,6 +21,30 @@ properties:
     description: 'the scene suite (bench/suite.yaml): synthetic scenes by name, made by rule synthesize and added to `scenes`'
     propertyNames: {pattern: '^[A-Za-z0-9_-]+$'}
     additionalProperties: {$ref: '#/$defs/synthetic'}
+  tradeoff:
+    type: object
+    default: {}
+    additionalProperties: false
+    description: 'the accuracy-time trade-off (bench/tradeoff.yaml, rule tradeoff): every point a copy of every base scene, named BASE-POINT,
+      run with its own preset and settings'
+    properties:
+      scenes:
+        type: array
+        items: {type: string}
+        default: []
+        description: base scenes, of `scenes` or `suite`; each is its own point `default`
+      points:
+        type: object
+        default: {}
+        propertyNames:
+          pattern: ^[A-Za-z0-9_]+$
+          not: {const: default}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          properties:
+            preset: {$ref: '#/$defs/preset'}
+            settings: {$ref: '#/$defs/scene_settings'}
   ingest:
     type: object
     additionalProperties: false
@@ -333,6 +357,8 @@ properties:
       alpha_weight: {type: number, minimum: 0.0, default: 0.2, description: L1 on opacity beside the photometric term}
       view_weight: {type: number, minimum: 0.0, default: 1.0, description: multiplies the generated views' weights w_t (the input frame
           weighs 1)}
+      max_side_px: {type: integer, minimum: 16, maximum: 4096, default: 128, description: 'long side the particles are fitted at; larger
+          frames are area-averaged down [px]'}
       seed: {type: integer, minimum: 0, default: 0, description: seeds the particles' initial jitter}
       pbf:
         type: object
@@ -393,6 +419,8 @@ properties:
       alpha_weight: {type: number, minimum: 0.0, default: 0.2, description: L1 on opacity beside the photometric term}
       view_weight: {type: number, minimum: 0.0, default: 1.0, description: multiplies the generated views' weights w_t (the input frame
           weighs 1)}
+      max_side_px: {type: integer, minimum: 16, maximum: 4096, default: 128, description: 'long side the particles are fitted at; larger
+          frames are area-averaged down [px]'}
       fft_weight: {type: number, minimum: 0.0, default: 0.001, description: lambda of the FFT loss (paper)}
       fft_warmup: {type: integer, minimum: 0, default: 100, description: 'steps of linear warm-up of the FFT loss, counted over all
           frames'}
@@ -470,6 +498,29 @@ $defs:
       target_height: {type: number}
       shake_deg: {type: number, minimum: 0}
       shake_units: {type: number, minimum: 0}
+      preset: {$ref: '#/$defs/preset'}
+      settings: {$ref: '#/$defs/scene_settings'}
+  preset:
+    enum: [default]
+    description: 'a bundle of stage settings chosen on the accuracy-time trade-off (wildsmoke/presets.py, docs/presets.md); default:
+      the stage sections as they are'
+  scene_settings:
+    type: object
+    additionalProperties: false
+    description: 'this scene''s own stage settings, {stage: {key: value}}, over its preset and the stage sections'
+    properties:
+      ingest: {$ref: '#/properties/ingest'}
+      annotate: {$ref: '#/properties/annotate'}
+      geometry: {$ref: '#/properties/geometry'}
+      masks: {$ref: '#/properties/masks'}
+      cameras: {$ref: '#/properties/cameras'}
+      views: {$ref: '#/properties/views'}
+      dehaze: {$ref: '#/properties/dehaze'}
+      extract: {$ref: '#/properties/extract'}
+      physical: {$ref: '#/properties/physical'}
+      visual: {$ref: '#/properties/visual'}
+      asset: {$ref: '#/properties/asset'}
+      evaluate: {$ref: '#/properties/evaluate'}
   vector3:
     type: array
     items: {type: number}
@@ -580,6 +631,8 @@ $defs:
       masks: {$ref: '#/$defs/path', description: folder of png masks to import, one a frame in name order: null}
       views: {$ref: '#/$defs/path', description: folder of SV4D 2.0 mp4 outputs to import}
       gt: {$ref: '#/$defs/path', description: gt.npz ground truth (synthetic scenes)}
+      preset: {$ref: '#/$defs/preset'}
+      settings: {$ref: '#/$defs/scene_settings'}
       simulate:
         type: object
         description: 'simulation scenarios, by name: results/{scene}/sim/{name}.h5 (wildsmoke/simulation.py for the units)'

@@ -4,7 +4,16 @@ import pytest
 import yaml
 
 from tests.conftest import REPO
-from wildsmoke.config import ConfigError, check_scenes, schema_errors, stage_config
+from wildsmoke.config import (
+    STAGE_SECTIONS,
+    ConfigError,
+    GivenSettings,
+    check_scenes,
+    scene_section,
+    schema_errors,
+    stage_config,
+)
+from wildsmoke.presets import PRESETS
 
 SCHEMA = REPO / "schemas" / "config.schema.yaml"
 
@@ -39,6 +48,13 @@ def test_shipped_config_is_valid(config):
             r"^config: cameras\.conf_threshold = 3\.0: .*now geometry\.conf_threshold",
         ),
         (lambda c: c.update(geometry={"conf_threshold": 0.5}), r"geometry\.conf_threshold = 0\.5: .*minimum"),
+        # a scene's own settings are checked as its stage section is
+        (
+            lambda c: c["scenes"]["toy"].update(settings={"visual": {"iterations_per_frame": -1}}),
+            r"scenes\.toy\.settings\.visual\.iterations_per_frame = -1: .*minimum",
+        ),
+        (lambda c: c["scenes"]["toy"].update(settings={"visul": {}}), r"visul.*scenes\.toy\.settings.*allowed keys: .*visual"),
+        (lambda c: c["scenes"]["toy"].update(preset="fastest"), r"scenes\.toy\.preset = 'fastest': .*default"),
     ],
 )
 def test_schema_errors_name_key_value_and_expectation(config, edit, message):
@@ -47,6 +63,33 @@ def test_schema_errors_name_key_value_and_expectation(config, edit, message):
     with pytest.raises(ConfigError, match=message) as error:
         schema_errors(bad, SCHEMA)
     assert "\n" not in str(error.value)
+
+
+def test_a_scene_runs_its_section_then_its_preset_then_what_the_config_writes_then_its_own_settings(config):
+    from snakemake.utils import validate
+
+    config["visual"] = {"seed": 3}
+    config["physical"] = {"pbf": {"solver_iterations": 5}}
+    config["scenes"]["toy"]["settings"] = {"visual": {"iterations_per_frame": 7}, "physical": {"pbf": {"dt": 0.5}}}
+    given = GivenSettings.of(config)
+    validate(config, str(SCHEMA), set_default=True)  # fills every default, as the workflow does
+    presets = {**PRESETS, "default": {"visual": {"seed": 9, "first_frame_iterations": 11, "iterations_per_frame": 12}}}
+    visual = scene_section(config, given, presets, "toy", "visual")
+    # the config's own seed beats the preset's, the preset beats the default, the scene's setting beats both
+    assert (visual["seed"], visual["first_frame_iterations"], visual["iterations_per_frame"]) == (3, 11, 7)
+    assert visual["copies_per_point"] == config["visual"]["copies_per_point"]
+    pbf = scene_section(config, given, presets, "toy", "physical")["pbf"]  # nested sections merge key by key
+    assert (pbf["solver_iterations"], pbf["dt"], pbf["kernel_radius"]) == (5, 0.5, config["physical"]["pbf"]["kernel_radius"])
+
+
+def test_presets_are_the_schemas_choices_and_valid_stage_settings(config):
+    schema = yaml.safe_load(SCHEMA.read_text())
+    assert schema["$defs"]["preset"]["enum"] == list(PRESETS)
+    for name, preset in PRESETS.items():
+        assert set(preset) <= set(STAGE_SECTIONS), name
+        config["scenes"]["toy"]["preset"] = name
+        config["scenes"]["toy"]["settings"] = preset  # checked as a scene's settings are
+        schema_errors(config, SCHEMA)
 
 
 def test_train_frames_beyond_total_are_refused(config):
@@ -205,3 +248,20 @@ def test_a_box_scene_is_valid(config):
     box_scene([560, 1640, 770, 1919.5])(config)
     schema_errors(config, SCHEMA)
     check_scenes(config)
+
+
+def test_each_tradeoff_point_is_a_copy_of_each_base_scene_with_its_settings(config):
+    from wildsmoke.config import add_tradeoff_scenes, tradeoff_points
+
+    config["scenes"]["toy"]["settings"] = {"visual": {"seed": 1}}
+    config["tradeoff"] = {"scenes": ["toy"], "points": {"quick": {"settings": {"visual": {"iterations_per_frame": 5}}}}}
+    schema_errors(config, SCHEMA)
+    add_tradeoff_scenes(config)
+    assert [p["name"] for p in tradeoff_points(config)] == ["toy", "toy-quick"]
+    copy_ = config["scenes"]["toy-quick"]
+    assert copy_["video"] == config["scenes"]["toy"]["video"] and "simulate" not in copy_
+    assert copy_["settings"] == {"visual": {"seed": 1, "iterations_per_frame": 5}} and copy_["preset"] == "default"
+    check_scenes(config)
+    config["tradeoff"]["scenes"] = ["nowhere"]
+    with pytest.raises(ConfigError, match=r"tradeoff\.scenes: 'nowhere'"):
+        add_tradeoff_scenes(config)

@@ -315,3 +315,31 @@ def test_each_ablation_switch_changes_what_it_should(scene, physical):
     perturbed = train_visual(sup, points, physical.positions, physical.kernel_radius, FAST_VISUAL, Switches(), FRAMES)
     assert len(plain.losses) == len(perturbed.losses)
     assert not np.array_equal(plain.frames[TRAIN - 1]["positions"], perturbed.frames[TRAIN - 1]["positions"])
+
+
+def test_downsized_supervision_is_what_the_smaller_camera_sees(scene):
+    # the render of Gaussians a few pixels wide through the scaled K matches the area-averaged image,
+    # and better than it shifted by one pixel (K's principal point is scaled with the pixel centres)
+    sup, _ = scene
+    small = sup.downsized(SIZE // 2)
+    assert small.images.shape == (TRAIN, SIZE // 2, SIZE // 2) and small.view_images.shape == (TRAIN, 2, SIZE // 2, SIZE // 2)
+    np.testing.assert_allclose(small.K[:, :2], sup.K[:, :2] / 2)
+    assert sup.downsized(SIZE) is sup and sup.downsized(4 * SIZE) is sup  # never upscaled
+    rng = np.random.default_rng(0)
+    centres = torch.as_tensor(rng.normal(0, 0.06, (60, 3)).astype(np.float32))
+    args = (
+        centres,
+        torch.full((60, 3), 0.08),
+        torch.tensor([[1.0, 0, 0, 0]]).repeat(60, 1),
+        torch.full((60,), 0.4),
+        torch.full((60,), 0.8),
+    )
+    c2w = torch.as_tensor(sup.c2w[:1])
+    full, _ = render(*args, c2w, torch.as_tensor(sup.K[:1]), SIZE, SIZE)
+    half, _ = render(*args, c2w, torch.as_tensor(small.K[:1]), SIZE // 2, SIZE // 2)
+    averaged = Supervision(images=full.numpy(), alphas=None, c2w=sup.c2w[:1], K=sup.K[:1]).downsized(SIZE // 2).images
+    error = np.abs(half.numpy() - averaged)
+    assert error.max() < 0.1 * float(full.max()) and error.mean() < 0.1 * averaged.mean()
+    for shift in (-1, 1):
+        assert np.abs(np.roll(half.numpy(), shift, axis=2) - averaged).mean() > 2 * error.mean()
+        assert np.abs(np.roll(half.numpy(), shift, axis=1) - averaged).mean() > 2 * error.mean()

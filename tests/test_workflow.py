@@ -223,6 +223,10 @@ def test_a_stage_parameter_reruns_that_stage_and_what_depends_on_it(built, tmp_p
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"asset": 1, "evaluate": 1}
     override.write_text("scenes: {toy: {simulate: {wind: {steps: 5}}}}\n")
     assert planned(snakemake(built, EXPORT, "-n", configs=configs)) == {"simulate": 1, "export": 1}
+    override.write_text("scenes: {toy: {settings: {visual: {iterations_per_frame: 3}}}}\n")  # one scene's own setting
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {"visual": 1, "asset": 1, "evaluate": 1}
+    override.write_text("scenes: {toy: {settings: {asset: {grid_resolution: 24}}}}\n")  # tests/fast.yaml's value
+    assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {}  # the same settings: nothing runs
     override.write_text("ablation: {perturbation: false}\n")  # the visual stage's switch: the physical stage does not read it
     assert planned(snakemake(built, ASSET_METRICS, "-n", configs=configs)) == {
         "visual": 1,

@@ -4,6 +4,7 @@
 typo stops the run before any job starts.
 """
 
+import copy
 import dataclasses
 import math
 import os
@@ -213,4 +214,88 @@ def add_suite_scenes(config: dict) -> None:
             "smoke": settings["smoke"],
             "frames": {"total": total, "train": train_frames(total)},
             "reference_frame": reference_frame(settings),
+            **{key: settings[key] for key in SCENE_CHOICES if key in settings},
         }
+
+
+# The config's stage sections, which a scene may change for itself (``scenes.NAME.preset`` and
+# ``scenes.NAME.settings``; wildsmoke/presets.py). The ablation switches stay one per workflow.
+STAGE_SECTIONS = (
+    "ingest",
+    "annotate",
+    "geometry",
+    "masks",
+    "cameras",
+    "views",
+    "dehaze",
+    "extract",
+    "physical",
+    "visual",
+    "asset",
+    "evaluate",
+)
+SCENE_CHOICES = ("preset", "settings")  # what a suite entry passes on to its scene
+
+
+@dataclasses.dataclass(frozen=True)
+class GivenSettings:
+    """What the config itself gives, before the schema fills in defaults: the stage sections
+    (``sections``: stage -> dict) and each scene's own ``settings`` (scene -> stage -> dict)."""
+
+    sections: dict
+    scenes: dict
+
+    @classmethod
+    def of(cls, config: dict) -> "GivenSettings":
+        """Deep copies, taken before ``snakemake.utils.validate(..., set_default=True)`` fills the config."""
+        sections = {stage: copy.deepcopy(config[stage]) for stage in STAGE_SECTIONS if stage in config}
+        scenes = {name: copy.deepcopy(scene.get("settings", {})) for name, scene in config.get("scenes", {}).items()}
+        return cls(sections, scenes)
+
+
+def merged(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s keys replacing its own; nested dicts (e.g. ``physical.pbf``) merge key by key."""
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else copy.deepcopy(value)
+    return out
+
+
+def scene_section(config: dict, given: GivenSettings, presets: dict, name: str, stage: str) -> dict:
+    """The settings of ``stage`` that scene ``name`` runs with, each layer replacing the keys it names:
+    the stage section with its defaults, the scene's preset (``presets``: wildsmoke/presets.py, given
+    by the caller so that no stage's code digest covers it), the keys the config's stage section
+    gives itself (so a setting the user wrote beats a preset), then ``scenes.NAME.settings.STAGE``."""
+    preset = presets[config["scenes"][name].get("preset", "default")].get(stage, {})
+    section = merged(merged(config[stage], preset), given.sections.get(stage, {}))
+    return merged(section, given.scenes.get(name, {}).get(stage, {}))
+
+
+def tradeoff_points(config: dict) -> list[dict]:
+    """The trade-off's points (config ``tradeoff``): ``{"name", "base", "point"}`` per base scene, its own
+    point ``default`` first (named as the base), then a scene ``BASE-POINT`` per point."""
+    section = config.get("tradeoff", {})
+    return [
+        {"name": base if point == "default" else f"{base}-{point}", "base": base, "point": point}
+        for base in section.get("scenes", [])
+        for point in ["default", *section.get("points", {})]
+    ]
+
+
+def add_tradeoff_scenes(config: dict) -> None:
+    """Add the scene ``BASE-POINT`` of each trade-off point (after :func:`add_suite_scenes`): the base
+    scene's inputs with the point's preset and its settings over the base's, and no simulations."""
+    scenes, section = config["scenes"], config.get("tradeoff", {})
+    for entry in tradeoff_points(config):
+        base, point = entry["base"], entry["point"]
+        if base not in scenes:
+            raise ConfigError(f"config: tradeoff.scenes: {base!r} is not a scene of `scenes` or `suite`")
+        if point == "default":
+            continue
+        if entry["name"] in scenes:
+            raise ConfigError(f"config: tradeoff.points.{point}: scene {entry['name']!r} exists already in `scenes`; rename one")
+        settings = section["points"][point]
+        scene = {key: copy.deepcopy(value) for key, value in scenes[base].items() if key != "simulate"}
+        scene["preset"] = settings.get("preset", scene.get("preset", "default"))
+        scene["settings"] = merged(scene.get("settings", {}), settings.get("settings", {}))
+        scenes[entry["name"]] = scene

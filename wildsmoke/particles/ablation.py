@@ -52,11 +52,27 @@ def run_ablation(
     for name, switches in ROWS:
         began = time.perf_counter()
         supervision, fps = supervision_for(switches)
-        physical = train_physical(supervision, points, fps, physical_config, pbf_config, switches, total, on_frame=on_frame)
-        visual = train_visual(
-            supervision, points, physical.positions, physical.kernel_radius, visual_config, switches, total, on_frame=on_frame
+        physical = train_physical(
+            supervision.downsized(physical_config.max_side_px),
+            points,
+            fps,
+            physical_config,
+            pbf_config,
+            switches,
+            total,
+            on_frame=on_frame,
         )
-        height, width = supervision.images.shape[-2:]
+        visual = train_visual(
+            supervision.downsized(visual_config.max_side_px),
+            points,
+            physical.positions,
+            physical.kernel_radius,
+            visual_config,
+            switches,
+            total,
+            on_frame=on_frame,
+        )
+        height, width = truth_input.shape[-2:]
         predictions = render_predictions(visual.frames, c2w, k, width, height)
         scores = gt_scores(predictions, truth_input, truth_novel, train)
         rows.append({"row": name, "switches": switches.__dict__, "scores": scores, "seconds": time.perf_counter() - began})

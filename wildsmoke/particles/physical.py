@@ -106,6 +106,9 @@ class PhysicalConfig:
     density_weight: float = setting(1.0, "weight of the PBF density-constraint loss", minimum=0.0)
     alpha_weight: float = setting(0.2, "L1 on opacity beside the photometric term", minimum=0.0)
     view_weight: float = setting(1.0, "multiplies the generated views' weights w_t (the input frame weighs 1)", minimum=0.0)
+    max_side_px: int = setting(
+        128, "long side the particles are fitted at; larger frames are area-averaged down", unit="px", minimum=16, maximum=4096
+    )
     seed: int = setting(0, "seeds the particles' initial jitter", minimum=0)
 
     def __post_init__(self):

@@ -96,6 +96,9 @@ class VisualConfig:
     )
     alpha_weight: float = setting(0.2, "L1 on opacity beside the photometric term", minimum=0.0)
     view_weight: float = setting(1.0, "multiplies the generated views' weights w_t (the input frame weighs 1)", minimum=0.0)
+    max_side_px: int = setting(
+        128, "long side the particles are fitted at; larger frames are area-averaged down", unit="px", minimum=16, maximum=4096
+    )
     fft_weight: float = setting(0.001, "lambda of the FFT loss (paper)", minimum=0.0)
     fft_warmup: int = setting(100, "steps of linear warm-up of the FFT loss, counted over all frames", minimum=0)
     perturb_dt_min: int = setting(2, "local pose perturbation: frame offset at the first frame (paper: 2 -> 4)", minimum=1)

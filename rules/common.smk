@@ -1,4 +1,6 @@
 # All the workflow's Python: config validation, wildcard constraints, input functions.
+import hashlib
+import json
 import os
 import sys
 from pathlib import Path
@@ -9,6 +11,7 @@ from snakemake.utils import validate
 from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES, backend_settings
 from wildsmoke.config import (
     SCENE_CHOICES,
+    STAGE_SECTIONS,
     SUITE_FILE,
     SUITE_STAGE_FILES,
     ConfigError,
@@ -257,6 +260,18 @@ def simulation_outputs(wildcards):
 def suite_inputs(stages):
     """{stage: [results/{name}/<that stage's metrics file> for every suite scene]}."""
     return {stage: [f"results/{name}/{SUITE_STAGE_FILES[stage]}" for name in SUITE] for stage in stages}
+
+
+def stage_keys(wildcards):
+    """{stage: digest of the settings of that stage and of every stage before it} over :func:`stage_logs`'
+    stages: within one base scene's trade-off points, equal keys are the same job (wildsmoke/suite/tradeoff.py)."""
+    chain, keys = hashlib.sha256(), {}
+    for stage in stage_logs(wildcards):
+        section = settings_of(wildcards, stage) if stage in STAGE_SECTIONS else None
+        scenario = stage.removeprefix("simulate_") if stage.startswith("simulate_") else None
+        chain.update(json.dumps([stage, section, scenarios(wildcards.scene).get(scenario)], sort_keys=True).encode())
+        keys[stage] = chain.hexdigest()[:16]
+    return keys
 
 
 def stage_logs(wildcards):

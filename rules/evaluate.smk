@@ -90,6 +90,7 @@ rule cost:
     threads: 1
     params:
         logs=stage_logs,
+        job_keys=stage_keys,
         repo=workflow.basedir,
         code=script_digest("cost"),
     script:

@@ -21,5 +21,6 @@ provenance = make_provenance("cost", dict(snakemake.params.items()), logs)
 with atomic_path(snakemake.output.table) as tmp:
     tmp.write_text(markdown(scene, stages, header))
 with atomic_path(snakemake.output.json) as tmp:
-    tmp.write_text(json.dumps({"stages": stages, "totals": totals(stages), "header": header, "provenance": provenance}, indent=2))
+    report = {"stages": stages, "keys": snakemake.params.job_keys, "totals": totals(stages), "header": header}
+    tmp.write_text(json.dumps({**report, "provenance": provenance}, indent=2))
 write_png(snakemake.output.chart, chart(scene, stages), provenance)

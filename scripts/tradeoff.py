@@ -13,7 +13,8 @@ log = start(snakemake.log[0], "tradeoff", snakemake.output, snakemake.threads)
 points = []
 for entry, cost, metrics in zip(snakemake.params.points, snakemake.input.costs, snakemake.input.metrics):
     with open(cost) as a, open(metrics) as b:
-        points.append({**entry, "stages": json.load(a)["stages"], "metrics": json.load(b)["metrics"]})
+        cost = json.load(a)
+        points.append({**entry, "stages": cost["stages"], "keys": cost["keys"], "metrics": json.load(b)["metrics"]})
 rows = tradeoff_rows(points)
 header = measurement_origin(snakemake.params.repo)
 machines = sorted({u["machine"] for p in points for u in p["stages"].values() if u is not None})

@@ -121,11 +121,12 @@ def test_the_scaling_table_and_chart():
     assert math.isnan(exponent([1.0, 1.0], [2.0, 3.0]))  # one x: no slope
 
 
-def _point(name, base, point, seconds, novel, future=None, cached=()):
+def _point(name, base, point, seconds, novel, future=None, cached=(), keys=None):
     stages = {s: None if s in cached else {"s": t, "cpu_s": t, "threads": 1, "max_rss_mib": 100.0, "machine": "m"}
               for s, t in seconds.items()}  # fmt: skip
     metrics = {"novel_view": {"psnr": novel, "ssim": 0.9}, "future_novel_view": {"psnr": future or novel - 1, "ssim": 0.8}}
-    return {"name": name, "base": base, "point": point, "stages": stages, "metrics": metrics}
+    keys = {s: "k" for s in seconds} if keys is None else keys
+    return {"name": name, "base": base, "point": point, "stages": stages, "metrics": metrics, "keys": keys}
 
 
 def test_tradeoff_times_the_stages_to_the_asset_borrows_cached_ones_and_finds_the_front():
@@ -134,26 +135,30 @@ def test_tradeoff_times_the_stages_to_the_asset_borrows_cached_ones_and_finds_th
     from wildsmoke.suite.tradeoff import markdown as tradeoff_markdown
 
     base = {"ingest": 10.0, "visual": 100.0, "simulate_wind": 500.0, "export": 5.0}
+    changed = {"ingest": "k", "visual": "other", "simulate_wind": "other", "export": "other"}  # the visual settings differ
     points = [
-        _point("a", "a", "default", base, 30.0),
-        _point("a-fast", "a", "fast", {**base, "visual": 20.0}, 29.0, cached=("ingest",)),  # ingest from the cache
-        _point("a-slow", "a", "slow", {**base, "visual": 300.0}, 28.0),  # slower and worse: off the front
+        _point("a", "a", "default", base, 30.0, cached=("ingest",)),  # the cache served ingest: a-slow ran it first
+        _point("a-fast", "a", "fast", {**base, "visual": 20.0}, 29.0, cached=("ingest",), keys=changed),
+        _point("a-slow", "a", "slow", {**base, "visual": 300.0, "ingest": 12.0}, 28.0, keys=changed),  # off the front
         _point("b", "b", "default", base, 20.0),
         _point("b-best", "b", "best", {**base, "visual": 400.0}, 22.0),
     ]
     rows = {r["name"]: r for r in tradeoff_rows(points)}
-    assert rows["a"]["seconds"] == 115.0  # the simulation is the artist's: left out
-    assert rows["a-fast"]["seconds"] == 35.0 and rows["a-fast"]["borrowed"] == ["ingest"]
-    assert rows["a-fast"]["time_vs_default"] == pytest.approx(35 / 115) and rows["a-fast"]["novel_vs_default_db"] == -1.0
+    assert rows["a"]["seconds"] == 117.0  # the simulation is the artist's: left out; ingest timed by a-slow's run
+    assert rows["a-fast"]["seconds"] == 37.0 and rows["a-fast"]["borrowed"] == ["ingest from a-slow"]
+    assert rows["a-fast"]["time_vs_default"] == pytest.approx(37 / 117) and rows["a-fast"]["novel_vs_default_db"] == -1.0
     front = {n for n, r in rows.items() if r["front"]}
     assert front == {"a", "a-fast", "b", "b-best"}  # each base its own front: b's 20 dB does not lose to a's 30
     assert pareto(list(rows.values()), "future_novel_view") == front
     lines = csv_text(list(rows.values())).splitlines()
     assert lines[0].startswith("base,point,seconds") and len(lines) == 6
     table = tradeoff_markdown(list(rows.values()), {n: {} for n in rows}, {"commit": "abc"})
-    assert "## a" in table and "## b" in table and "a-fast (ingest)" in table
+    assert "## a" in table and "## b" in table and "a-fast (ingest from a-slow)" in table
     image = tradeoff_chart(list(rows.values()))
     assert image.ndim == 3 and np.isfinite(image).all() and 0 <= image.min() and image.max() <= 1
     assert tradeoff_chart(list(rows.values())[:1]).shape == image.shape  # one point: no division by a zero span
-    with pytest.raises(ValueError, match="stage visual"):
+    with pytest.raises(ValueError, match="stage visual of c"):
         tradeoff_rows([_point("c", "c", "default", base, 1.0, cached=("visual",))])
+    with pytest.raises(ValueError, match="stage visual of c-x"):  # another key: not the same job
+        other = _point("c-x", "c", "x", base, 1.0, cached=("visual",), keys=changed)
+        tradeoff_rows([_point("c", "c", "default", base, 1.0), other])

@@ -4,9 +4,9 @@ Pure: the inputs are each point's metrics (``metrics.json``'s ``metrics``) and s
 (``cost.json``'s ``stages``, :mod:`wildsmoke.suite.cost`); the outputs rows, a markdown table,
 CSV text and a chart. A point's time is the wall seconds of every stage from the video to the
 exported asset, one after another (simulations left out: they are the artist's, not the
-reconstruction's). A stage a point shares with its base scene (the same settings for it and for
-everything before it) may come from the between-workflow cache with no usage logged; it then
-costs what it cost the base, the run that made it.
+reconstruction's). A stage a point shares with another point of its base scene may come from the
+between-workflow cache with no usage logged; it then costs what it cost the point that ran the
+same job (the same settings for it and for every stage before it).
 """
 
 from __future__ import annotations
@@ -24,18 +24,24 @@ MIN_SPAN = 1e-6  # a chart axis spans at least this (seconds or dB), so one poin
 MIN_SECONDS = 1e-3  # the time axis is logarithmic: seconds are floored here before the log
 
 
-def point_seconds(stages: dict[str, dict | None], base: dict[str, dict | None]) -> tuple[float, list[str]]:
-    """Wall seconds of the point's stages but the simulations, a stage with no usage taking the base's;
-    and the stages whose usage came from the base. A stage neither logged is an error naming it."""
+def point_seconds(point: dict, group: list[dict]) -> tuple[float, list[str]]:
+    """Wall seconds of the point's stages but the simulations, and the stages timed by another point.
+
+    ``point`` and each of ``group`` (the points of its base scene): ``{"name", "stages", "keys"}``,
+    ``keys[stage]`` naming the settings of that stage and of every stage before it. A stage the
+    cache served (no usage) is timed by a point of the group that ran it with the same key: the
+    same job. One that no such point logged is an error naming it.
+    """
     total, borrowed = 0.0, []
-    for stage, usage in stages.items():
+    for stage, usage in point["stages"].items():
         if stage.startswith("simulate_"):
             continue
         if usage is None:
-            usage = base.get(stage)
-            if usage is None:
-                raise ValueError(f"trade-off: stage {stage} logged no usage, in the point or its base scene; rerun it")
-            borrowed.append(stage)
+            same = [p for p in group if p["keys"].get(stage) == point["keys"][stage] and p["stages"].get(stage)]
+            if not same:
+                raise ValueError(f"trade-off: stage {stage} of {point['name']} logged no usage, nor did any run of the same job")
+            usage = same[0]["stages"][stage]
+            borrowed.append(f"{stage} from {same[0]['name']}")
         total += usage["s"]
     return total, borrowed
 
@@ -55,14 +61,12 @@ def pareto(rows: list[dict], score: str) -> set[str]:
 
 
 def tradeoff_rows(points: list[dict]) -> list[dict]:
-    """``points``: ``[{"name", "base", "point", "metrics", "stages"}]``, each base scene's own point named
-    "default". Rows: name, base, point, seconds, each score's PSNR and SSIM, whether on the novel-view
-    front, and the time relative to the base's default point."""
-    by_name = {p["name"]: p for p in points}
+    """``points``: ``[{"name", "base", "point", "metrics", "stages", "keys"}]`` (:func:`point_seconds`), each
+    base scene's own point named "default". Rows: name, base, point, seconds, each score's PSNR and SSIM,
+    whether on the novel-view front, and the time relative to the base's default point."""
     rows = []
     for p in points:
-        base = by_name[p["base"]]["stages"]
-        seconds, borrowed = point_seconds(p["stages"], base)
+        seconds, borrowed = point_seconds(p, [q for q in points if q["base"] == p["base"]])
         row = {"name": p["name"], "base": p["base"], "point": p["point"], "seconds": seconds, "borrowed": borrowed}
         for score, _ in SCORES:
             row[score] = float(p["metrics"][score]["psnr"])
@@ -114,7 +118,7 @@ def markdown(rows: list[dict], points: dict[str, dict], header: dict[str, str]) 
     lines += [f"- {name}: {points[name] or 'the stage sections as they are'}" for name in points]
     borrowed = [f"{r['name']} ({', '.join(r['borrowed'])})" for r in rows if r["borrowed"]]
     if borrowed:
-        lines += ["", "Stages served by the cache, timed by their base scene's run: " + "; ".join(borrowed)]
+        lines += ["", "Stages served by the cache, timed by the point that ran the same job: " + "; ".join(borrowed)]
     return "\n".join(lines) + "\n"
 
 

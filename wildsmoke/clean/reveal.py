@@ -212,7 +212,13 @@ def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, 
         np.minimum.at(layer, index, depth)
     reached = np.isfinite(nearest)
     known = reached.any(axis=0)
-    median = np.nanmedian(np.where(reached, nearest, np.nan)[:, known], axis=0)
+    # the median over the frames that reach a pixel: sorted, the unreached (inf) last, the middle one
+    # of the `count` reached (the mean of the middle two for an even count, as np.median takes it)
+    ordered = np.sort(nearest[:, known], axis=0)
+    count = reached[:, known].sum(axis=0)  # >= 1: known
+    low = np.take_along_axis(ordered, ((count - 1) // 2)[None], axis=0)[0]
+    high = np.take_along_axis(ordered, (count // 2)[None], axis=0)[0]
+    median = (low + high) / 2.0
     inverse = np.zeros(height * width, np.float32)
     inverse[known] = 1.0 / median  # finite and > MIN_DEPTH by the z-buffer's test
     inverse = push_pull(inverse.reshape(height, width, 1), known.reshape(height, width))[..., 0]
@@ -275,25 +281,26 @@ def reveal_by_depth(
         if len(rows) and near:
             behind = _background_depth(near, c2w[t], k[t], height, width)[rows, cols]
             points = _lift(behind, c2w[t], k[t], rows, cols)
-            todo = np.ones(len(rows), bool)
+            todo = np.arange(len(rows))  # the targets no nearer frame has shown yet
             for distance in range(1, window + 1):
                 for source in (t + distance, t - distance):
-                    if not 0 <= source < n_frames or not todo.any():
+                    if not 0 <= source < n_frames or not len(todo):
                         continue
-                    uv, seen_depth = project_gl(points, c2w[source], k[source])
+                    uv, seen_depth = project_gl(points[todo], c2w[source], k[source])
                     map_x = (uv[:, 0] - 0.5).astype(np.float32)  # remap samples at pixel centres
                     map_y = (uv[:, 1] - 0.5).astype(np.float32)
-                    hit = todo & (seen_depth > MIN_DEPTH) & (map_x >= 0) & (map_x <= width - 1)
+                    hit = (seen_depth > MIN_DEPTH) & (map_x >= 0) & (map_x <= width - 1)
                     hit &= (map_y >= 0) & (map_y <= height - 1)
                     hit &= sample_at(clean_f[source], map_x, map_y, cv2.INTER_LINEAR) > SOURCE_CLEAN_LEVEL
                     own = sample_at(depth[source], map_x, map_y, cv2.INTER_NEAREST)
                     with np.errstate(invalid="ignore"):  # NaN (unmeasured) compares False: not seen
                         hit &= np.abs(own - seen_depth) < DEPTH_TOLERANCE * seen_depth
                     if hit.any():
-                        colour = sample_at(frames[source], map_x, map_y, cv2.INTER_LINEAR)
-                        revealed[t][rows[hit], cols[hit]] = colour[hit]
-                        found[t][rows[hit], cols[hit]] = True
-                        todo &= ~hit
+                        shown = todo[hit]
+                        colour = sample_at(frames[source], map_x[hit], map_y[hit], cv2.INTER_LINEAR)
+                        revealed[t][rows[shown], cols[shown]] = colour
+                        found[t][rows[shown], cols[shown]] = True
+                        todo = todo[~hit]
         if progress is not None:
             progress(1)
     return revealed, found

@@ -501,7 +501,7 @@ $defs:
       preset: {$ref: '#/$defs/preset'}
       settings: {$ref: '#/$defs/scene_settings'}
   preset:
-    enum: [default]
+    enum: [fast, default, best]
     description: 'a bundle of stage settings chosen on the accuracy-time trade-off (wildsmoke/presets.py, docs/presets.md); default:
       the stage sections as they are'
   scene_settings:

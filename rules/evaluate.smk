@@ -81,6 +81,7 @@ rule cost:
     input:
         export="results/{scene}/export.done",
         metrics="results/{scene}/metrics.json",
+        masks="results/{scene}/masks.h5",  # the checkpoint that says, for `smoke: auto`, which stages ran
     output:
         table="results/{scene}/cost.md",
         json="results/{scene}/cost.json",

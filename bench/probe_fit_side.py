@@ -54,11 +54,9 @@ def main() -> None:
         physical_config = dataclasses.replace(PhysicalConfig(), max_side_px=side)
         visual_config = dataclasses.replace(VisualConfig(), max_side_px=side)
         began = time.perf_counter()
-        physical = train_physical(full.downsized(side), points, fps, physical_config, PBFConfig(), switches, total)
+        physical = train_physical(full, points, fps, physical_config, PBFConfig(), switches, total)
         middle = time.perf_counter()
-        visual = train_visual(
-            full.downsized(side), points, physical.positions, physical.kernel_radius, visual_config, switches, total
-        )
+        visual = train_visual(full, points, physical.positions, physical.kernel_radius, visual_config, switches, total)
         ended = time.perf_counter()
         predictions = render_predictions(visual.frames, c2w[:total], K[:total], width, height)
         scores = gt_scores(predictions, truth["smoke_input"], truth["smoke_novel"], train)

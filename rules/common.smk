@@ -1,4 +1,5 @@
 # All the workflow's Python: config validation, wildcard constraints, input functions.
+import copy
 import hashlib
 import json
 import os
@@ -39,6 +40,7 @@ try:
 except ConfigError as error:
     raise WorkflowError(str(error)) from None
 GIVEN = GivenSettings.of(config)  # before the defaults: a setting the config writes beats a preset
+TRADEOFF_POINTS = copy.deepcopy(config.get("tradeoff", {}).get("points", {}))  # as written, for the report
 validate(config, SCHEMA, set_default=True)
 
 SCENES = config["scenes"]

@@ -34,7 +34,7 @@ rule suite_report:
     params:
         stages=list(SUITE_STAGE_FILES),
         scenes=list(SUITE),
-        settings=SUITE,
+        settings={name: {k: v for k, v in entry.items() if k not in SCENE_CHOICES} for name, entry in SUITE.items()},
         title="Scene suite: every stage",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
@@ -55,7 +55,7 @@ rule suite_extraction_report:
     params:
         stages=["extraction"],
         scenes=list(SUITE),
-        settings=SUITE,
+        settings={name: {k: v for k, v in entry.items() if k not in SCENE_CHOICES} for name, entry in SUITE.items()},
         title="Scene suite: extraction",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
@@ -98,7 +98,7 @@ rule tradeoff:
     threads: 1
     params:
         points=tradeoff_points(config),
-        settings={p["name"]: config["tradeoff"].get("points", {}).get(p["point"], {}) for p in tradeoff_points(config)},
+        settings={p["name"]: TRADEOFF_POINTS.get(p["point"], {}) for p in tradeoff_points(config)},
         repo=workflow.basedir,
         code=script_digest("tradeoff"),
     script:

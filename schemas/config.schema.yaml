@@ -31,6 +31,7 @@ properties:
       scenes:
         type: array
         items: {type: string}
+        uniqueItems: true
         default: []
         description: base scenes, of `scenes` or `suite`; each is its own point `default`
       points:
@@ -502,8 +503,8 @@ $defs:
       settings: {$ref: '#/$defs/scene_settings'}
   preset:
     enum: [fast, default, best]
-    description: 'a bundle of stage settings chosen on the accuracy-time trade-off (wildsmoke/presets.py, docs/presets.md); default:
-      the stage sections as they are'
+    description: 'a bundle of stage settings chosen on the accuracy-time trade-off (wildsmoke/presets.py); default: the stage sections
+      as they are'
   scene_settings:
     type: object
     additionalProperties: false

@@ -23,7 +23,6 @@ views = snakemake.input.get("views") if switches.multiview else None
 supervision, fps = read_supervision(
     snakemake.input.smoke, snakemake.input.frames, snakemake.input.cameras, views, train, switches
 )
-supervision = supervision.downsized(config.max_side_px)
 (points,) = read_h5(snakemake.input.points, "points")
 
 with progress(total, "physical frames") as bar:

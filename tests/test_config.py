@@ -85,6 +85,7 @@ def test_a_scene_runs_its_section_then_its_preset_then_what_the_config_writes_th
 def test_presets_are_the_schemas_choices_and_valid_stage_settings(config):
     schema = yaml.safe_load(SCHEMA.read_text())
     assert schema["$defs"]["preset"]["enum"] == list(PRESETS)
+    assert list(schema["$defs"]["scene_settings"]["properties"]) == list(STAGE_SECTIONS)
     for name, preset in PRESETS.items():
         assert set(preset) <= set(STAGE_SECTIONS), name
         config["scenes"]["toy"]["preset"] = name
@@ -263,5 +264,9 @@ def test_each_tradeoff_point_is_a_copy_of_each_base_scene_with_its_settings(conf
     assert copy_["settings"] == {"visual": {"seed": 1, "iterations_per_frame": 5}} and copy_["preset"] == "default"
     check_scenes(config)
     config["tradeoff"]["scenes"] = ["nowhere"]
-    with pytest.raises(ConfigError, match=r"tradeoff\.scenes: 'nowhere'"):
+    with pytest.raises(ConfigError, match=r"tradeoff\.scenes: 'nowhere'.*bench/dev\.yaml"):
+        add_tradeoff_scenes(config)
+    config["tradeoff"]["scenes"] = ["toy"]
+    del config["scenes"]["toy"]["gt"]
+    with pytest.raises(ConfigError, match=r"tradeoff\.scenes: 'toy' has no `gt`"):
         add_tradeoff_scenes(config)

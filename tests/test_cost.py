@@ -134,8 +134,8 @@ def test_tradeoff_times_the_stages_to_the_asset_borrows_cached_ones_and_finds_th
     from wildsmoke.suite.tradeoff import csv_text, pareto, tradeoff_rows
     from wildsmoke.suite.tradeoff import markdown as tradeoff_markdown
 
-    base = {"ingest": 10.0, "visual": 100.0, "simulate_wind": 500.0, "export": 5.0}
-    changed = {"ingest": "k", "visual": "other", "simulate_wind": "other", "export": "other"}  # the visual settings differ
+    base = {"ingest": 10.0, "visual": 100.0, "simulate_wind": 500.0, "export": 5.0, "evaluate": 7.0}
+    changed = {"ingest": "k", **{s: "other" for s in ("visual", "simulate_wind", "export", "evaluate")}}  # visual differs
     points = [
         _point("a", "a", "default", base, 30.0, cached=("ingest",)),  # the cache served ingest: a-slow ran it first
         _point("a-fast", "a", "fast", {**base, "visual": 20.0}, 29.0, cached=("ingest",), keys=changed),
@@ -144,7 +144,7 @@ def test_tradeoff_times_the_stages_to_the_asset_borrows_cached_ones_and_finds_th
         _point("b-best", "b", "best", {**base, "visual": 400.0}, 22.0),
     ]
     rows = {r["name"]: r for r in tradeoff_rows(points)}
-    assert rows["a"]["seconds"] == 117.0  # the simulation is the artist's: left out; ingest timed by a-slow's run
+    assert rows["a"]["seconds"] == 117.0  # simulation and evaluation left out; ingest timed by a-slow's run
     assert rows["a-fast"]["seconds"] == 37.0 and rows["a-fast"]["borrowed"] == ["ingest from a-slow"]
     assert rows["a-fast"]["time_vs_default"] == pytest.approx(37 / 117) and rows["a-fast"]["novel_vs_default_db"] == -1.0
     front = {n for n, r in rows.items() if r["front"]}
@@ -157,6 +157,8 @@ def test_tradeoff_times_the_stages_to_the_asset_borrows_cached_ones_and_finds_th
     image = tradeoff_chart(list(rows.values()))
     assert image.ndim == 3 and np.isfinite(image).all() and 0 <= image.min() and image.max() <= 1
     assert tradeoff_chart(list(rows.values())[:1]).shape == image.shape  # one point: no division by a zero span
+    with pytest.raises(ValueError, match="no points"):
+        tradeoff_rows([])
     with pytest.raises(ValueError, match="stage visual of c"):
         tradeoff_rows([_point("c", "c", "default", base, 1.0, cached=("visual",))])
     with pytest.raises(ValueError, match="stage visual of c-x"):  # another key: not the same job

@@ -296,3 +296,18 @@ def test_combine_backgrounds_frame_by_frame_is_the_whole_clip_formula():
         whole = np.where(found[..., None], (1.0 - w) * network + w * (m * revealed + (1.0 - m) * frames), network)
         out = combine_backgrounds(frames, masks, network, revealed, found, weight)
         np.testing.assert_array_equal(out, whole.astype(np.float32))
+
+
+def test_background_depth_takes_the_median_of_the_frames_that_reach_a_pixel():
+    # one pixel reached by 1..6 frames (the rest reach another): np.median of those depths, even counts included
+    from wildsmoke.clean.reveal import _background_depth
+
+    rng = np.random.default_rng(0)
+    c2w = np.eye(4)
+    k = np.array([[10.0, 0, 2.0], [0, 10.0, 2.0], [0, 0, 1]])
+    for reached in range(1, 7):
+        depths = rng.uniform(1.0, 5.0, reached)
+        clouds = [np.array([[0.0, 0.0, -d]]) for d in depths]  # on the optical axis: pixel (2, 2) of 4 x 4
+        clouds += [np.array([[0.3 * 3.0, 0.3 * 3.0, -3.0]])] * (6 - reached)  # another pixel
+        got = _background_depth(clouds, c2w, k, 4, 4)[2, 2]
+        assert got == pytest.approx(np.median(depths), rel=1e-5), reached

@@ -289,7 +289,12 @@ def add_tradeoff_scenes(config: dict) -> None:
     for entry in tradeoff_points(config):
         base, point = entry["base"], entry["point"]
         if base not in scenes:
-            raise ConfigError(f"config: tradeoff.scenes: {base!r} is not a scene of `scenes` or `suite`")
+            raise ConfigError(
+                f"config: tradeoff.scenes: {base!r} is not a scene of `scenes` or `suite` "
+                "(the development scenes are in bench/dev.yaml: add it with --configfile)"
+            )
+        if "gt" not in scenes[base]:
+            raise ConfigError(f"config: tradeoff.scenes: {base!r} has no `gt`: the trade-off scores against the ground truth")
         if point == "default":
             continue
         if entry["name"] in scenes:

@@ -4,11 +4,12 @@ Each preset maps a stage section to the settings it replaces; ``default`` replac
 scene's preset sits over the stage sections' defaults and under what the config writes itself
 (:func:`wildsmoke.config.scene_section`). The schema's ``$defs.preset`` lists these names.
 
-Chosen on the accuracy-time trade-off of scenes of our own (bench/tradeoff_own.yaml: seeds 301
-and 302, light and dense smoke), each knob's cost and effect read there one at a time:
-``fast`` takes the cheap end of each knob that bought little (fine-tuning steps, particle
-steps and copies, generated views, PBF iterations); ``best`` doubles the particle stages'
-steps. Their figures on the development scenes: bench/results/tradeoff.md.
+Made for the accuracy-time trade-off of scenes of our own (bench/tradeoff_own.yaml: seeds 301
+and 302, light and dense smoke), where each knob is also halved on its own: ``fast`` takes every
+knob that costs time in proportion (fine-tuning steps, particle steps and copies, generated
+views, PBF iterations) to a quarter or less of the default, ``best`` doubles the particle
+stages' steps. Each preset is measured as a point of its own there and on the development
+scenes: bench/results/tradeoff.md.
 """
 
 PRESETS: dict[str, dict[str, dict]] = {

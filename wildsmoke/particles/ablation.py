@@ -53,7 +53,7 @@ def run_ablation(
         began = time.perf_counter()
         supervision, fps = supervision_for(switches)
         physical = train_physical(
-            supervision.downsized(physical_config.max_side_px),
+            supervision,
             points,
             fps,
             physical_config,
@@ -63,7 +63,7 @@ def run_ablation(
             on_frame=on_frame,
         )
         visual = train_visual(
-            supervision.downsized(visual_config.max_side_px),
+            supervision,
             points,
             physical.positions,
             physical.kernel_radius,

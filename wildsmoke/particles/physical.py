@@ -243,7 +243,9 @@ def train_physical(
     total_frames: int,
     on_frame: Callable[[int], None] | None = None,
 ) -> PhysicalResult:
-    """Fit the physical particles to the training frames and simulate the rest (module docstring)."""
+    """Fit the physical particles to the training frames and simulate the rest (module docstring), the
+    supervision brought to at most ``config.max_side_px`` on the long side (:meth:`Supervision.downsized`)."""
+    supervision = supervision.downsized(config.max_side_px)
     gaussians, spacing = seed_gaussians(
         points,
         config.copies_per_point,

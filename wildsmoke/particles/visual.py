@@ -189,8 +189,10 @@ def train_visual(
     """Fit the training frames of ``supervision`` and advect into the future (module docstring).
 
     ``points`` (N,3) initial smoke points; ``physical_positions`` (total_frames, M, 3) world;
-    ``kernel_radius`` the PBF kernel radius in world units. Returns every frame's particles.
+    ``kernel_radius`` the PBF kernel radius in world units. Returns every frame's particles. The
+    supervision is brought to at most ``config.max_side_px`` on the long side (:meth:`Supervision.downsized`).
     """
+    supervision = supervision.downsized(config.max_side_px)
     gaussians, _ = seed_gaussians(
         points,
         config.copies_per_point,

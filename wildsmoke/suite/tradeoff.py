@@ -3,8 +3,8 @@
 Pure: the inputs are each point's metrics (``metrics.json``'s ``metrics``) and stage costs
 (``cost.json``'s ``stages``, :mod:`wildsmoke.suite.cost`); the outputs rows, a markdown table,
 CSV text and a chart. A point's time is the wall seconds of every stage from the video to the
-exported asset, one after another (simulations left out: they are the artist's, not the
-reconstruction's). A stage a point shares with another point of its base scene may come from the
+exported asset, one after another (NOT_TIMED left out: the simulations are the artist's, the
+evaluation is ours). A stage a point shares with another point of its base scene may come from the
 between-workflow cache with no usage logged; it then costs what it cost the point that ran the
 same job (the same settings for it and for every stage before it).
 """
@@ -22,10 +22,11 @@ PANEL = (300, 420)  # (H, W) px of one score's chart
 PANEL_MARGIN = 40  # px
 MIN_SPAN = 1e-6  # a chart axis spans at least this (seconds or dB), so one point or equal ones do not divide by zero
 MIN_SECONDS = 1e-3  # the time axis is logarithmic: seconds are floored here before the log
+NOT_TIMED = ("simulate_", "evaluate")  # stages (prefixes) that are not part of making the asset
 
 
 def point_seconds(point: dict, group: list[dict]) -> tuple[float, list[str]]:
-    """Wall seconds of the point's stages but the simulations, and the stages timed by another point.
+    """Wall seconds of the point's stages but NOT_TIMED's, and the stages timed by another point.
 
     ``point`` and each of ``group`` (the points of its base scene): ``{"name", "stages", "keys"}``,
     ``keys[stage]`` naming the settings of that stage and of every stage before it. A stage the
@@ -34,12 +35,15 @@ def point_seconds(point: dict, group: list[dict]) -> tuple[float, list[str]]:
     """
     total, borrowed = 0.0, []
     for stage, usage in point["stages"].items():
-        if stage.startswith("simulate_"):
+        if stage.startswith(NOT_TIMED):
             continue
         if usage is None:
             same = [p for p in group if p["keys"].get(stage) == point["keys"][stage] and p["stages"].get(stage)]
             if not same:
-                raise ValueError(f"trade-off: stage {stage} of {point['name']} logged no usage, nor did any run of the same job")
+                raise ValueError(
+                    f"trade-off: stage {stage} of {point['name']} logged no usage, nor did any run of the same job; "
+                    f"rerun it without --cache, or delete its log and rerun it"
+                )
             usage = same[0]["stages"][stage]
             borrowed.append(f"{stage} from {same[0]['name']}")
         total += usage["s"]
@@ -64,6 +68,8 @@ def tradeoff_rows(points: list[dict]) -> list[dict]:
     """``points``: ``[{"name", "base", "point", "metrics", "stages", "keys"}]`` (:func:`point_seconds`), each
     base scene's own point named "default". Rows: name, base, point, seconds, each score's PSNR and SSIM,
     whether on the novel-view front, and the time relative to the base's default point."""
+    if not points:
+        raise ValueError("trade-off: no points; give config `tradeoff` (bench/tradeoff.yaml) with its base scenes")
     rows = []
     for p in points:
         seconds, borrowed = point_seconds(p, [q for q in points if q["base"] == p["base"]])
@@ -99,7 +105,8 @@ def markdown(rows: list[dict], points: dict[str, dict], header: dict[str, str]) 
     lines += [f"- {key}: {value}" for key, value in header.items()]
     lines += [
         "- time: wall seconds of the stages from the video to the exported asset, one after another",
-        "  (simulations left out); front: no other point of the scene is as fast and as good on the novel view",
+        "  (simulations and evaluation left out); front: no other point of the scene is as fast and as good",
+        "  on the novel view",
         "",
     ]
     for base in dict.fromkeys(r["base"] for r in rows):
@@ -115,7 +122,7 @@ def markdown(rows: list[dict], points: dict[str, dict], header: dict[str, str]) 
             lines.append(f"| {row['point']} | {row['seconds']:.0f} | {row['time_vs_default']:.2f} | {scores} | {mark} |")
         lines.append("")
     lines += ["## The points", ""]
-    lines += [f"- {name}: {points[name] or 'the stage sections as they are'}" for name in points]
+    lines += [f"- {name}: {points[name] or 'the base scene as it is'}" for name in points]
     borrowed = [f"{r['name']} ({', '.join(r['borrowed'])})" for r in rows if r["borrowed"]]
     if borrowed:
         lines += ["", "Stages served by the cache, timed by the point that ran the same job: " + "; ".join(borrowed)]

@@ -1,5 +1,4 @@
 # All the workflow's Python: config validation, wildcard constraints, input functions.
-import copy
 import hashlib
 import json
 import os
@@ -11,7 +10,6 @@ from snakemake.utils import validate
 
 from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES, backend_settings
 from wildsmoke.config import (
-    SCENE_CHOICES,
     STAGE_SECTIONS,
     SUITE_FILE,
     SUITE_STAGE_FILES,
@@ -23,6 +21,7 @@ from wildsmoke.config import (
     reference_frame,
     scene_section,
     schema_errors,
+    synthetic_spec,
     tradeoff_points,
     train_frames,
 )
@@ -40,11 +39,11 @@ try:
 except ConfigError as error:
     raise WorkflowError(str(error)) from None
 GIVEN = GivenSettings.of(config)  # before the defaults: a setting the config writes beats a preset
-TRADEOFF_POINTS = copy.deepcopy(config.get("tradeoff", {}).get("points", {}))  # as written, for the report
 validate(config, SCHEMA, set_default=True)
 
 SCENES = config["scenes"]
 SUITE = config["suite"]
+TRADEOFF = tradeoff_points(config)
 
 # Stage results are shared between workflows (scenes, checkouts) through Snakemake's
 # between-workflow cache when a run asks for it with --cache; only then are the rules eligible

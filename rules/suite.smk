@@ -14,7 +14,7 @@ rule synthesize:
         "logs/synthetic/{name}/synthesize.log",
     threads: 1
     params:
-        settings=lambda w: {k: v for k, v in SUITE[w.name].items() if k not in SCENE_CHOICES},
+        settings=lambda w: synthetic_spec(SUITE[w.name]),
         frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
         code=script_digest("synthesize"),
     script:
@@ -34,7 +34,7 @@ rule suite_report:
     params:
         stages=list(SUITE_STAGE_FILES),
         scenes=list(SUITE),
-        settings={name: {k: v for k, v in entry.items() if k not in SCENE_CHOICES} for name, entry in SUITE.items()},
+        settings={name: synthetic_spec(entry) for name, entry in SUITE.items()},
         title="Scene suite: every stage",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
@@ -55,7 +55,7 @@ rule suite_extraction_report:
     params:
         stages=["extraction"],
         scenes=list(SUITE),
-        settings={name: {k: v for k, v in entry.items() if k not in SCENE_CHOICES} for name, entry in SUITE.items()},
+        settings={name: synthetic_spec(entry) for name, entry in SUITE.items()},
         title="Scene suite: extraction",
         repo=workflow.basedir,
         code=script_digest("suite_report"),
@@ -86,8 +86,8 @@ rule scaling:
 rule tradeoff:
     """Accuracy against time: every trade-off point's scene run through the workflow, its PSNR against its time (bench/tradeoff.yaml)."""
     input:
-        costs=[f"results/{p['name']}/cost.json" for p in tradeoff_points(config)],
-        metrics=[f"results/{p['name']}/metrics.json" for p in tradeoff_points(config)],
+        costs=[f"results/{p['name']}/cost.json" for p in TRADEOFF],
+        metrics=[f"results/{p['name']}/metrics.json" for p in TRADEOFF],
     output:
         table="results/tradeoff/tradeoff.md",
         csv="results/tradeoff/tradeoff.csv",
@@ -97,8 +97,8 @@ rule tradeoff:
         "logs/tradeoff/tradeoff.log",
     threads: 1
     params:
-        points=tradeoff_points(config),
-        settings={p["name"]: TRADEOFF_POINTS.get(p["point"], {}) for p in tradeoff_points(config)},
+        points=TRADEOFF,
+        settings={p["name"]: GIVEN.points.get(p["point"], {}) for p in TRADEOFF},
         repo=workflow.basedir,
         code=script_digest("tradeoff"),
     script:

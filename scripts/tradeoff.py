@@ -11,10 +11,10 @@ from wildsmoke.suite.tradeoff import chart, csv_text, markdown, tradeoff_rows
 log = start(snakemake.log[0], "tradeoff", snakemake.output, snakemake.threads)
 
 points = []
-for entry, cost, metrics in zip(snakemake.params.points, snakemake.input.costs, snakemake.input.metrics):
-    with open(cost) as a, open(metrics) as b:
-        cost = json.load(a)
-        points.append({**entry, "stages": cost["stages"], "keys": cost["keys"], "metrics": json.load(b)["metrics"]})
+for entry, cost_path, metrics_path in zip(snakemake.params.points, snakemake.input.costs, snakemake.input.metrics):
+    with open(cost_path) as a, open(metrics_path) as b:
+        cost, metrics = json.load(a), json.load(b)["metrics"]
+    points.append({**entry, "stages": cost["stages"], "keys": cost["keys"], "metrics": metrics})
 rows = tradeoff_rows(points)
 header = measurement_origin(snakemake.params.repo)
 machines = sorted({u["machine"] for p in points for u in p["stages"].values() if u is not None})

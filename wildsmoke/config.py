@@ -237,20 +237,27 @@ STAGE_SECTIONS = (
 SCENE_CHOICES = ("preset", "settings")  # what a suite entry passes on to its scene
 
 
+def synthetic_spec(entry: dict) -> dict:
+    """A suite entry without what it passes on to its scene (SCENE_CHOICES): the synthetic scene it makes."""
+    return {key: value for key, value in entry.items() if key not in SCENE_CHOICES}
+
+
 @dataclasses.dataclass(frozen=True)
 class GivenSettings:
     """What the config itself gives, before the schema fills in defaults: the stage sections
-    (``sections``: stage -> dict) and each scene's own ``settings`` (scene -> stage -> dict)."""
+    (``sections``: stage -> dict), each scene's own ``settings`` (scene -> stage -> dict) and the
+    trade-off's points (``points``: point -> {preset, settings})."""
 
     sections: dict
     scenes: dict
+    points: dict
 
     @classmethod
     def of(cls, config: dict) -> "GivenSettings":
         """Deep copies, taken before ``snakemake.utils.validate(..., set_default=True)`` fills the config."""
         sections = {stage: copy.deepcopy(config[stage]) for stage in STAGE_SECTIONS if stage in config}
         scenes = {name: copy.deepcopy(scene.get("settings", {})) for name, scene in config.get("scenes", {}).items()}
-        return cls(sections, scenes)
+        return cls(sections, scenes, copy.deepcopy(config.get("tradeoff", {}).get("points", {})))
 
 
 def merged(base: dict, over: dict) -> dict:

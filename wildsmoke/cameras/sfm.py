@@ -29,6 +29,7 @@ from wildsmoke.core.geometry import (
     opencv_to_opengl,
     rodrigues,
     rotation_vector,
+    scale_intrinsics,
     unit,
 )
 from wildsmoke.core.imaging import resize_stack, working_size
@@ -588,8 +589,7 @@ def background_depth(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: 
     upsampled to (H,W) by nearest neighbour, so no NaN blends into a depth."""
     t_n, height, width = frames.shape[:3]
     size = working_size(height, width, side)
-    small_k = np.array(k, np.float64, copy=True)
-    small_k[:, :2] *= np.array([size[1] / width, size[0] / height])[None, :, None]
+    small_k = scale_intrinsics(np.asarray(k, np.float64), (height, width), size)
     small_masks = resize_stack(resize_masks(masks, height, width), size)
     depth, _ = plane_sweep_depth(resize_stack(frames, size), c2w, small_k, small_masks)
     return resize_stack(depth, (height, width), nearest=True).astype(np.float32)

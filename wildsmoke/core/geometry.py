@@ -111,6 +111,14 @@ def intrinsics(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
+def scale_intrinsics(k: np.ndarray, source: tuple[int, int], size: tuple[int, int]) -> np.ndarray:
+    """K (...,3,3) px of frames (H,W) ``source`` for the same cameras at (H',W') ``size``: the first
+    two rows scaled by W'/W and H'/H (pixel centres at ``j + 0.5``, so the scale is exact); a copy, k's dtype."""
+    scaled = np.array(k, copy=True)
+    scaled[..., :2, :] *= np.array([size[1] / source[1], size[0] / source[0]], scaled.dtype)[:, None]
+    return scaled
+
+
 def project_gl(points: np.ndarray, c2w: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Project world points (N,3) with one OpenGL camera: (uv (N,2) px, depth (N,) along -z).
 

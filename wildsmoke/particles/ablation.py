@@ -52,25 +52,9 @@ def run_ablation(
     for name, switches in ROWS:
         began = time.perf_counter()
         supervision, fps = supervision_for(switches)
-        physical = train_physical(
-            supervision,
-            points,
-            fps,
-            physical_config,
-            pbf_config,
-            switches,
-            total,
-            on_frame=on_frame,
-        )
+        physical = train_physical(supervision, points, fps, physical_config, pbf_config, switches, total, on_frame=on_frame)
         visual = train_visual(
-            supervision,
-            points,
-            physical.positions,
-            physical.kernel_radius,
-            visual_config,
-            switches,
-            total,
-            on_frame=on_frame,
+            supervision, points, physical.positions, physical.kernel_radius, visual_config, switches, total, on_frame=on_frame
         )
         height, width = truth_input.shape[-2:]
         predictions = render_predictions(visual.frames, c2w, k, width, height)

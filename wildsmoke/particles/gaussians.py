@@ -17,6 +17,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from wildsmoke.core.geometry import scale_intrinsics
 from wildsmoke.core.imaging import radiance_per_opacity, resize_stack, working_size
 from wildsmoke.particles.losses import fft_loss, inverse_sigmoid, photometric
 from wildsmoke.render.splat.tiles import render
@@ -267,8 +268,8 @@ class Supervision:
 
     def downsized(self, max_side: int) -> "Supervision":
         """The same supervision with its long side at most ``max_side`` px: images area-averaged
-        (:func:`wildsmoke.core.imaging.resize_stack`), K's first two rows scaled with them (pixel
-        centres at ``j + 0.5``, so the scale is exact); itself when it is that small already."""
+        (:func:`wildsmoke.core.imaging.resize_stack`), K scaled with them
+        (:func:`wildsmoke.core.geometry.scale_intrinsics`); itself when it is that small already."""
         height, width = self.images.shape[-2:]
         size = working_size(height, width, max_side)
         if size == (height, width):
@@ -280,13 +281,11 @@ class Supervision:
             flat = stack.reshape(-1, height, width)
             return resize_stack(flat, size).reshape(*stack.shape[:-2], *size)
 
-        K = np.array(self.K, np.float32, copy=True)
-        K[:, :2] *= np.array([size[1] / width, size[0] / height], np.float32)[None, :, None]
         return Supervision(
             images=shrink(self.images),
             alphas=shrink(self.alphas),
             c2w=self.c2w,
-            K=K,
+            K=scale_intrinsics(np.asarray(self.K, np.float32), (height, width), size),
             view_images=shrink(self.view_images),
             view_alphas=shrink(self.view_alphas),
             view_c2w=self.view_c2w,

@@ -17,8 +17,7 @@ import pytest
 
 from tests.conftest import REPO
 
-# Run by Debian's /usr/bin/python3 in a subprocess, not by the installed package (wildsmoke/io/vdb_system_writer.py).
-SYSTEM_PYTHON_MODULES = {"pyopenvdb"}
+OTHER_INTERPRETER_MODULES: set[str] = set()  # modules of scripts that other programs' interpreters run
 SMK_IMPORT = re.compile(r"^\s*(?:from\s+([\w.]+)\s+import|import\s+([\w.]+))", re.M)
 
 
@@ -60,7 +59,7 @@ def _undeclared(paths, allowed: set[str]) -> dict[str, str]:
             _imports(path)
             - set(sys.stdlib_module_names)
             - {"wildsmoke", "tests", "__future__"}
-            - SYSTEM_PYTHON_MODULES
+            - OTHER_INTERPRETER_MODULES
             - _local_modules()
         ):
             providers = {_normalise(d) for d in distributions.get(module, [])}

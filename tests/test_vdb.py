@@ -1,12 +1,14 @@
-"""OpenVDB sequences: write_vdb_sequence (through the system's pyopenvdb) read back by the independent reader.
+"""OpenVDB sequences: write_vdb_sequence read back by our reader and by libopenvdb, and the reader on files
+libopenvdb writes.
 
-The writer needs /usr/bin/python3 with pyopenvdb (apt-get install python3-openvdb): a system
-requirement, so the tests that write fail, never skip, without it.
+The checks against libopenvdb run Debian's OpenVDB binding under the system interpreter
+(``apt-get install python3-openvdb``; .ci/run installs it): marked ``interop``, they fail, never
+skip, without it. The product itself never needs it.
 """
 
+import json
 import struct
 import subprocess
-import sys
 import zlib
 
 import numpy as np
@@ -16,7 +18,6 @@ from wildsmoke.io.vdb import (
     COMPRESS_ACTIVE_MASK,
     COMPRESS_ZIP,
     NO_MASK_OR_INACTIVE_VALS,
-    SYSTEM_PYTHON,
     _Stream,
     _Tree,
     read_vdb,
@@ -24,6 +25,7 @@ from wildsmoke.io.vdb import (
     write_vdb_sequence,
 )
 
+SYSTEM_PYTHON = "/usr/bin/python3"  # Debian's, with python3-openvdb
 SHAPE = (12, 10, 9)
 ORIGIN = np.array([-0.3, 0.1, 0.25])
 VOXEL = 0.05
@@ -65,7 +67,7 @@ def test_round_trip_of_a_sparse_and_an_empty_frame(tmp_path):
             on = field != 0 if field.ndim == 3 else np.any(field != 0, axis=-1)
             assert grid.active.sum() == on.sum() == grid.metadata["file_voxel_count"]
             if on.any():
-                assert np.array_equal(_full(grid, SHAPE), field)  # blosc is lossless: float32 exactly
+                assert np.array_equal(_full(grid, SHAPE), field)  # zip is lossless: float32 exactly
                 assert np.array_equal(grid.index_min, np.argwhere(on).min(0))
             else:
                 assert grid.values.size == 0
@@ -96,6 +98,7 @@ def test_a_sequence_verified_against_what_was_written_reports_it_and_a_changed_f
         verify_vdb_sequence(paths, changed, velocity, ORIGIN, VOXEL)
 
 
+@pytest.mark.interop
 def test_reads_pyopenvdb_level_sets_half_floats_tiles_and_scale_maps(tmp_path):
     """Files our writer does not make: inactive values at -background (level set) or other than the
     background (every per-node mask code, 0-6, occurs), 16-bit values, active tiles, a ScaleMap."""
@@ -154,28 +157,67 @@ def test_bad_input_raises_value_error_naming_the_argument(tmp_path, argument, ch
         write_vdb_sequence(tmp_path, *change(*_fields(), ORIGIN, VOXEL))
 
 
-def test_missing_interpreter_or_binding_says_what_to_install(tmp_path):
+LIBOPENVDB_READER = """if True:
+    import sys, json, numpy as np, pyopenvdb as vdb
+    folder, shape = sys.argv[1], tuple(json.loads(sys.argv[2]))
+    found = {}
+    for path in sorted(__import__("glob").glob(folder + "/*.vdb")):
+        grids, _ = vdb.readAll(path)
+        for grid in grids:
+            dense = np.zeros(shape + ((3,) if grid.valueTypeName == "vec3s" else ()), np.float32)
+            grid.copyToArray(dense, ijk=(0, 0, 0))
+            np.save(f"{path[:-4]}.{grid.name}.npy", dense)
+            found[f"{path}:{grid.name}"] = {
+                "type": grid.valueTypeName, "active": grid.activeVoxelCount(), "class": grid.gridClass,
+                "vector_type": str(grid.vectorType), "voxel": list(grid.transform.voxelSize()),
+                "centre0": list(grid.transform.indexToWorld((0, 0, 0))),
+            }
+    print(json.dumps(found))
+"""
+
+
+@pytest.mark.interop
+def test_libopenvdb_reads_what_we_write_exactly(tmp_path):
+    """A frame spanning two internal nodes (X = 140 > 128 voxels), a sparse one and an empty one, read by
+    libopenvdb 10: grid types and classes, voxel size, voxel (0,0,0)'s centre and every value, bit for bit."""
     density, velocity = _fields()
-    missing = tmp_path / "no-such-python"
-    with pytest.raises(RuntimeError, match="apt-get install python3-openvdb") as error:
-        write_vdb_sequence(tmp_path / "a", density, velocity, ORIGIN, VOXEL, python=str(missing))
-    assert str(missing) in str(error.value)
-    # an interpreter that runs but cannot import pyopenvdb (hidden from it, whatever is installed)
-    hiding = tmp_path / "python-without-openvdb"
-    hiding.write_text(f"""#!/bin/sh
-shift  # the -I that write_vdb_sequence passes
-exec "{sys.executable}" -I -c "import runpy, sys; sys.modules['pyopenvdb'] = None; sys.argv = sys.argv[1:]; \\
-runpy.run_path(sys.argv[0], run_name='__main__')" "$@"
-""")
-    hiding.chmod(0o755)
-    with pytest.raises(RuntimeError, match="cannot import pyopenvdb.*apt-get install python3-openvdb") as error:
-        write_vdb_sequence(tmp_path / "b", density, velocity, ORIGIN, VOXEL, python=str(hiding))
-    assert str(hiding) in str(error.value)
-    assert list((tmp_path / "b").iterdir()) == []  # nothing half-written
+    wide = np.zeros((3, 140, 10, 9), np.float32)
+    wide[:, : SHAPE[0]] = density
+    wide[0, 139, 9, 8] = 0.75  # the far corner, in a second internal node
+    wide_velocity = np.zeros(wide.shape + (3,), np.float32)
+    wide_velocity[:, : SHAPE[0]] = velocity
+    wide_velocity[0, 139, 9, 8] = (1.0, -2.0, 0.5)
+    paths = write_vdb_sequence(tmp_path, wide, wide_velocity, ORIGIN, VOXEL)
+    run = subprocess.run(
+        [SYSTEM_PYTHON, "-I", "-c", LIBOPENVDB_READER, str(tmp_path), json.dumps(wide.shape[1:])],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, f"libopenvdb could not read our files (apt-get install python3-openvdb):\n{run.stderr}"
+    found = json.loads(run.stdout)
+    assert len(found) == 2 * len(paths)
+    for t, path in enumerate(paths):
+        for name, field, kind in (("density", wide[t], "float"), ("vel", wide_velocity[t], "vec3s")):
+            grid = found[f"{path}:{name}"]
+            on = field != 0 if field.ndim == 3 else np.any(field != 0, axis=-1)
+            assert grid["type"] == kind and grid["active"] == on.sum()
+            assert np.allclose(grid["voxel"], VOXEL) and np.allclose(grid["centre0"], ORIGIN + 0.5 * VOXEL)
+            assert np.array_equal(np.load(tmp_path / f"{path.stem}.{name}.npy"), field)
+        assert found[f"{path}:density"]["class"] == "fog volume"
+        assert found[f"{path}:vel"]["vector_type"] == "contravariant relative"
+
+
+def test_writes_atomically_and_leaves_no_temporary(tmp_path):
+    density, velocity = _fields()
+    write_vdb_sequence(tmp_path, density, velocity, ORIGIN, VOXEL)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    with pytest.raises(ValueError, match="^velocity:"):
+        write_vdb_sequence(tmp_path, density * 2, velocity[..., :2], ORIGIN, VOXEL)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # refused input changes nothing
 
 
 def test_zip_and_uncompressed_value_blocks(tmp_path):
-    """pyopenvdb always writes Blosc: the other encodings of a node's values, made by hand."""
+    """Encodings neither our writer nor pyopenvdb (always Blosc) makes, by hand."""
     active = np.zeros(64, bool)
     active[[3, 10, 40]] = True
     values = np.zeros(64, np.float32)

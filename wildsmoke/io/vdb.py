@@ -1,17 +1,15 @@
-"""OpenVDB sequences of the asset grids: a writer (through the system's pyopenvdb) and an independent reader.
+"""OpenVDB sequences of the asset grids: a writer and an independent reader, both pure numpy.
 
-Writing needs the OpenVDB Python binding, which PyPI lacks: ``write_vdb_sequence`` runs
-``vdb_system_writer.py`` under the system interpreter (Debian: ``apt-get install python3-openvdb``).
-``read_vdb`` is pure numpy (plus python-blosc for Blosc-compressed files) and reads what
-OpenVDB 10 writes: file format 222-224, float and vec3s trees of the standard 5-4-3 layout.
+``write_vdb_sequence`` writes file format 224 (OpenVDB 10) with zip and active-mask compression:
+float and vec3s trees of the standard 5-4-3 layout, no tiles, background zero. ``read_vdb`` (plus
+python-blosc for Blosc-compressed files) reads what OpenVDB 10 writes: file format 222-224, float
+and vec3s trees of the 5-4-3 layout, half floats, tiles, every per-node compression.
 """
 
-import json
 import math
 import os
 import struct
-import subprocess
-import tempfile
+import uuid
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,10 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wildsmoke.io import vdb_system_writer
+from wildsmoke.io.atomic import atomic_path
 
-SYSTEM_PYTHON = "/usr/bin/python3"
-INSTALL_HINT = "install OpenVDB's Python binding for it: apt-get install python3-openvdb"
 GRID_METADATA = {  # stored on every grid beside the transform
     "density": {"units": "sum of o_i phi_i(x) over visual particles (opacity units)", "up_axis": "y"},
     "vel": {"units": "world units per second, components (x, y, z)", "up_axis": "y"},
@@ -65,7 +61,6 @@ def write_vdb_sequence(
     velocity: np.ndarray,
     origin: np.ndarray,
     voxel_size: float,
-    python: str = SYSTEM_PYTHON,
 ) -> list[Path]:
     """Write ``folder/density.0001.vdb``, ``density.0002.vdb``, ... (one a frame) and return their paths.
 
@@ -74,7 +69,7 @@ def write_vdb_sequence(
     edge, world units. Each file holds the FloatGrid ``density`` and the Vec3SGrid ``vel``
     (contravariant relative), whose transforms put voxel (i,j,k)'s centre at
     ``origin + (i+0.5, j+0.5, k+0.5) * voxel_size``; zero voxels (density 0, velocity (0,0,0)) are
-    inactive. ``python`` (run isolated, ``-I``) must import pyopenvdb.
+    inactive. Each file is written atomically (a temporary beside it, then renamed).
     """
     density, velocity = np.asarray(density, np.float32), np.asarray(velocity, np.float32)
     origin, voxel_size = np.asarray(origin, np.float64), float(voxel_size)
@@ -91,31 +86,139 @@ def write_vdb_sequence(
             raise ValueError(f"{name}: holds NaN or Inf")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    translation = origin + 0.5 * voxel_size
     paths = [folder / f"density.{t + 1:04d}.vdb" for t in range(len(density))]
-    script = Path(vdb_system_writer.__file__)
-    with tempfile.TemporaryDirectory(prefix=".vdb_arrays.", dir=folder) as tmp:
-        arrays = Path(tmp) / "grids.npz"
-        np.savez(
-            arrays,
-            density=density,
-            velocity=velocity,
-            translation=origin + 0.5 * voxel_size,
-            voxel_size=np.float64(voxel_size),
-            paths=np.array([str(p) for p in paths]),
-            metadata=np.array(json.dumps(GRID_METADATA)),
-        )
-        try:
-            run = subprocess.run([python, "-I", str(script), str(arrays)], capture_output=True, text=True)
-        except OSError as error:
-            raise RuntimeError(
-                f"cannot run {python!r} to write .vdb files ({error}); it must be a Python "
-                f"interpreter with pyopenvdb: {INSTALL_HINT}"
-            ) from error
-    if run.returncode == vdb_system_writer.MISSING_BINDING_EXIT:
-        raise RuntimeError(f"{python} cannot import pyopenvdb, needed to write .vdb files: {INSTALL_HINT}\n{run.stderr}")
-    if run.returncode != 0:
-        raise RuntimeError(f"{python} {script} failed (exit status {run.returncode}) writing {folder}:\n{run.stderr}")
+    for path, frame_density, frame_velocity in zip(paths, density, velocity):
+        grids = [
+            ("density", "Tree_float_5_4_3", frame_density, {"class": "fog volume"}),
+            ("vel", "Tree_vec3s_5_4_3", frame_velocity, {"class": "unknown", "vector_type": "contravariant relative"}),
+        ]
+        with atomic_path(path) as tmp:
+            Path(tmp).write_bytes(_vdb_file(grids, voxel_size, translation))
     return paths
+
+
+FILE_VERSION_WRITTEN, LIBRARY_VERSION_WRITTEN = 224, (10, 0)  # what OpenVDB 10 writes
+COMPRESSION_WRITTEN = COMPRESS_ZIP | COMPRESS_ACTIVE_MASK  # every reader has zlib; Blosc is optional in OpenVDB
+
+
+def _vdb_file(grids: list, voxel_size: float, translation: np.ndarray) -> bytes:
+    """The bytes of a .vdb file holding ``grids`` [(name, tree type, values (X,Y,Z[,3]), metadata {key: text})],
+    all on the map index -> world = index * voxel_size + translation (a UniformScaleTranslateMap)."""
+    out = bytearray(struct.pack("<qIIIB", VDB_MAGIC, FILE_VERSION_WRITTEN, *LIBRARY_VERSION_WRITTEN, 1))
+    out += str(uuid.uuid4()).upper().encode()  # UUID_CHARS
+    out += _metamap({})  # file-level metadata
+    out += struct.pack("<i", len(grids))
+    for name, tree_type, values, metadata in grids:
+        out += _string(name) + _string(tree_type) + _string("")  # unique name, type, instance parent
+        positions = len(out)
+        out += bytes(24)  # grid, block and end positions, filled in below
+        grid_pos = len(out)
+        on = values != 0 if values.ndim == 3 else np.any(values != 0, axis=-1)
+        topology, buffers, bbox = _tree(values, on)
+        meta = {"name": name, **metadata, **GRID_METADATA[name], "is_saved_as_half_float": False}
+        if bbox is not None:
+            meta |= {"file_bbox_min": bbox[0], "file_bbox_max": bbox[1]}
+        meta["file_voxel_count"] = int(on.sum())
+        out += struct.pack("<I", COMPRESSION_WRITTEN) + _metamap(meta) + _transform(voxel_size, translation) + topology
+        block_pos = len(out)
+        out += buffers
+        out[positions : positions + 24] = struct.pack("<qqq", grid_pos, block_pos, len(out))
+    return bytes(out)
+
+
+def _string(text: str) -> bytes:
+    raw = text.encode()
+    return struct.pack("<I", len(raw)) + raw
+
+
+def _metamap(meta: dict) -> bytes:
+    """A MetaMap: strings, bools, int64s and (lo, hi) int triples as vec3i."""
+    out = bytearray(struct.pack("<I", len(meta)))
+    for key, value in meta.items():
+        if isinstance(value, str):
+            kind, raw = "string", value.encode()
+        elif isinstance(value, bool):
+            kind, raw = "bool", struct.pack(META_FORMATS["bool"], value)
+        elif isinstance(value, int):
+            kind, raw = "int64", struct.pack(META_FORMATS["int64"], value)
+        else:
+            kind, raw = "vec3i", struct.pack(META_FORMATS["vec3i"], *(int(v) for v in value))
+        out += _string(key) + _string(kind) + struct.pack("<I", len(raw)) + raw
+    return bytes(out)
+
+
+def _transform(voxel_size: float, translation: np.ndarray) -> bytes:
+    """A UniformScaleTranslateMap: translation, scale, voxel size, 1/scale, 1/scale^2, 1/(2 scale) (voxel_size > 0)."""
+    scale = np.full(3, voxel_size)
+    fields = [translation, scale, scale, 1.0 / scale, 1.0 / scale**2, 0.5 / scale]
+    return _string("UniformScaleTranslateMap") + np.asarray(fields, "<f8").tobytes()
+
+
+def _mask(bits: np.ndarray) -> bytes:
+    """A NodeMask: (size,) bool as little-endian 64-bit words (the inverse of ``_Stream.mask``)."""
+    return np.packbits(bits, bitorder="little").tobytes()
+
+
+def _node_values(values: np.ndarray) -> bytes:
+    """A node's stored values under COMPRESSION_WRITTEN: every inactive value is the background (zero), so the
+    per-node byte says so and only the active ``values`` (n,) or (n,3) follow, as a zip block."""
+    raw = np.ascontiguousarray(values, "<f4").tobytes()
+    zipped = zlib.compress(raw)
+    block = struct.pack("<q", len(zipped)) + zipped if len(zipped) < len(raw) else struct.pack("<q", -len(raw)) + raw
+    return struct.pack("<b", NO_MASK_OR_INACTIVE_VALS) + block
+
+
+def _tree(values: np.ndarray, on: np.ndarray) -> tuple[bytes, bytes, tuple | None]:
+    """(topology, leaf buffers, active index bbox (lo, hi) or None) of a background-zero 5-4-3 tree holding
+    the voxels ``on`` (X,Y,Z) of ``values`` (X,Y,Z[,3]), voxel (i,j,k) at array index (i,j,k); no tiles."""
+    leaf_edge = 1 << NODE_LOG2[-1]
+    channels = values.shape[3:]
+    background = np.zeros(channels, "<f4").tobytes()
+    padded = [-n % leaf_edge for n in on.shape]
+    on = np.pad(on, [(0, p) for p in padded])
+    values = np.pad(values, [(0, p) for p in padded] + [(0, 0)] * len(channels))
+    blocks = tuple(n // leaf_edge for n in on.shape)
+    leaf_on = on.reshape(blocks[0], leaf_edge, blocks[1], leaf_edge, blocks[2], leaf_edge).transpose(0, 2, 4, 1, 3, 5)
+    leaf_values = values.reshape(blocks[0], leaf_edge, blocks[1], leaf_edge, blocks[2], leaf_edge, *channels).transpose(
+        0, 2, 4, 1, 3, 5, *range(6, 6 + len(channels))
+    )
+    leaves = np.argwhere(leaf_on.reshape(*blocks, -1).any(-1))  # (L,3) leaf indices, x-major order
+    if not len(leaves):
+        return struct.pack("<i", 1) + background + struct.pack("<II", 0, 0), b"", None
+    # every voxel index: root child (edge 4096) > internal child (edge 128) > leaf (edge 8) > voxel, x-major
+    per_lower = 1 << NODE_LOG2[1]  # leaves along an edge of a lower internal node
+    per_upper = 1 << NODE_LOG2[0]  # lower nodes along an edge of an upper internal node
+    lower_of = leaves // per_lower
+    upper_of = lower_of // per_upper
+    topology = bytearray(struct.pack("<i", 1) + background)
+    uppers = np.unique(upper_of, axis=0)  # sorted lexicographically, as the root's map of children
+    topology += struct.pack("<II", 0, len(uppers))
+    buffers = bytearray()
+    for upper in uppers:
+        in_upper = np.all(upper_of == upper, axis=1)
+        lowers = np.unique(lower_of[in_upper], axis=0)
+        topology += np.asarray(upper * per_upper * per_lower * leaf_edge, "<i4").tobytes()
+        topology += _internal_topology(lowers - upper * per_upper, NODE_LOG2[0], channels)
+        for lower in lowers:  # the upper node's children in offset (x-major) order: np.unique sorts so
+            in_lower = np.all(lower_of == lower, axis=1)
+            children = leaves[in_lower]
+            topology += _internal_topology(children - lower * per_lower, NODE_LOG2[1], channels)
+            for leaf in children:
+                leaf_mask = leaf_on[tuple(leaf)].reshape(-1)
+                topology += _mask(leaf_mask)
+                buffers += _mask(leaf_mask) + _node_values(leaf_values[tuple(leaf)].reshape(-1, *channels)[leaf_mask])
+    active = np.argwhere(on)
+    return bytes(topology), bytes(buffers), (active.min(0).tolist(), active.max(0).tolist())
+
+
+def _internal_topology(children: np.ndarray, log2: int, channels: tuple) -> bytes:
+    """An internal node's child mask, value mask (no active tile) and values (none active) for ``children``
+    (C,3) child coordinates within the node, each in [0, 2**log2)."""
+    size = 1 << 3 * log2
+    child_mask = np.zeros(size, bool)
+    child_mask[(children[:, 0] << 2 * log2) | (children[:, 1] << log2) | children[:, 2]] = True
+    return _mask(child_mask) + _mask(np.zeros(size, bool)) + _node_values(np.zeros((0, *channels), np.float32))
 
 
 VERIFY_TOLERANCE = 1e-6  # float32 values go through the file unchanged; this allows rounding of the transform only

@@ -14,3 +14,25 @@ rule export:
         code=script_digest("export"),
     script:
         "../scripts/export.py"
+
+
+rule blender:
+    """The asset in Blender, built headless by Blender (asked for, not in the default target): scene.blend, preview.png, report.json."""
+    input:
+        unpack(lambda wildcards: {f"sim_{name}": path for name, path in simulation_outputs(wildcards).items()}),
+        asset=result("asset.h5"),
+        frames=result("frames.h5"),
+        done=result("export.done"),
+        vdb="results/{scene}/vdb",
+    output:
+        blend="results/{scene}/blender/scene.blend",
+        preview="results/{scene}/blender/preview.png",
+        report="results/{scene}/blender/report.json",
+    log:
+        "logs/{scene}/blender.log",
+    threads: 2
+    params:
+        code=script_digest("blender"),
+        scene_code=library_digest(Path(workflow.basedir) / "wildsmoke" / "asset" / "blender_scene.py"),
+    script:
+        "../scripts/blender.py"

@@ -17,7 +17,7 @@ import pytest
 
 from tests.conftest import REPO
 
-OTHER_INTERPRETER_MODULES: set[str] = set()  # modules of scripts that other programs' interpreters run
+OTHER_INTERPRETER_MODULES = {"bpy", "mathutils"}  # Blender's, for wildsmoke/asset/blender_scene.py, run by Blender
 SMK_IMPORT = re.compile(r"^\s*(?:from\s+([\w.]+)\s+import|import\s+([\w.]+))", re.M)
 
 

@@ -13,6 +13,9 @@ rule ablation:
     log:
         "logs/{scene}/ablation.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("ablation"),
+        runtime=job_runtime("ablation"),
     params:
         physical=stage_settings("physical"),
         visual=stage_settings("visual"),

@@ -5,11 +5,19 @@ rule annotate:
         frames=result("frames.h5"),
     output:
         mask="results/{scene}/reference_mask.png",
-        preview="results/{scene}/reference_overlay.png",
+        preview=report(
+            "results/{scene}/reference_overlay.png",
+            caption="../report/reference_overlay.rst",
+            category="{scene}",
+            subcategory="1 clean smoke",
+        ),
     log:
         "logs/{scene}/annotate.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("annotate"),
+        runtime=job_runtime("annotate"),
     params:
         box=lambda w: scene(w).get("box"),
         reference_frame=annotated_frame,

@@ -6,11 +6,14 @@ rule asset:
         cameras=result("cameras.h5"),
     output:
         asset="results/{scene}/asset.h5",
-        preview="results/{scene}/asset.png",
+        preview=report("results/{scene}/asset.png", caption="../report/asset.rst", category="{scene}", subcategory="4 asset"),
     log:
         "logs/{scene}/asset.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("asset"),
+        runtime=job_runtime("asset"),
     params:
         settings=stage_settings("asset"),
         train=lambda w: frame_counts(w)[0],

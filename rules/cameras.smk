@@ -7,11 +7,16 @@ rule cameras:
     output:
         cameras="results/{scene}/cameras.h5",
         points="results/{scene}/points.h5",
-        preview="results/{scene}/cameras.png",
+        preview=report(
+            "results/{scene}/cameras.png", caption="../report/cameras.rst", category="{scene}", subcategory="2 cameras and views"
+        ),
     log:
         "logs/{scene}/cameras.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("cameras"),
+        runtime=job_runtime("cameras"),
     params:
         backend=camera_backend,
         video_name=transforms_video_name,

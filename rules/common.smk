@@ -1,4 +1,5 @@
 # All the workflow's Python: config validation, wildcard constraints, input functions.
+import functools
 import hashlib
 import json
 import os
@@ -26,8 +27,10 @@ from wildsmoke.config import (
     train_frames,
 )
 from wildsmoke.presets import PRESETS
+from wildsmoke.resources import REFERENCE_FRAMES, REFERENCE_SIDE_PX, job_resources
 from wildsmoke.io.codehash import library_digest
 from wildsmoke.io.integrity import ReadCheck
+from wildsmoke.io.video import clip_shape
 
 SCHEMA = workflow.source_path("../schemas/config.schema.yaml")
 
@@ -51,6 +54,8 @@ TRADEOFF = tradeoff_points(config)
 # rule, so the rules declare none; each stage's log ends with its time and memory instead
 # (wildsmoke/io/runlog.py).
 CACHING = workflow.workflow_settings is not None and workflow.workflow_settings.cache is not None
+
+GPUS = config["gpus"]  # resource `gpu` of the stages that can use CUDA (wildsmoke/resources.py: GPU_STAGES)
 
 
 wildcard_constraints:
@@ -80,6 +85,35 @@ def stage_settings(stage):
 # Earlier stages' outputs are read through once per version before a job that reads them is
 # planned (wildsmoke/io/integrity.py): a corrupt one stops the run before any job deletes outputs.
 READ_CHECK = ReadCheck(Path(".snakemake") / "wildsmoke" / "readable.json")
+
+
+@functools.cache
+def source_long_side(video):
+    """The long side (px) of a scene's video as its header says; None where it cannot be read yet (made by a rule)."""
+    try:
+        return max(clip_shape(video)[1:])
+    except (ValueError, OSError, IndexError):
+        return None
+
+
+def clip_size(wildcards):
+    """(frames, long side px) a job works at: its scene's frames.total, and the video's long side capped at
+    ingest.max_size (the cap where the video cannot be read; the reference size for jobs of no scene)."""
+    name = getattr(wildcards, "scene", None)
+    if name not in SCENES:
+        return REFERENCE_FRAMES, REFERENCE_SIDE_PX
+    cap = settings_of(wildcards, "ingest")["max_size"]
+    return SCENES[name]["frames"]["total"], min(cap, source_long_side(SCENES[name]["video"]) or cap)
+
+
+def job_memory(stage):
+    """Resource function: the MB a job of ``stage`` asks for (wildsmoke/resources.py), more on each retry."""
+    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)["mem_mb"]
+
+
+def job_runtime(stage):
+    """Resource function: the minutes a job of ``stage`` asks for (wildsmoke/resources.py), more on each retry."""
+    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)["runtime"]
 
 
 def checked(path):

@@ -8,12 +8,23 @@ rule dehaze:
     output:
         model="results/{scene}/dehaze/model.pt",
         background="results/{scene}/background.h5",
-        preview="results/{scene}/background.png",
-        curve="results/{scene}/dehaze/loss.png",
+        preview=report(
+            "results/{scene}/background.png", caption="../report/background.rst", category="{scene}", subcategory="1 clean smoke"
+        ),
+        curve=report(
+            "results/{scene}/dehaze/loss.png",
+            caption="../report/dehaze_loss.rst",
+            category="{scene}",
+            subcategory="1 clean smoke",
+        ),
     log:
         "logs/{scene}/dehaze.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("dehaze"),
+        runtime=job_runtime("dehaze"),
+        gpu=GPUS,
     params:
         settings=lambda w: {k: v for k, v in settings_of(w, "dehaze").items() if k != "weights"},
         code=script_digest("dehaze"),

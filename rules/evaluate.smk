@@ -9,6 +9,9 @@ rule evaluate_extraction:
     log:
         "logs/{scene}/evaluate_extraction.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("evaluate_extraction"),
+        runtime=job_runtime("evaluate_extraction"),
     params:
         gt_alpha_threshold=lambda w: settings_of(w, "evaluate")["gt_alpha_threshold"],
         reference_frame=annotated_frame,
@@ -28,6 +31,9 @@ rule evaluate_cameras:
     log:
         "logs/{scene}/evaluate_cameras.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("evaluate_cameras"),
+        runtime=job_runtime("evaluate_cameras"),
     params:
         code=script_digest("evaluate_cameras"),
     script:
@@ -46,6 +52,9 @@ rule evaluate_views:
     log:
         "logs/{scene}/evaluate_views.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("evaluate_views"),
+        runtime=job_runtime("evaluate_views"),
     params:
         frame_stride=lambda w: settings_of(w, "evaluate")["view_frame_stride"],
         code=script_digest("evaluate_views"),
@@ -62,12 +71,19 @@ rule evaluate:
         frames=result("frames.h5"),
     output:
         predictions="results/{scene}/predictions.h5",
-        metrics="results/{scene}/metrics.json",
-        input_movie="results/{scene}/input_view.mp4",
-        novel_movie="results/{scene}/novel_view.mp4",
+        metrics=report("results/{scene}/metrics.json", caption="../report/metrics.rst", category="{scene}", subcategory="4 asset"),
+        input_movie=report(
+            "results/{scene}/input_view.mp4", caption="../report/input_movie.rst", category="{scene}", subcategory="4 asset"
+        ),
+        novel_movie=report(
+            "results/{scene}/novel_view.mp4", caption="../report/novel_movie.rst", category="{scene}", subcategory="4 asset"
+        ),
     log:
         "logs/{scene}/evaluate.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("evaluate"),
+        runtime=job_runtime("evaluate"),
     params:
         code=script_digest("evaluate"),
     script:
@@ -85,10 +101,13 @@ rule cost:
     output:
         table="results/{scene}/cost.md",
         json="results/{scene}/cost.json",
-        chart="results/{scene}/cost.png",
+        chart=report("results/{scene}/cost.png", caption="../report/cost.rst", category="{scene}", subcategory="4 asset"),
     log:
         "logs/{scene}/cost.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("cost"),
+        runtime=job_runtime("cost"),
     params:
         logs=stage_logs,
         job_keys=stage_keys,

@@ -10,6 +10,9 @@ rule export:
     log:
         "logs/{scene}/export.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("export"),
+        runtime=job_runtime("export"),
     params:
         code=script_digest("export"),
     script:
@@ -26,11 +29,19 @@ rule blender:
         vdb="results/{scene}/vdb",
     output:
         blend="results/{scene}/blender/scene.blend",
-        preview="results/{scene}/blender/preview.png",
+        preview=report(
+            "results/{scene}/blender/preview.png",
+            caption="../report/blender_preview.rst",
+            category="{scene}",
+            subcategory="5 simulation and export",
+        ),
         report="results/{scene}/blender/report.json",
     log:
         "logs/{scene}/blender.log",
     threads: 2
+    resources:
+        mem_mb=job_memory("blender"),
+        runtime=job_runtime("blender"),
     params:
         code=script_digest("blender"),
         scene_code=library_digest(Path(workflow.basedir) / "wildsmoke" / "asset" / "blender_scene.py"),

@@ -4,11 +4,16 @@ rule extract:
         unpack(extract_input),
     output:
         smoke="results/{scene}/smoke.h5",
-        preview="results/{scene}/smoke.png",
+        preview=report(
+            "results/{scene}/smoke.png", caption="../report/smoke.rst", category="{scene}", subcategory="1 clean smoke"
+        ),
     log:
         "logs/{scene}/extract.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("extract"),
+        runtime=job_runtime("extract"),
     params:
         settings=stage_settings("extract"),
         code=script_digest("extract"),

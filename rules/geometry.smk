@@ -9,6 +9,9 @@ rule geometry:
         "logs/{scene}/geometry.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("geometry"),
+        runtime=job_runtime("geometry"),
     params:
         settings=stage_settings("geometry"),
         code=script_digest("geometry"),

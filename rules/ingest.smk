@@ -4,11 +4,16 @@ rule ingest:
         video=video_input,
     output:
         frames="results/{scene}/frames.h5",
-        preview="results/{scene}/frames.png",
+        preview=report(
+            "results/{scene}/frames.png", caption="../report/frames.rst", category="{scene}", subcategory="1 clean smoke"
+        ),
     log:
         "logs/{scene}/ingest.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("ingest"),
+        runtime=job_runtime("ingest"),
     params:
         total=lambda w: scene(w)["frames"]["total"],
         source=lambda w: scene(w)["video"],

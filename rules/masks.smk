@@ -9,11 +9,16 @@ checkpoint masks:
         reference=result("reference_mask.png"),
     output:
         masks="results/{scene}/masks.h5",
-        preview="results/{scene}/masks.png",
+        preview=report(
+            "results/{scene}/masks.png", caption="../report/masks.rst", category="{scene}", subcategory="1 clean smoke"
+        ),
     log:
         "logs/{scene}/masks.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("masks"),
+        runtime=job_runtime("masks"),
     params:
         smoke=lambda w: scene(w)["smoke"],
         reference_frame=annotated_frame,

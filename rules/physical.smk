@@ -8,11 +8,17 @@ rule physical:
         points=result("points.h5"),
     output:
         physical="results/{scene}/physical.h5",
-        preview="results/{scene}/physical.png",
+        preview=report(
+            "results/{scene}/physical.png", caption="../report/physical.rst", category="{scene}", subcategory="3 particles"
+        ),
     log:
         "logs/{scene}/physical.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("physical"),
+        runtime=job_runtime("physical"),
+        gpu=GPUS,
     params:
         settings=stage_settings("physical"),
         switches={k: config["ablation"][k] for k in PHYSICAL_SWITCHES},

@@ -4,13 +4,27 @@ rule simulate:
         asset=result("asset.h5"),
     output:
         simulation="results/{scene}/sim/{scenario}.h5",
-        camera_video="results/{scene}/sim/{scenario}.camera.mp4",
+        camera_video=report(
+            "results/{scene}/sim/{scenario}.camera.mp4",
+            caption="../report/simulation_movie.rst",
+            category="{scene}",
+            subcategory="5 simulation and export",
+        ),
         top_video="results/{scene}/sim/{scenario}.top.mp4",
-        preview="results/{scene}/sim/{scenario}.png",
+        preview=report(
+            "results/{scene}/sim/{scenario}.png",
+            caption="../report/simulation.rst",
+            category="{scene}",
+            subcategory="5 simulation and export",
+        ),
     log:
         "logs/{scene}/simulate_{scenario}.log",
     cache: CACHING
     threads: 2
+    resources:
+        mem_mb=job_memory("simulate"),
+        runtime=job_runtime("simulate"),
+        gpu=GPUS,
     params:
         scenario=scenario_settings,
         code=script_digest("simulate"),

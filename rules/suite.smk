@@ -13,6 +13,9 @@ rule synthesize:
     log:
         "logs/synthetic/{name}/synthesize.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("synthesize"),
+        runtime=job_runtime("synthesize"),
     params:
         settings=lambda w: synthetic_spec(SUITE[w.name]),
         frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
@@ -31,6 +34,9 @@ rule suite_report:
     log:
         "logs/suite/suite_report.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("suite_report"),
+        runtime=job_runtime("suite_report"),
     params:
         stages=list(SUITE_STAGE_FILES),
         scenes=list(SUITE),
@@ -52,6 +58,9 @@ rule suite_extraction_report:
     log:
         "logs/suite/suite_extraction_report.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("suite_extraction_report"),
+        runtime=job_runtime("suite_extraction_report"),
     params:
         stages=["extraction"],
         scenes=list(SUITE),
@@ -70,10 +79,13 @@ rule scaling:
     output:
         table="results/scaling/scaling.md",
         json="results/scaling/scaling.json",
-        chart="results/scaling/scaling.png",
+        chart=report("results/scaling/scaling.png", caption="../report/scaling.rst", category="studies"),
     log:
         "logs/scaling/scaling.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("scaling"),
+        runtime=job_runtime("scaling"),
     params:
         scenes=list(SUITE),
         sizes={name: {"frames": s["frames"], "size": s["size"]} for name, s in SUITE.items()},
@@ -92,10 +104,13 @@ rule tradeoff:
         table="results/tradeoff/tradeoff.md",
         csv="results/tradeoff/tradeoff.csv",
         json="results/tradeoff/tradeoff.json",
-        chart="results/tradeoff/tradeoff.png",
+        chart=report("results/tradeoff/tradeoff.png", caption="../report/tradeoff.rst", category="studies"),
     log:
         "logs/tradeoff/tradeoff.log",
     threads: 1
+    resources:
+        mem_mb=job_memory("tradeoff"),
+        runtime=job_runtime("tradeoff"),
     params:
         points=TRADEOFF,
         settings={p["name"]: GIVEN.points.get(p["point"], {}) for p in TRADEOFF},

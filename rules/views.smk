@@ -7,11 +7,16 @@ rule views:
         points=result("points.h5"),
     output:
         views="results/{scene}/views.h5",
-        preview="results/{scene}/views.png",
+        preview=report(
+            "results/{scene}/views.png", caption="../report/views.rst", category="{scene}", subcategory="2 cameras and views"
+        ),
     log:
         "logs/{scene}/views.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("views"),
+        runtime=job_runtime("views"),
     params:
         settings=stage_settings("views"),
         code=script_digest("views"),

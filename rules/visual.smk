@@ -9,11 +9,17 @@ rule visual:
         physical=result("physical.h5"),
     output:
         visual="results/{scene}/visual.h5",
-        preview="results/{scene}/visual.png",
+        preview=report(
+            "results/{scene}/visual.png", caption="../report/visual.rst", category="{scene}", subcategory="3 particles"
+        ),
     log:
         "logs/{scene}/visual.log",
     cache: CACHING
     threads: 1
+    resources:
+        mem_mb=job_memory("visual"),
+        runtime=job_runtime("visual"),
+        gpu=GPUS,
     params:
         settings=stage_settings("visual"),
         switches=config["ablation"],

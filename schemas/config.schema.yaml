@@ -21,6 +21,9 @@ properties:
     description: 'the scene suite (bench/suite.yaml): synthetic scenes by name, made by rule synthesize and added to `scenes`'
     propertyNames: {pattern: '^[A-Za-z0-9_-]+$'}
     additionalProperties: {$ref: '#/$defs/synthetic'}
+  gpus: {type: integer, minimum: 0, maximum: 16, default: 0, description: 'GPUs each job of a stage that can use CUDA (dehaze, physical,
+      visual, simulate) asks the executor for, as resource `gpu` (profiles/slurm); 0 where there are none. A job uses CUDA when it finds
+      it, whatever this says'}
   tradeoff:
     type: object
     default: {}

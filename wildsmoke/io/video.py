@@ -158,6 +158,26 @@ def _decoded(source: str | os.PathLike, count: int):
         capture.release()
 
 
+def clip_shape(video: str | os.PathLike) -> tuple[int, int, int]:
+    """(frames, height, width px) of a video file (as its container says, without decoding) or a frame folder (its
+    first frame's size); ValueError naming it when unreadable."""
+    video = Path(video)
+    if video.is_dir():
+        files = frame_files(video)
+        first = cv2.imread(str(files[0])) if files else None
+        if first is None:
+            raise ValueError(f"{video}: no readable png/jpg frame in the folder")
+        return len(files), first.shape[0], first.shape[1]
+    capture = cv2.VideoCapture(str(video))
+    try:
+        if not capture.isOpened():
+            raise ValueError(f"{video}: cannot open as a video (corrupt or unsupported codec)")
+        size = int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(capture.get(cv2.CAP_PROP_FRAME_WIDTH))
+        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), *size
+    finally:
+        capture.release()
+
+
 def read_frames(source: str | os.PathLike, count: int) -> tuple[np.ndarray, float | None]:
     """Decode the first ``count`` frames of ``source`` -> ((count,H,W,3) uint8 RGB, fps or None).
 

@@ -1,4 +1,5 @@
-"""The ``wildsmoke`` command: ``wildsmoke inspect FILE`` summarises a stage output."""
+"""The ``wildsmoke`` command: ``inspect FILE`` summarises a stage output; ``new NAME VIDEO`` writes a scene
+file for one clip; ``status NAME`` shows which of its stages are done, stale, missing or running."""
 
 import argparse
 import itertools
@@ -241,14 +242,171 @@ def inspect(path: Path) -> str:
     return "\n".join([f"{path}"] + head + lines)
 
 
+STAGES = (  # the paper's order, for status
+    "ingest",
+    "annotate",
+    "geometry",
+    "masks",
+    "dehaze",
+    "extract",
+    "cameras",
+    "views",
+    "physical",
+    "visual",
+    "asset",
+    "simulate",
+    "export",
+)
+SCENE_FOLDER = Path("scenes")  # where ``wildsmoke new`` writes NAME.yaml, beside config.yaml
+TRAIN_SHARE = 0.89  # frames.train = round(TRAIN_SHARE * frames.total): the rest are future frames (the paper's split)
+STATUS_TARGET = "results/{name}/export.done"  # the asset, its simulations and their export
+
+
+def _as_given(path: Path) -> str:
+    """``path`` relative to the working directory when it is inside it (the workflow's root), else absolute."""
+    resolved = path.resolve()
+    return str(resolved.relative_to(Path.cwd().resolve())) if resolved.is_relative_to(Path.cwd().resolve()) else str(resolved)
+
+
+def new_scene(args) -> str:
+    """Write the scene file of ``wildsmoke new`` after validating it as the workflow would; return the command that builds it."""
+    import yaml
+
+    from wildsmoke.config import ConfigError, check_scenes, schema_errors
+    from wildsmoke.io.atomic import atomic_path
+
+    video = Path(args.video)
+    if not video.exists():
+        raise ValueError(f"{video}: no such video file or frame folder")
+    from wildsmoke.io.video import clip_shape
+
+    count, height, width = clip_shape(video)
+    total = args.frames or count
+    if not 2 <= total <= count:
+        raise ValueError(f"{video}: holds {count} frames; --frames {total}: expected 2 to {count}")
+    frames = {"total": total, "train": args.train or round(TRAIN_SHARE * total)}
+    scene = {"video": _as_given(video), "smoke": args.smoke, "frames": frames}
+    if args.box is not None:
+        from wildsmoke.clean.annotate import working_box
+
+        _, note = working_box(args.box, (height, width), (height, width), "--box")  # refuses a box outside the frame
+        if note:
+            print(f"wildsmoke: {note}", file=sys.stderr)
+        scene["box"] = list(args.box)
+    else:
+        scene["reference_mask"] = _as_given(Path(args.mask))
+    if args.reference_frame:
+        scene["reference_frame"] = args.reference_frame
+    if args.dust3r is not None:
+        scene["dust3r"] = _as_given(Path(args.dust3r))
+    config = {"scenes": {args.name: scene}}
+    schema = Path(__file__).resolve().parent.parent / "schemas" / "config.schema.yaml"
+    try:
+        schema_errors(config, schema)
+        check_scenes(config)
+    except ConfigError as error:
+        raise ValueError(str(error)) from None
+    out = Path(args.out or SCENE_FOLDER / f"{args.name}.yaml")
+    if out.exists() and not args.force:
+        raise ValueError(f"{out}: exists; pass --force to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        header = f"# wildsmoke new {args.name}: one clip, merged over config.yaml by --configfile\n"
+        Path(tmp).write_text(header + yaml.safe_dump(config, sort_keys=False))
+    return f"snakemake --cores 2 results/{args.name}/asset.h5 --configfile {out}"
+
+
+def stage_status(summary: str, running: set[str]) -> dict[str, str]:
+    """{rule: done | stale | missing | running} from ``snakemake --summary``'s table (tab-separated: output_file,
+    date, rule, log, status, plan); ``running``: outputs Snakemake marks incomplete while it holds its lock."""
+    states = {}
+    rank = {"done": 0, "stale": 1, "missing": 2, "running": 3}  # a rule is as far from done as its worst output
+    for line in summary.splitlines()[1:]:
+        fields = line.split("\t")
+        if len(fields) < 6:
+            continue
+        output, _, rule, _, status, plan = fields[:6]
+        if output in running:
+            state = "running"
+        elif status == "missing":
+            state = "missing"
+        elif plan.strip() == "no update" and status == "ok":
+            state = "done"
+        else:
+            state = "stale"
+        if rank[state] >= rank[states.get(rule, "done")]:
+            states[rule] = state
+    return states
+
+
+def running_outputs(root: Path) -> set[str]:
+    """Outputs of the jobs a running Snakemake holds: its incomplete markers (file persistence: the base64 of the
+    output's path, cut into "@"-prefixed folders when long), while .snakemake/locks holds a lock."""
+    import base64
+
+    locks, markers = root / ".snakemake" / "locks", root / ".snakemake" / "incomplete"
+    if not locks.is_dir() or not any(locks.iterdir()) or not markers.is_dir():
+        return set()
+    found = set()
+    for marker in markers.rglob("*"):
+        if marker.is_file():
+            encoded = "".join(part.removeprefix("@") for part in marker.relative_to(markers).parts)  # long: "@" folders
+            try:
+                found.add(base64.urlsafe_b64decode(encoded + "=" * (-len(encoded) % 4)).decode())
+            except (ValueError, UnicodeDecodeError):
+                continue  # not a marker of an output
+    return found
+
+
+def scene_status(args) -> str:
+    """``wildsmoke status``: each stage of scene ``args.name`` towards its export, as Snakemake sees it now."""
+    import subprocess
+
+    scene_file = SCENE_FOLDER / f"{args.name}.yaml"
+    configs = args.configfile or ([str(scene_file)] if scene_file.exists() else [])
+    command = [sys.executable, "-m", "snakemake", "--summary", "--nolock", STATUS_TARGET.format(name=args.name)]
+    command += ["--configfile", *configs] if configs else []
+    run = subprocess.run(command, capture_output=True, text=True)
+    if run.returncode != 0:
+        tail = "\n".join(run.stderr.strip().splitlines()[-5:])
+        raise ValueError(f"scene {args.name}: snakemake cannot plan {STATUS_TARGET.format(name=args.name)}:\n{tail}")
+    states = stage_status(run.stdout, running_outputs(Path.cwd()))
+    order = sorted(states, key=lambda rule: STAGES.index(rule) if rule in STAGES else len(STAGES))
+    width = max(map(len, states), default=5)
+    lines = [f"{'stage':<{width}}  state"] + [f"{rule:<{width}}  {states[rule]}" for rule in order]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="wildsmoke", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
     inspect_parser = commands.add_parser("inspect", help="summarise a results file and its provenance")
     inspect_parser.add_argument("file", type=Path)
+    new = commands.add_parser("new", help="write scenes/NAME.yaml for one clip and print the command that builds it")
+    new.add_argument("name", help="the scene's name: results/NAME/...")
+    new.add_argument("video", help="mp4/avi/mov file or a folder of png/jpg frames")
+    prompt = new.add_mutually_exclusive_group(required=True)
+    prompt.add_argument("--box", nargs=4, type=float, metavar=("X0", "Y0", "X1", "Y1"), help="box around the smoke, source px")
+    prompt.add_argument("--mask", help="png of the reference frame, nonzero = smoke")
+    new.add_argument("--reference-frame", type=int, default=0, help="the frame (from 0) the box or mask annotates")
+    new.add_argument("--dust3r", help="dust3r.npz of the clip (DESIGN.md); without it cameras come from the video")
+    new.add_argument("--smoke", choices=["light", "dense", "auto"], default="auto")
+    new.add_argument("--frames", type=int, help="frames kept from the clip's start (default: all)")
+    new.add_argument("--train", type=int, help=f"training frames (default: {TRAIN_SHARE} of --frames)")
+    new.add_argument("--out", help="the scene file (default: scenes/NAME.yaml)")
+    new.add_argument("--force", action="store_true", help="replace an existing scene file")
+    status = commands.add_parser("status", help="which stages of a scene are done, stale, missing or running")
+    status.add_argument("name")
+    status.add_argument("--configfile", nargs="+", help="config files beside config.yaml (default: scenes/NAME.yaml)")
     args = parser.parse_args(argv)
     try:
-        print(inspect(args.file))
+        if args.command == "inspect":
+            print(inspect(args.file))
+        elif args.command == "new":
+            command = new_scene(args)
+            print(f"wrote {args.out or SCENE_FOLDER / (args.name + '.yaml')}; build the asset with:\n    {command}")
+        else:
+            print(scene_status(args))
     except ValueError as error:
         print(f"wildsmoke: error: {error}", file=sys.stderr)
         return 1

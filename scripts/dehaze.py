@@ -7,10 +7,10 @@ from wildsmoke.clean.dehaze.fine_tuning import (
     fine_tune,
     preview_rows,
     recover_background,
-    working_device,
 )
 from wildsmoke.clean.dehaze.network import dehazeformer_t
 from wildsmoke.config import stage_config
+from wildsmoke.core.device import compute_device, device_name
 from wildsmoke.core.preview import curve, strip
 from wildsmoke.io.checkpoint import load_dehaze_weights, write_dehaze_model
 from wildsmoke.io.h5 import read_depth_cameras, read_h5, write_h5
@@ -21,7 +21,8 @@ from wildsmoke.io.runlog import progress, start
 log = start(snakemake.log[0], "dehaze", snakemake.output, snakemake.threads)
 
 config = stage_config(DehazeConfig, snakemake.params.settings, "dehaze")
-device = working_device()
+device = compute_device()  # the network is fine-tuned and run there
+log.info("device: %s", device_name(device))
 model = dehazeformer_t().to(device)
 if "weights" in snakemake.input.keys():  # checked and loaded before the frames are read
     load_dehaze_weights(model, snakemake.input.weights)
@@ -42,7 +43,7 @@ if config.reveal_window > 0:
     log.info("%s", blended.summary)
 background = network if blended is None else blended.background
 
-provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()))
+provenance = make_provenance("dehaze", dict(snakemake.params.items()), dict(snakemake.input.items()), device_name(device))
 write_dehaze_model(snakemake.output.model, model, provenance, losses)
 write_h5(snakemake.output.background, {"background": background}, provenance, attrs={"atmospheric_light": light})
 write_png(snakemake.output.preview, strip(preview_rows(frames, network, blended)), provenance)

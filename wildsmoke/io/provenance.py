@@ -28,14 +28,18 @@ def file_sha256(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
-def make_provenance(stage: str, params: dict, inputs: dict[str, str | os.PathLike]) -> dict:
-    """Provenance record: ``inputs`` maps input names to paths, recorded by content hash."""
-    return {
+def make_provenance(stage: str, params: dict, inputs: dict[str, str | os.PathLike], device: str | None = None) -> dict:
+    """Provenance record: ``inputs`` maps input names to paths, recorded by content hash; ``device`` (stages that
+    run on CUDA when present: wildsmoke.core.device.device_name) where the work ran."""
+    record = {
         "stage": stage,
         "params": params,
         "inputs": {name: {"path": str(p), "sha256": file_sha256(p)} for name, p in inputs.items()},
         "wildsmoke_version": wildsmoke.__version__,
     }
+    if device is not None:
+        record["device"] = device
+    return record
 
 
 def dumps(provenance: dict) -> str:

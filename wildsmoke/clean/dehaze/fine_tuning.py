@@ -194,11 +194,6 @@ def coarse_opacity(frames: np.ndarray, masks: np.ndarray, A: np.ndarray, config:
 
 
 # --- fine-tuning on synthetic blends ------------------------------------------------------------------
-def working_device() -> torch.device:
-    """Where the network is fine-tuned and run: the GPU where torch sees one, else the CPU."""
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-
-
 def _to_net(images: np.ndarray, device: torch.device) -> torch.Tensor:
     """``(B, H, W, 3)`` in [0, 1] -> ``(B, 3, H, W)`` in the network's [-1, 1]."""
     return torch.from_numpy(np.ascontiguousarray(images)).to(device).permute(0, 3, 1, 2) * 2.0 - 1.0

@@ -130,6 +130,21 @@ def test_second_run_runs_nothing(built):
     assert planned(snakemake(built, TARGET, VIEWS, ASSET_METRICS, EXPORT, COST)) == {}
 
 
+def test_status_shows_every_stage_done_and_a_changed_setting_stale(built):
+    def status(*configs):
+        command = [sys.executable, "-m", "wildsmoke.cli", "status", "toy", "--configfile", "config.yaml", *configs]
+        run = subprocess.run(command, cwd=built, env=dict(os.environ, PYTHONPATH=str(built)), capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr
+        return dict(line.split() for line in run.stdout.splitlines()[1:])
+
+    states = status("tests/fast.yaml")
+    assert set(states) >= {"ingest", "masks", "dehaze", "cameras", "physical", "visual", "asset", "simulate", "export"}
+    assert set(states.values()) == {"done"}, states
+    (built / "more_steps.yaml").write_text("scenes: {toy: {simulate: {wind: {steps: 7}}}}\n")
+    changed = status("tests/fast.yaml", "more_steps.yaml")
+    assert changed["simulate"] == "stale" and changed["asset"] == "done", changed
+
+
 def test_scenarios_run_only_their_effects_and_export_reads_back(built):
     import h5py
 
@@ -254,6 +269,18 @@ def test_editing_library_or_script_code_reruns_the_stages_that_use_it(built, pat
     finally:
         code.write_text(original)
     assert planned(snakemake(built, TARGET, "-n")) == {}
+
+
+def test_the_stages_that_can_use_cuda_log_and_record_their_device(built):
+    import torch
+
+    from wildsmoke.io.h5 import read_attrs
+
+    expected = "cuda" if torch.cuda.is_available() else "cpu"
+    for stage, output in (("dehaze", "background.h5"), ("simulate_wind", "sim/wind.h5")):
+        provenance = json.loads(read_attrs(built / "results" / "toy" / output)["provenance"])
+        assert provenance["device"].split()[0] == expected, stage
+        assert f"device: {provenance['device']}" in (built / "logs" / "toy" / f"{stage}.log").read_text()
 
 
 def test_every_output_carries_provenance(built):

@@ -96,3 +96,28 @@ def test_an_empty_frame_and_bad_shapes(tmp_path):
     with pytest.raises(ValueError, match="^scales:"):
         write_splat_ply(tmp_path / "bad.ply", **gaussians)
     assert not (tmp_path / "bad.ply").exists()
+
+
+def test_plyfile_reads_our_splats_as_the_3dgs_reference_loader_does(tmp_path):
+    """Read with plyfile, as the INRIA code's GaussianModel.load_ply does (degree-0 SH: no f_rest_*), then activate."""
+    from plyfile import PlyData
+
+    gaussians = _gaussians(40, seed=3)
+    write_splat_ply(tmp_path / "s.ply", **gaussians)
+    ply = PlyData.read(str(tmp_path / "s.ply"))
+    assert [e.name for e in ply.elements] == ["vertex"] and ply.elements[0].count == 40
+    vertex = ply.elements[0]
+    assert [p.name for p in vertex.properties] == list(PROPERTIES)
+    assert all(vertex[name].dtype == np.float32 for name in PROPERTIES)
+    assert not [p.name for p in vertex.properties if p.name.startswith("f_rest_")]  # 3 (0 + 1)^2 - 3 = 0 rest coefficients
+    xyz = np.stack([vertex[n] for n in ("x", "y", "z")], axis=1)
+    colour = 0.5 + SH_C0 * np.stack([vertex[f"f_dc_{i}"] for i in range(3)], axis=1)
+    opacity = 1 / (1 + np.exp(-vertex["opacity"].astype(np.float64)))
+    scale = np.exp(np.stack([vertex[f"scale_{i}"] for i in range(3)], axis=1))
+    rotation = np.stack([vertex[f"rot_{i}"] for i in range(4)], axis=1)
+    rotation = rotation / np.linalg.norm(rotation, axis=1, keepdims=True)
+    assert np.allclose(xyz, gaussians["positions"], atol=1e-6)
+    assert np.allclose(colour, gaussians["colors"][:, None], atol=1e-6)
+    assert np.allclose(opacity, gaussians["opacities"], atol=1e-6)
+    assert np.allclose(scale, gaussians["scales"], rtol=1e-5)
+    assert np.allclose(np.abs((rotation * gaussians["rotations"]).sum(1)), 1.0, atol=1e-6)  # q and -q: one rotation

@@ -44,6 +44,6 @@ rule blender:
         runtime=job_runtime("blender"),
     params:
         code=script_digest("blender"),
-        scene_code=library_digest(Path(workflow.basedir) / "wildsmoke" / "asset" / "blender_scene.py"),
+        scene_code=library_digest(Path(workflow.basedir) / "wildsmoke" / "io" / "blender_scene.py"),
     script:
         "../scripts/blender.py"

@@ -5,9 +5,9 @@ import os
 import tempfile
 from pathlib import Path
 
-from wildsmoke.asset.blender import build_scene
 from wildsmoke.io.asset import read_cameras, read_grid
 from wildsmoke.io.atomic import atomic_path
+from wildsmoke.io.blender import build_scene
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance

@@ -4,7 +4,8 @@ reads back and renders like our own renderer."""
 import numpy as np
 import pytest
 
-from wildsmoke.asset.blender import (
+from wildsmoke.io.asset import AssetCameras, Grid
+from wildsmoke.io.blender import (
     BLENDER_ENV,
     SILHOUETTE_ALPHA,
     Y_UP_TO_Z_UP,
@@ -13,7 +14,6 @@ from wildsmoke.asset.blender import (
     find_blender,
     silhouette_iou,
 )
-from wildsmoke.io.asset import AssetCameras, Grid
 from wildsmoke.io.vdb import write_vdb_sequence
 from wildsmoke.suite.synthetic import look_at
 

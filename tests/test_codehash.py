@@ -78,7 +78,12 @@ def test_an_edit_to_the_structure_from_motion_reruns_only_the_cameras_stage(part
 
 
 def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
-    assert stages_covering("render/volume.py") == {"evaluate_views", "simulate", "synthesize"}
+    assert stages_covering("render/volume.py") == {
+        "blender",
+        "evaluate_views",
+        "simulate",
+        "synthesize",
+    }  # blender: its silhouettes
 
 
 def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generator():

@@ -17,7 +17,7 @@ import pytest
 
 from tests.conftest import REPO
 
-OTHER_INTERPRETER_MODULES = {"bpy", "mathutils"}  # Blender's, for wildsmoke/asset/blender_scene.py, run by Blender
+OTHER_INTERPRETER_MODULES = {"bpy", "mathutils"}  # Blender's, for wildsmoke/io/blender_scene.py, run by Blender
 SMK_IMPORT = re.compile(r"^\s*(?:from\s+([\w.]+)\s+import|import\s+([\w.]+))", re.M)
 
 

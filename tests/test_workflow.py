@@ -278,7 +278,7 @@ def test_the_stages_that_can_use_cuda_log_and_record_their_device(built):
 
     expected = "cuda" if torch.cuda.is_available() else "cpu"
     for stage, output in (("dehaze", "background.h5"), ("simulate_wind", "sim/wind.h5")):
-        provenance = json.loads(read_attrs(built / "results" / "toy" / output)["provenance"])
+        provenance = read_attrs(built / "results" / "toy" / output)["provenance"]
         assert provenance["device"].split()[0] == expected, stage
         assert f"device: {provenance['device']}" in (built / "logs" / "toy" / f"{stage}.log").read_text()
 

@@ -1,6 +1,6 @@
 """Run by Blender (``blender -b --factory-startup --python blender_scene.py -- JOB.json``), never imported.
 
-Builds the scene a job describes (see ``wildsmoke.asset.blender.scene_job``): one volume object
+Builds the scene a job describes (see ``wildsmoke.io.blender.scene_job``): one volume object
 per VDB sequence with a smoke material reading ``density``, the animated input camera, a top
 light; saves the .blend, renders the job's frames with Cycles on the CPU (transparent film: the
 alpha is the smoke's opacity) and writes what Blender itself reads back from the scene as JSON.

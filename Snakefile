@@ -27,6 +27,7 @@ include: "rules/ablation.smk"
 include: "rules/simulate.smk"
 include: "rules/export.smk"
 include: "rules/suite.smk"
+include: "rules/prior.smk"
 
 
 rule all:

@@ -460,6 +460,24 @@ properties:
           pixel counts as smoke}
       view_frame_stride: {type: integer, minimum: 1, default: 2, description: score the novel views of every n-th frame (rendering the
           ground truth costs)}
+  prior:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: 'View prior training data: generated from wildsmoke.views.prior_data.PriorDataConfig'
+    properties:
+      plumes: {type: integer, minimum: 1, default: 48, description: 'plumes simulated, each drawn at random'}
+      frames: {type: integer, minimum: 3, default: 32, description: frames simulated a plume}
+      samples_per_plume: {type: integer, minimum: 1, default: 4, description: 'frames rendered a plume, each at its own random camera
+          and shading'}
+      size: {type: integer, minimum: 16, maximum: 512, default: 128, description: 'side of the square renders [px]'}
+      offsets:
+        type: array
+        items: {type: number, minimum: -180, maximum: 180}
+        minItems: 1
+        default: [-30.0, -20.0, -10.0, 10.0, 20.0, 30.0]
+        description: azimuth offsets of the views to predict (the views stage's), each in [-180, 180] [deg]
+      seed: {type: integer, minimum: 0, default: 0, description: seed of every draw}
 $defs:
   path: {type: string, minLength: 1}
   pair:
@@ -480,6 +498,7 @@ $defs:
       smoke:
         enum: [light, dense]
       density_scale: {type: number, exclusiveMinimum: 0}
+      buoyancy: {type: number, minimum: 0}
       plumes:
         enum: [1, 2]
       source_radius: {type: number, exclusiveMinimum: 0, description: cells}

@@ -27,6 +27,7 @@ from wildsmoke.particles.pbf.solver import PBFConfig
 from wildsmoke.particles.physical import PhysicalConfig
 from wildsmoke.particles.visual import VisualConfig
 from wildsmoke.settings import range_text, schema_properties
+from wildsmoke.views.prior_data import PriorDataConfig
 from wildsmoke.views.schedule import ViewsConfig
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +48,7 @@ SECTIONS = {
     "ablation": ("Ablation switches (paper Table 4)", (Switches,), {}),
     "asset": ("Asset export (paper 3.5)", (AssetConfig,), {}),
     "evaluate": ("Evaluation", (EvaluateConfig,), {}),
+    "prior": ("View prior training data", (PriorDataConfig,), {}),
 }
 
 

@@ -124,7 +124,8 @@ class SceneSpec:
     frames, size (px, square), seed, fps. smoke: light | dense (sets sigma_scale);
     density_scale: times the source's rate; plumes: 1 or 2; source_radius (cells);
     source_start, source_stop: frames at which the source starts and stops (negative start: it
-    ran that long before the clip; stop None: never). wind: the side force, cells / frame^2,
+    ran that long before the clip; stop None: never). buoyancy: cells / frame^2 per unit density.
+    wind: the side force, cells / frame^2,
     turning by wind_turn_deg over the clip from wind_angle_deg (about y, 0 = +x).
     background: one of BACKGROUNDS. camera: one of CAMERAS; azimuth_deg, pitch_deg, radius
     (world units): (start, end) of the path (which ones move depends on ``camera``);
@@ -143,6 +144,7 @@ class SceneSpec:
     source_radius: float = 3.0
     source_start: int = -30
     source_stop: int | None = None
+    buoyancy: float = BUOYANCY
     wind: float = 0.004
     wind_angle_deg: float = 0.0
     wind_turn_deg: float = 90.0
@@ -172,6 +174,7 @@ class SceneSpec:
             "density_scale": self.density_scale > 0,
             "plumes": self.plumes in (1, 2),
             "source_radius": self.source_radius > 0,
+            "buoyancy": self.buoyancy >= 0,
             "radius": min(self.radius) > 0 and max(self.radius) < CYLINDER_RADIUS,
         }
         for name, ok in checks.items():
@@ -221,7 +224,7 @@ def _turbulence(rng: np.random.Generator, shape: tuple, device) -> torch.Tensor:
 def simulate_density(spec: SceneSpec, rng: np.random.Generator) -> np.ndarray:
     """Density (T, 30, 50, 30) >= 0, one frame per solver step (dt = 1 frame), float32."""
     centres = _source_centres(spec)
-    effects = Effects(buoyancy=BUOYANCY, reference_density=1.0)
+    effects = Effects(buoyancy=spec.buoyancy, reference_density=1.0)
     setup = make_setup(GRID_SHAPE, effects, SolverConfig(max_cfl=MAX_CFL))
     zero = np.zeros(GRID_SHAPE, np.float32)
     state = initial_state(zero, np.zeros(GRID_SHAPE + (3,), np.float32), setup)

@@ -1,0 +1,155 @@
+"""Training pairs for a learned view prior: plumes simulated and rendered by the project itself (issue: a view
+prior of our own). Pure numerics, seeded.
+
+Each plume is a :class:`~wildsmoke.suite.synthetic.SceneSpec` drawn at random (sources, buoyancy,
+wind and its turn, turbulence through the solver's seeded field, how long the source has run,
+density scale, light or dense) and simulated by :func:`~wildsmoke.suite.synthetic.simulate_density`.
+Each sample picks a frame and a camera at random (orbit azimuth, pitch, radius, focal, the smoke's
+place in the frame) and a shading (ambient, top light and its self-shadowing, extinction), and
+renders with :func:`~wildsmoke.render.volume.render_density`: the frame and its two neighbours at
+that camera (the input, and what temporal consistency is measured on), and the frame at that
+camera turned about the pivot by each azimuth offset (the views to predict), as
+:func:`~wildsmoke.views.schedule.orbit_pose` turns the views stage's cameras.
+No scored scene (toy, the development scenes, real footage) or its ground truth is used.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from wildsmoke.render.volume import render_density
+from wildsmoke.settings import check_settings, setting
+from wildsmoke.suite.synthetic import GRID_LO, VOXEL, SceneSpec, look_at, simulate_density
+from wildsmoke.views.schedule import orbit_pose
+
+# Ranges the plumes, cameras and shading are drawn from (uniform unless said): wide around the suite's
+# and the views stage's own, so that a clip's smoke and camera fall inside them.
+SOURCE_RADIUS = (2.0, 4.5)  # cells
+SOURCE_RUN = (0, 40)  # frames the source has run before the first simulated frame
+DENSITY_SCALE = (0.5, 2.0)
+BUOYANCY = (0.05, 0.16)  # cells / frame^2 per unit density
+WIND = (0.0, 0.012)  # cells / frame^2
+WIND_TURN_DEG = (-120.0, 120.0)
+PITCH_DEG = (-10.0, 35.0)
+RADIUS = (1.6, 2.8)  # world units from the pivot
+FOCAL_FACTOR = (0.9, 1.8)  # focal length / image width
+PIVOT_JITTER = 0.08  # world units: the smoke's place in the frame, each axis
+PIVOT_HEIGHT = (0.5, 1.0)  # the look-at point's y (the grid spans y 0 .. 1.67)
+SIGMA_SCALE = (6.0, 120.0)  # extinction per unit density, log-uniform: from thin light smoke to dense
+AMBIENT = (0.35, 0.75)
+LIGHT = (0.15, 0.6)
+IMAGE_DTYPE = np.float16  # renders stored at 11 bits of mantissa, finer than the 8-bit video they stand for: half the bytes
+
+
+@dataclass(frozen=True)
+class PriorDataConfig:
+    """How much training data for the view prior, and at what size."""
+
+    plumes: int = setting(48, "plumes simulated, each drawn at random", minimum=1)
+    frames: int = setting(32, "frames simulated a plume", minimum=3)
+    samples_per_plume: int = setting(4, "frames rendered a plume, each at its own random camera and shading", minimum=1)
+    size: int = setting(128, "side of the square renders", unit="px", minimum=16, maximum=512)
+    offsets: tuple[float, ...] = setting(
+        (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0),
+        "azimuth offsets of the views to predict (the views stage's), each in [-180, 180]",
+        unit="deg",
+        minimum=-180,
+        maximum=180,
+        min_items=1,
+    )
+    seed: int = setting(0, "seed of every draw", minimum=0)
+
+    def __post_init__(self):
+        check_settings(self)
+
+
+@dataclass(frozen=True)
+class PriorSamples:
+    """Rendered training pairs, N = plumes x samples_per_plume, V offsets, S px.
+
+    ``input_smoke``, ``input_alpha`` (N,3,S,S) IMAGE_DTYPE: frames t-1, t, t+1 at the input camera;
+    ``view_smoke``, ``view_alpha`` (N,V,S,S): frame t at the camera turned by each of ``offsets``
+    (V,) deg; ``c2w`` (N,4,4) OpenGL, ``k`` (N,3,3) px, ``pitch_deg`` (N,), ``focal_factor`` (N,)
+    (focal / S), ``sigma_scale`` (N,), ``plume`` (N,) the plume index, ``frame`` (N,) t.
+    """
+
+    input_smoke: np.ndarray
+    input_alpha: np.ndarray
+    view_smoke: np.ndarray
+    view_alpha: np.ndarray
+    offsets: np.ndarray
+    c2w: np.ndarray
+    k: np.ndarray
+    pitch_deg: np.ndarray
+    focal_factor: np.ndarray
+    sigma_scale: np.ndarray
+    plume: np.ndarray
+    frame: np.ndarray
+
+
+def random_plume(rng: np.random.Generator, frames: int, size: int) -> SceneSpec:
+    """A plume drawn from the ranges above (one or two sources, light or dense)."""
+    return SceneSpec(
+        frames=frames,
+        size=size,
+        seed=int(rng.integers(2**31)),
+        smoke=str(rng.choice(["light", "dense"])),
+        density_scale=float(rng.uniform(*DENSITY_SCALE)),
+        plumes=int(rng.integers(1, 3)),
+        source_radius=float(rng.uniform(*SOURCE_RADIUS)),
+        source_start=-int(rng.integers(*SOURCE_RUN)),
+        buoyancy=float(rng.uniform(*BUOYANCY)),
+        wind=float(rng.uniform(*WIND)),
+        wind_angle_deg=float(rng.uniform(0.0, 360.0)),
+        wind_turn_deg=float(rng.uniform(*WIND_TURN_DEG)),
+    )
+
+
+def random_camera(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """(c2w (4,4) OpenGL, K (3,3) px, pivot (3,), pitch deg, focal factor) of a camera looking at the smoke."""
+    azimuth, pitch = math.radians(rng.uniform(0.0, 360.0)), rng.uniform(*PITCH_DEG)
+    radius, focal = rng.uniform(*RADIUS), rng.uniform(*FOCAL_FACTOR)
+    pivot = np.array([0.0, rng.uniform(*PIVOT_HEIGHT), 0.0]) + rng.uniform(-PIVOT_JITTER, PIVOT_JITTER, 3)
+    p = math.radians(pitch)
+    position = pivot + radius * np.array([math.cos(p) * math.sin(azimuth), math.sin(p), math.cos(p) * math.cos(azimuth)])
+    k = np.array([[focal * size, 0.0, size / 2.0], [0.0, focal * size, size / 2.0], [0.0, 0.0, 1.0]])
+    return look_at(position, pivot), k, pivot, float(pitch), float(focal)
+
+
+def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | None = None) -> PriorSamples:
+    """Simulate ``config.plumes`` plumes and render ``samples_per_plume`` samples of each; ``progress(1)`` per plume."""
+    rng = np.random.default_rng(config.seed)
+    size, offsets = config.size, np.asarray(config.offsets, np.float64)
+    out = {name: [] for name in PriorSamples.__dataclass_fields__ if name != "offsets"}
+    for plume in range(config.plumes):
+        spec = random_plume(rng, config.frames, size)
+        density = simulate_density(spec, np.random.default_rng(spec.seed))
+        for _ in range(config.samples_per_plume):
+            t = int(rng.integers(1, config.frames - 1))
+            c2w, k, pivot, pitch, focal = random_camera(rng, size)
+            sigma = float(math.exp(rng.uniform(*np.log(SIGMA_SCALE))))
+            shading = {"ambient": float(rng.uniform(*AMBIENT)), "light": float(rng.uniform(*LIGHT))}
+            inputs = [render_density(density[s], GRID_LO, VOXEL, sigma, c2w, k, size, size, **shading) for s in (t - 1, t, t + 1)]
+            views = [
+                render_density(density[t], GRID_LO, VOXEL, sigma, orbit_pose(c2w, pivot, float(a)), k, size, size, **shading)
+                for a in offsets
+            ]
+            out["input_smoke"].append(np.stack([s for s, _ in inputs]))
+            out["input_alpha"].append(np.stack([a for _, a in inputs]))
+            out["view_smoke"].append(np.stack([s for s, _ in views]))
+            out["view_alpha"].append(np.stack([a for _, a in views]))
+            for name, value in (("c2w", c2w), ("k", k), ("pitch_deg", pitch), ("focal_factor", focal)):
+                out[name].append(value)
+            out["sigma_scale"].append(sigma)
+            out["plume"].append(plume)
+            out["frame"].append(t)
+        if progress is not None:
+            progress(1)
+    arrays = {name: np.asarray(values) for name, values in out.items()}
+    for name in ("input_smoke", "input_alpha", "view_smoke", "view_alpha"):
+        arrays[name] = arrays[name].astype(IMAGE_DTYPE)
+    return PriorSamples(offsets=offsets, **arrays)

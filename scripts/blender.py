@@ -18,20 +18,31 @@ log = start(snakemake.log[0], "blender", snakemake.output, snakemake.threads)
 vdb_root = Path(snakemake.input.vdb).resolve()
 grid, cameras = read_grid(snakemake.input.asset), read_cameras(snakemake.input.asset)
 (input_frames,) = read_h5(snakemake.input.frames, "frames")
-starts = {"reconstruction": 0}  # the asset frame each sequence starts at
+timing = {"reconstruction": (0, 1.0)}  # (asset frame the sequence starts at, video frames between two files)
 for name, path in snakemake.input.items():
     if name.startswith(SIM):
-        starts[name.removeprefix(SIM)] = int(read_attrs(path)["start_frame"])
+        attrs = read_attrs(path)
+        timing[name.removeprefix(SIM)] = (int(attrs["start_frame"]), float(attrs["dt_frames"]))
+out = Path(snakemake.output.blend).parent
 sequences = {
     name: {
         "first_file": str(vdb_root / name / "density.0001.vdb"),
+        "saved_file": "//" + os.path.relpath(vdb_root / name / "density.0001.vdb", out.resolve()),  # Blender's relative path
         "files": len(list((vdb_root / name).glob("density.*.vdb"))),
         "frame_start": start + 1,  # Blender frame 1 is asset frame 0
+        "frames_per_file": frames_per_file,
     }
-    for name, start in starts.items()
+    for name, (start, frames_per_file) in timing.items()
 }
+for name, entry in sequences.items():
+    if entry["frames_per_file"] != 1.0:
+        log.warning(
+            "%s: one state every %g video frames, played one a Blender frame (%g x the video's speed)",
+            name,
+            entry["frames_per_file"],
+            entry["frames_per_file"],
+        )
 
-out = Path(snakemake.output.blend).parent
 with tempfile.TemporaryDirectory(prefix=".blender.", dir=out) as work:
     report, preview = build_scene(work, grid, cameras, input_frames, sequences, snakemake.threads)
     os.replace(Path(work) / "scene.blend", snakemake.output.blend)

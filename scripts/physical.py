@@ -14,7 +14,8 @@ from wildsmoke.particles.physical import PhysicalConfig, physical_file, physical
 log = start(snakemake.log[0], "physical", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
-init(snakemake.threads)
+device = f"taichi {init(snakemake.threads)}, torch cpu"  # the taichi kernels run on CUDA when torch sees a GPU
+log.info("device: %s", device)
 
 config, pbf_config = stage_configs(snakemake.params.settings, "physical", PhysicalConfig, "pbf", PBFConfig)
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
@@ -30,7 +31,7 @@ with progress(total, "physical frames") as bar:
 for line in physical_summary(result, train, total):
     log.info("%s", line)
 
-provenance = make_provenance("physical", dict(snakemake.params.items()), dict(snakemake.input.items()))
+provenance = make_provenance("physical", dict(snakemake.params.items()), dict(snakemake.input.items()), device)
 datasets, attrs = physical_file(result, train, fps, pbf_config)
 write_h5(snakemake.output.physical, datasets, provenance, attrs=attrs)
 write_png(snakemake.output.preview, curve(result.losses.tolist()), provenance)

@@ -16,7 +16,8 @@ from wildsmoke.particles.visual import VisualConfig, train_visual
 log = start(snakemake.log[0], "visual", snakemake.output, snakemake.threads)
 from wildsmoke.core.taichi_runtime import init  # noqa: E402  (after the log: taichi prints at start)
 
-init(snakemake.threads)
+device = f"taichi {init(snakemake.threads)}, torch cpu"  # the taichi kernels run on CUDA when torch sees a GPU
+log.info("device: %s", device)
 
 config = stage_config(VisualConfig, dict(snakemake.params.settings), "visual")
 switches = stage_config(Switches, dict(snakemake.params.switches), "ablation")
@@ -34,7 +35,7 @@ with progress(total, "visual frames") as bar:
 log.info("%d Gaussians a frame, final loss %.4f", len(result.frames[0]["positions"]), float(result.losses[-1]))
 
 stacked = {name: np.stack([f[name] for f in result.frames]) for name in result.frames[0]}
-provenance = make_provenance("visual", dict(snakemake.params.items()), dict(snakemake.input.items()))
+provenance = make_provenance("visual", dict(snakemake.params.items()), dict(snakemake.input.items()), device)
 write_h5(
     snakemake.output.visual,
     {**stacked, "losses": result.losses, "frame_of_step": result.frame_of_step},

@@ -21,7 +21,12 @@ LOG = Path(os.environ.get("SLURM_STANDIN_LOG", "slurm_standin.jsonl"))
 
 
 def submitted() -> list[dict]:
-    return [json.loads(line) for line in LOG.read_text().splitlines()] if LOG.exists() else []
+    """Every recorded submission (read under a shared lock: sbatch may be appending)."""
+    if not LOG.exists():
+        return []
+    with LOG.open() as log:
+        fcntl.flock(log, fcntl.LOCK_SH)
+        return [json.loads(line) for line in log.read().splitlines()]
 
 
 def states() -> list[str]:
@@ -39,7 +44,7 @@ def sbatch(args: list[str]) -> int:
     script = sys.stdin.read() if args and args[-1] == "/dev/stdin" else None
     with LOG.open("a") as out:  # the plugin submits from several threads: one id each, under a lock
         fcntl.flock(out, fcntl.LOCK_EX)
-        job_id = str(len(submitted()) + 1)
+        job_id = str(sum(1 for _ in LOG.open()) + 1)
         out.write(json.dumps({"id": job_id, "args": args, "cwd": os.getcwd()}) + "\n")
     command = ["sh", "-c", wrap] if wrap is not None else ["sh", "-c", script or Path(args[-1]).read_text()]
     env = dict(os.environ, SLURM_JOB_ID=job_id, SLURM_CPUS_PER_TASK=option(args, "--cpus-per-task") or "1")
@@ -55,8 +60,8 @@ def option(args: list[str], name: str) -> str | None:
     for i, arg in enumerate(args):
         if arg.startswith(name + "="):
             return arg.split("=", 1)[1]
-        if arg == name and i + 1 < len(args):
-            return args[i + 1]
+        if arg == name:
+            return args[i + 1] if i + 1 < len(args) else None
     return None
 
 

@@ -1,6 +1,8 @@
 """The asset in Blender: the camera conversion, and (interop, Blender installed) a scene Blender builds,
 reads back and renders like our own renderer."""
 
+import subprocess
+
 import numpy as np
 import pytest
 
@@ -79,12 +81,19 @@ def test_blender_builds_reads_back_and_renders_the_scene_like_our_renderer(tmp_p
     frames = 4
     grid, cameras = _blob_grid(frames), _cameras(frames)
     paths = write_vdb_sequence(tmp_path / "vdb", grid.density, grid.velocity, ORIGIN, VOXEL)
-    sequences = {"reconstruction": {"first_file": str(paths[0]), "files": frames, "frame_start": 1}}
+    sim = write_vdb_sequence(tmp_path / "vdb_sim", grid.density[:3], grid.velocity[:3], ORIGIN, VOXEL)
+    entry = {"files": frames, "frame_start": 1, "frames_per_file": 1.0}
+    sequences = {
+        "reconstruction": {"first_file": str(paths[0]), "saved_file": "//../vdb/density.0001.vdb", **entry},
+        "wind": {**entry, "first_file": str(sim[0]), "saved_file": "//../vdb_sim/density.0001.vdb", "files": 3, "frame_start": 3},
+    }
     inputs = np.full((frames, HEIGHT, WIDTH, 3), 0.5, np.float32)
     report, preview = build_scene(tmp_path / "blender", grid, cameras, inputs, sequences, threads=2)
     found = report["blender"]
     assert (tmp_path / "blender" / "scene.blend").stat().st_size > 0
-    assert found["fps"] == pytest.approx(12.5) and (found["frame_start"], found["frame_end"]) == (1, frames)
+    # the simulation (frames 3..5) plays to its end, past the reconstruction's 4 frames
+    assert found["fps"] == pytest.approx(12.5) and (found["frame_start"], found["frame_end"]) == (1, 5)
+    assert found["volumes"]["wind"]["rendered"] is False and found["volumes"]["wind"]["frame_start"] == 3
     assert found["camera"]["lens_mm"] == pytest.approx(70.0 * 36.0 / WIDTH)
     volume = found["volumes"]["reconstruction"]
     assert volume["error"] == "" and volume["grids"] == {"density": "FLOAT", "vel": "VECTOR_FLOAT"}
@@ -98,3 +107,18 @@ def test_blender_builds_reads_back_and_renders_the_scene_like_our_renderer(tmp_p
     assert np.allclose(volume["bbox_world"], [z_up.min(0), z_up.max(0)], atol=1e-5)
     assert len(report["silhouette_iou"]) == 3 and min(report["silhouette_iou"].values()) >= 0.75
     assert preview.shape == (3 * HEIGHT * 2, 3 * WIDTH * 2, 3) and np.isfinite(preview).all()
+    # the saved scene, opened again by Blender, finds its sequences through the paths relative to the .blend
+    reopen = (
+        "import bpy; [print('GRIDS', o.name, o.data.filepath, o.data.grids.load(), o.data.grids.error_message or 'ok') "
+        "for o in bpy.data.objects if o.type == 'VOLUME']"
+    )
+    run = subprocess.run(
+        [find_blender(), "-b", str(tmp_path / "blender" / "scene.blend"), "--python-expr", reopen],
+        capture_output=True,
+        text=True,
+    )
+    loaded = sorted(line.split()[1:] for line in run.stdout.splitlines() if line.startswith("GRIDS "))
+    assert loaded == [
+        ["reconstruction", "//../vdb/density.0001.vdb", "True", "ok"],
+        ["wind", "//../vdb_sim/density.0001.vdb", "True", "ok"],
+    ], run.stdout + run.stderr

@@ -65,6 +65,19 @@ def test_new_keeps_an_existing_scene_file_unless_forced(in_tmp, clip, capsys):
     assert yaml.safe_load((in_tmp / "scenes" / "city.yaml").read_text())["scenes"]["city"]["box"] == [1, 1, 9, 9]
 
 
+def test_new_refuses_the_name_of_a_scene_config_yaml_has(in_tmp, clip, capsys):
+    write_video(in_tmp / "clip.mp4", clip)
+    (in_tmp / "config.yaml").write_text((REPO / "config.yaml").read_text())  # the workflow's, with scene toy
+    assert main(["new", "toy", "clip.mp4", "--box", "4", "6", "30", "28"]) == 1
+    assert "scene 'toy' is in" in capsys.readouterr().err and not (in_tmp / "scenes").exists()
+
+
+def test_new_counts_the_frames_a_video_really_has(in_tmp, clip):
+    write_video(in_tmp / "clip.mp4", clip)
+    assert main(["new", "city", "clip.mp4", "--box", "4", "6", "30", "28"]) == 0
+    assert yaml.safe_load((in_tmp / "scenes" / "city.yaml").read_text())["scenes"]["city"]["frames"]["total"] == len(clip)
+
+
 def test_new_names_a_missing_video(in_tmp, capsys):
     assert main(["new", "city", "nowhere.mp4", "--box", "1", "1", "9", "9"]) == 1
     assert "nowhere.mp4: no such video file or frame folder" in capsys.readouterr().err
@@ -72,6 +85,7 @@ def test_new_names_a_missing_video(in_tmp, capsys):
 
 SUMMARY = "\n".join(
     [
+        "Building DAG of jobs...",
         "output_file\tdate\trule\tlog-file(s)\tstatus\tplan",
         "results/c/frames.h5\tTue\tingest\tlogs/c/ingest.log\tok\tno update",
         "results/c/frames.png\tTue\tingest\tlogs/c/ingest.log\tok\tno update",
@@ -96,7 +110,7 @@ def test_running_outputs_are_the_incomplete_markers_while_snakemake_holds_its_lo
     long_name = base64.urlsafe_b64encode(b"results/c/sim/a_long_scenario_name.camera.mp4").decode()
     (markers / f"@{long_name[:20]}").mkdir()
     (markers / f"@{long_name[:20]}" / long_name[20:]).write_text("")  # as Snakemake cuts a name longer than NAME_MAX
-    assert running_outputs(tmp_path) == set()  # no lock: a killed run's leftovers, not running
+    assert running_outputs(tmp_path) == set()  # no lock: a run that ended, or was unlocked after being killed
     (tmp_path / ".snakemake" / "locks").mkdir()
     (tmp_path / ".snakemake" / "locks" / "0.output.lock").write_text("")
     assert running_outputs(tmp_path) == {"results/c/visual.h5", "results/c/sim/a_long_scenario_name.camera.mp4"}

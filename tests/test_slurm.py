@@ -21,7 +21,7 @@ def _option(args: list[str], name: str) -> str | None:
         if arg.startswith(name + "="):
             return arg.split("=", 1)[1]
         if arg == name:
-            return args[i + 1]
+            return args[i + 1] if i + 1 < len(args) else None
     return None
 
 
@@ -47,7 +47,7 @@ def test_every_toy_job_is_submitted_with_its_declared_resources_and_the_workflow
     assert len({job["id"] for job in jobs}) == len(jobs)
     by_rule = {}
     for job in jobs:
-        rule = re.fullmatch(r"rule_(\w+?)_wildcards_.*", _option(job["args"], "--comment")).group(1)
+        rule = re.fullmatch(r"rule_(\w+?)(?:_wildcards_.*)?", _option(job["args"], "--comment")).group(1)
         by_rule.setdefault(rule, []).append(job["args"])
     expected = {"ingest", "annotate", "geometry", "masks", "dehaze", "extract", "cameras", "views", "physical", "visual"}
     assert expected | {"asset", "simulate", "export"} <= set(by_rule), sorted(by_rule)

@@ -280,7 +280,7 @@ def new_scene(args) -> str:
         raise ValueError(f"{video}: no such video file or frame folder")
     from wildsmoke.io.video import clip_shape
 
-    count, height, width = clip_shape(video)
+    count, height, width = clip_shape(video, count_frames=True)
     total = args.frames or count
     if not 2 <= total <= count:
         raise ValueError(f"{video}: holds {count} frames; --frames {total}: expected 2 to {count}")
@@ -300,7 +300,13 @@ def new_scene(args) -> str:
     if args.dust3r is not None:
         scene["dust3r"] = _as_given(Path(args.dust3r))
     config = {"scenes": {args.name: scene}}
-    schema = Path(__file__).resolve().parent.parent / "schemas" / "config.schema.yaml"
+    root = Path(__file__).resolve().parent.parent
+    shipped = yaml.safe_load((root / "config.yaml").read_text()).get("scenes", {}) if (root / "config.yaml").exists() else {}
+    if args.name in shipped:
+        raise ValueError(
+            f"scene {args.name!r} is in {root / 'config.yaml'} already (--configfile would merge the two); choose another name"
+        )
+    schema = root / "schemas" / "config.schema.yaml"
     try:
         schema_errors(config, schema)
         check_scenes(config)
@@ -321,7 +327,9 @@ def stage_status(summary: str, running: set[str]) -> dict[str, str]:
     date, rule, log, status, plan); ``running``: outputs Snakemake marks incomplete while it holds its lock."""
     states = {}
     rank = {"done": 0, "stale": 1, "missing": 2, "running": 3}  # a rule is as far from done as its worst output
-    for line in summary.splitlines()[1:]:
+    lines = summary.splitlines()
+    header = next((i for i, line in enumerate(lines) if line.startswith("output_file\t")), len(lines))
+    for line in lines[header + 1 :]:
         fields = line.split("\t")
         if len(fields) < 6:
             continue

@@ -101,7 +101,8 @@ def scene_job(
 ) -> dict:
     """The job ``blender_scene.py`` runs: files under ``folder`` (scene.blend, renders/, inspection.json).
 
-    ``volumes``: [{name, first_file, files, frame_start (Blender frame, 1 = asset frame 0), render}];
+    ``volumes``: [{name, first_file (absolute), saved_file (as the .blend stores it), files, frame_start
+    (Blender frame, 1 = asset frame 0), frames_per_file (video frames between two files), render}];
     ``render_frames`` Blender frames; ``render_size`` (width, height) px; ``fps`` > 0 frames per second.
     """
     folder = Path(folder).resolve()
@@ -139,8 +140,9 @@ def build_scene(
     """Build ``folder/scene.blend`` with Blender and check its renders against our own renderer.
 
     ``grid``: the asset's :class:`~wildsmoke.io.asset.Grid`; ``cameras`` its AssetCameras;
-    ``input_frames`` (T,H,W,3) in [0,1]; ``sequences`` {name: {first_file, files, frame_start
-    (Blender frame)}}, ``reconstruction`` among them (the one rendered). Returns (report, preview
+    ``input_frames`` (T,H,W,3) in [0,1]; ``sequences`` {name: {first_file, saved_file, files, frame_start
+    (Blender frame), frames_per_file}} (:func:`scene_job`), ``reconstruction`` among them (the one rendered).
+    Returns (report, preview
     (rows, 3 panels) RGB in [0,1]): the report holds what Blender read back and, per rendered
     frame, the IoU of the Cycles silhouette with :func:`render_density`'s at the same extinction.
     """

@@ -2,8 +2,9 @@
 
 Builds the scene a job describes (see ``wildsmoke.io.blender.scene_job``): one volume object
 per VDB sequence with a smoke material reading ``density``, the animated input camera, a top
-light; saves the .blend, renders the job's frames with Cycles on the CPU (transparent film: the
-alpha is the smoke's opacity) and writes what Blender itself reads back from the scene as JSON.
+light; writes what Blender itself reads back from the scene as JSON, renders the job's frames with
+Cycles on the CPU (transparent film: the alpha is the smoke's opacity), then saves the .blend with
+the sequences' paths relative to where it will be moved.
 Imports only Blender's ``bpy``, ``mathutils`` and the standard library.
 """
 
@@ -46,6 +47,7 @@ def add_volume(scene, entry: dict, material) -> bpy.types.Object:
     scene.collection.children.link(collection)
     collection.objects.link(obj)
     obj.hide_render = not entry["render"]
+    obj["video_frames_per_file"] = entry["frames_per_file"]  # a simulation stored every dt_frames video frames
     return obj
 
 
@@ -108,7 +110,8 @@ def main(job: dict) -> None:
     scene.render.resolution_x, scene.render.resolution_y = job["render_size"]
     scene.render.resolution_percentage = 100
     scene.render.fps, scene.render.fps_base = job["fps_integer"], job["fps_base"]
-    scene.frame_start, scene.frame_end = 1, len(job["cameras"])
+    last = max(entry["frame_start"] + entry["files"] - 1 for entry in job["volumes"])
+    scene.frame_start, scene.frame_end = 1, max(len(job["cameras"]), last)  # every sequence plays to its end
     scene.render.image_settings.file_format, scene.render.image_settings.color_mode = "PNG", "RGBA"
     scene.world = bpy.data.worlds.new("world")
     scene.world.color = (0.05, 0.05, 0.05)
@@ -118,7 +121,6 @@ def main(job: dict) -> None:
     material = smoke_material("smoke", job["extinction"])
     objects = [add_volume(scene, entry, material) for entry in job["volumes"]]
     camera = add_camera(scene, job["cameras"])
-    bpy.ops.wm.save_as_mainfile(filepath=job["blend"])
     found = inspect(scene, objects, camera)
     found["render_seconds"] = {}
     for frame in job["render_frames"]:
@@ -127,6 +129,9 @@ def main(job: dict) -> None:
         start = time.perf_counter()
         bpy.ops.render.render(write_still=True)
         found["render_seconds"][frame] = time.perf_counter() - start
+    for obj, entry in zip(objects, job["volumes"]):
+        obj.data.filepath = entry["saved_file"]  # relative to where the .blend will live ("//"), so results/ can move
+    bpy.ops.wm.save_as_mainfile(filepath=job["blend"], relative_remap=False)
     with open(job["inspection"], "w") as out:
         json.dump(found, out, indent=1)
 

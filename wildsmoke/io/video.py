@@ -158,9 +158,10 @@ def _decoded(source: str | os.PathLike, count: int):
         capture.release()
 
 
-def clip_shape(video: str | os.PathLike) -> tuple[int, int, int]:
-    """(frames, height, width px) of a video file (as its container says, without decoding) or a frame folder (its
-    first frame's size); ValueError naming it when unreadable."""
+def clip_shape(video: str | os.PathLike, count_frames: bool = False) -> tuple[int, int, int]:
+    """(frames, height, width px) of a video file or a frame folder (its first frame's size); ValueError naming it
+    when unreadable. A video's frame count is its container's estimate (no decoding; may be 0 or off), or with
+    ``count_frames`` the frames it really yields."""
     video = Path(video)
     if video.is_dir():
         files = frame_files(video)
@@ -173,7 +174,12 @@ def clip_shape(video: str | os.PathLike) -> tuple[int, int, int]:
         if not capture.isOpened():
             raise ValueError(f"{video}: cannot open as a video (corrupt or unsupported codec)")
         size = int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(capture.get(cv2.CAP_PROP_FRAME_WIDTH))
-        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), *size
+        if not count_frames:
+            return int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), *size
+        count = 0
+        while capture.grab():
+            count += 1
+        return count, *size
     finally:
         capture.release()
 

@@ -29,17 +29,19 @@ from wildsmoke.views.schedule import orbit_pose
 # Ranges the plumes, cameras and shading are drawn from (uniform unless said): wide around the suite's
 # and the views stage's own, so that a clip's smoke and camera fall inside them.
 SOURCE_RADIUS = (2.0, 4.5)  # cells
-SOURCE_RUN = (0, 40)  # frames the source has run before the first simulated frame
+SOURCE_RUN = (0, 12)  # frames the source has run before the first: with 32 frames the plume (about a cell a frame)
+#                       stays below the grid's lid (50 cells)
 DENSITY_SCALE = (0.5, 2.0)
 BUOYANCY = (0.05, 0.16)  # cells / frame^2 per unit density
 WIND = (0.0, 0.012)  # cells / frame^2
 WIND_TURN_DEG = (-120.0, 120.0)
 PITCH_DEG = (-10.0, 35.0)
 RADIUS = (1.6, 2.8)  # world units from the pivot
-FOCAL_FACTOR = (0.9, 1.8)  # focal length / image width
+FOCAL_FACTOR = (0.9, 1.8)  # focal length / image width, at most radius / MIN_FIELD_WIDTH
+MIN_FIELD_WIDTH = 1.2  # world units the image spans at the pivot: the plume (about 1 wide) stays in frame
 PIVOT_JITTER = 0.08  # world units: the smoke's place in the frame, each axis
 PIVOT_HEIGHT = (0.5, 1.0)  # the look-at point's y (the grid spans y 0 .. 1.67)
-SIGMA_SCALE = (6.0, 120.0)  # extinction per unit density, log-uniform: from thin light smoke to dense
+SIGMA_SCALE = (6.0, 80.0)  # extinction per unit density, log-uniform: the suite's light (9) to dense (80)
 AMBIENT = (0.35, 0.75)
 LIGHT = (0.15, 0.6)
 IMAGE_DTYPE = np.float16  # renders stored at 11 bits of mantissa, finer than the 8-bit video they stand for: half the bytes
@@ -112,7 +114,8 @@ def random_plume(rng: np.random.Generator, frames: int, size: int) -> SceneSpec:
 def random_camera(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """(c2w (4,4) OpenGL, K (3,3) px, pivot (3,), pitch deg, focal factor) of a camera looking at the smoke."""
     azimuth, pitch = math.radians(rng.uniform(0.0, 360.0)), rng.uniform(*PITCH_DEG)
-    radius, focal = rng.uniform(*RADIUS), rng.uniform(*FOCAL_FACTOR)
+    radius = rng.uniform(*RADIUS)
+    focal = rng.uniform(FOCAL_FACTOR[0], max(FOCAL_FACTOR[0], min(FOCAL_FACTOR[1], radius / MIN_FIELD_WIDTH)))
     pivot = np.array([0.0, rng.uniform(*PIVOT_HEIGHT), 0.0]) + rng.uniform(-PIVOT_JITTER, PIVOT_JITTER, 3)
     p = math.radians(pitch)
     position = pivot + radius * np.array([math.cos(p) * math.sin(azimuth), math.sin(p), math.cos(p) * math.cos(azimuth)])

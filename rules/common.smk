@@ -11,6 +11,7 @@ from snakemake.utils import validate
 
 from wildsmoke.cameras.model import CAMERA_BACKEND_MODULES, backend_settings
 from wildsmoke.config import (
+    PIPELINE_STAGES,
     STAGE_SECTIONS,
     SUITE_FILE,
     SUITE_STAGE_FILES,
@@ -312,13 +313,15 @@ def stage_keys(wildcards):
 def stage_logs(wildcards):
     """{stage: its log} for every stage the scene's asset, simulations, export and evaluation run, in pipeline order."""
     name = wildcards.scene
-    stages = ["ingest", "annotate"]
-    stages += ["geometry"] if camera_backend(wildcards) == "dust3r" else []
-    stages += ["masks", "cameras"]
-    stages += ["dehaze"] if smoke_type(wildcards) == "light" else []
-    stages += ["extract"]
-    stages += ["views"] if config["ablation"]["multiview"] else []
-    stages += ["physical", "visual", "asset"]
-    stages += [f"simulate_{scenario}" for scenario in scenarios(name)]
-    stages += ["export", "evaluate"]
+    runs = {
+        "geometry": camera_backend(wildcards) == "dust3r",
+        "dehaze": smoke_type(wildcards) == "light",
+        "views": config["ablation"]["multiview"],
+    }
+    stages = []
+    for stage in PIPELINE_STAGES:
+        if stage == "simulate":
+            stages += [f"simulate_{scenario}" for scenario in scenarios(name)]
+        elif runs.get(stage, True):
+            stages.append(stage)
     return {stage: f"logs/{name}/{stage}.log" for stage in stages}

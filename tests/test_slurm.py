@@ -8,21 +8,13 @@ import subprocess
 import sys
 
 from tests.conftest import REPO
+from tests.slurm_standin import option
 from tests.test_workflow import checkout
 from wildsmoke.resources import GPU_STAGES
 
 STANDIN_TOOLS = ("sbatch", "srun", "sacct", "squeue", "sinfo", "scontrol", "sacctmgr", "sshare")
 TARGET = "results/toy/export.done"
 JOB_RESOURCES = re.compile(r"^(?:rule|checkpoint) (\w+):\n(?:    .*\n)*?    resources: (.*)$", re.M)  # as Snakemake prints a job
-
-
-def _option(args: list[str], name: str) -> str | None:
-    for i, arg in enumerate(args):
-        if arg.startswith(name + "="):
-            return arg.split("=", 1)[1]
-        if arg == name:
-            return args[i + 1] if i + 1 < len(args) else None
-    return None
 
 
 def test_every_toy_job_is_submitted_with_its_declared_resources_and_the_workflow_completes(tmp_path):
@@ -47,18 +39,18 @@ def test_every_toy_job_is_submitted_with_its_declared_resources_and_the_workflow
     assert len({job["id"] for job in jobs}) == len(jobs)
     by_rule = {}
     for job in jobs:
-        rule = re.fullmatch(r"rule_(\w+?)(?:_wildcards_.*)?", _option(job["args"], "--comment")).group(1)
+        rule = re.fullmatch(r"rule_(\w+?)(?:_wildcards_.*)?", option(job["args"], "--comment")).group(1)
         by_rule.setdefault(rule, []).append(job["args"])
     expected = {"ingest", "annotate", "geometry", "masks", "dehaze", "extract", "cameras", "views", "physical", "visual"}
     assert expected | {"asset", "simulate", "export"} <= set(by_rule), sorted(by_rule)
     assert sorted(by_rule) == sorted(declared) and len(by_rule["simulate"]) == 2
     for rule, submissions in by_rule.items():
         for args in submissions:
-            assert any(_option(args, "-t") == d["runtime"] and _option(args, "--mem") == d["mem_mb"] for d in declared[rule])
-            assert int(_option(args, "-t")) >= 10 and int(_option(args, "--mem")) >= 1000
-            gpus = _option(args, "--gpus")
+            assert any(option(args, "-t") == d["runtime"] and option(args, "--mem") == d["mem_mb"] for d in declared[rule])
+            assert int(option(args, "-t")) >= 10 and int(option(args, "--mem")) >= 1000
+            gpus = option(args, "--gpus")
             assert (gpus == "1") == (rule in GPU_STAGES), (rule, args)
             if rule not in GPU_STAGES:
-                assert _option(args, "--cpus-per-task") is not None
+                assert option(args, "--cpus-per-task") is not None
     for job in jobs:
         assert (tmp_path / f"submitted.jsonl.{job['id']}.status").read_text() == "0"

@@ -242,21 +242,6 @@ def inspect(path: Path) -> str:
     return "\n".join([f"{path}"] + head + lines)
 
 
-STAGES = (  # the paper's order, for status
-    "ingest",
-    "annotate",
-    "geometry",
-    "masks",
-    "dehaze",
-    "extract",
-    "cameras",
-    "views",
-    "physical",
-    "visual",
-    "asset",
-    "simulate",
-    "export",
-)
 SCENE_FOLDER = Path("scenes")  # where ``wildsmoke new`` writes NAME.yaml, beside config.yaml
 TRAIN_SHARE = 0.89  # frames.train = round(TRAIN_SHARE * frames.total): the rest are future frames (the paper's split)
 STATUS_TARGET = "results/{name}/export.done"  # the asset, its simulations and their export
@@ -379,7 +364,9 @@ def scene_status(args) -> str:
         tail = "\n".join(run.stderr.strip().splitlines()[-5:])
         raise ValueError(f"scene {args.name}: snakemake cannot plan {STATUS_TARGET.format(name=args.name)}:\n{tail}")
     states = stage_status(run.stdout, running_outputs(Path.cwd()))
-    order = sorted(states, key=lambda rule: STAGES.index(rule) if rule in STAGES else len(STAGES))
+    from wildsmoke.config import PIPELINE_STAGES
+
+    order = sorted(states, key=lambda rule: PIPELINE_STAGES.index(rule) if rule in PIPELINE_STAGES else len(PIPELINE_STAGES))
     width = max(map(len, states), default=5)
     lines = [f"{'stage':<{width}}  state"] + [f"{rule:<{width}}  {states[rule]}" for rule in order]
     return "\n".join(lines)

@@ -234,6 +234,22 @@ STAGE_SECTIONS = (
     "asset",
     "evaluate",
 )
+PIPELINE_STAGES = (  # the rules of one scene, in the order they run (simulate: one job a scenario)
+    "ingest",
+    "annotate",
+    "geometry",
+    "masks",
+    "cameras",
+    "dehaze",
+    "extract",
+    "views",
+    "physical",
+    "visual",
+    "asset",
+    "simulate",
+    "export",
+    "evaluate",
+)
 SCENE_CHOICES = ("preset", "settings")  # what a suite entry passes on to its scene
 
 

@@ -8,7 +8,7 @@ import pytest
 from tests.test_workflow import checkout, planned, snakemake
 from wildsmoke.io.h5 import read_attrs, read_h5
 from wildsmoke.suite.synthetic import SceneSpec, simulate_density
-from wildsmoke.views.prior_data import PriorDataConfig, make_samples
+from wildsmoke.views.prior_data import SMOKE_POINTS, PriorDataConfig, builtin_views, make_samples
 
 TINY = PriorDataConfig(plumes=2, frames=6, samples_per_plume=2, size=24, offsets=(-20.0, 0.0, 25.0), seed=3)
 
@@ -25,6 +25,8 @@ def test_shapes_ranges_and_no_nan(samples):
     assert samples.c2w.shape == (n, 4, 4) and samples.k.shape == (n, 3, 3) and np.array_equal(samples.offsets, TINY.offsets)
     for image in (samples.input_smoke, samples.input_alpha, samples.view_smoke, samples.view_alpha):
         assert np.isfinite(image).all() and image.min() >= 0 and image.max() <= 1
+    assert samples.pivot.shape == (n, 3) and samples.points.shape == (n, SMOKE_POINTS, 3)
+    assert np.allclose(samples.points.mean(1), samples.pivot, atol=0.15)  # drawn by density about its centroid
     assert np.array_equal(samples.plume, [0, 0, 1, 1]) and ((samples.frame >= 1) & (samples.frame <= TINY.frames - 2)).all()
     assert (samples.input_alpha[:, 1].reshape(n, -1).max(1) > 0.05).all()  # every sample sees smoke
 
@@ -40,6 +42,15 @@ def test_the_view_at_offset_zero_is_the_input_frame_and_others_differ(samples):
 def test_neighbouring_frames_are_close_but_not_equal(samples):
     step = np.abs(samples.input_alpha[:, 2].astype(np.float64) - samples.input_alpha[:, 1]).mean()
     assert 0 < step < 0.5 * samples.input_alpha[:, 1].astype(np.float64).mean()
+
+
+def test_the_builtin_baseline_gives_bounded_views_of_every_sample(samples):
+    smoke, alpha = builtin_views(samples)
+    assert smoke.shape == alpha.shape == samples.view_smoke.shape
+    assert np.isfinite(smoke).all() and smoke.min() >= 0 and alpha.max() <= 1
+    at_zero = list(TINY.offsets).index(0.0)
+    error = np.abs(alpha[:, at_zero] - samples.input_alpha[:, 1].astype(np.float32)).mean()
+    assert error < 0.05  # offset 0 lifts the frame back onto itself, up to its depth blur
 
 
 def test_seeded(samples):

@@ -4,12 +4,13 @@ prior of our own). Pure numerics, seeded.
 Each plume is a :class:`~wildsmoke.suite.synthetic.SceneSpec` drawn at random (sources, buoyancy,
 wind and its turn, turbulence through the solver's seeded field, how long the source has run,
 density scale, light or dense) and simulated by :func:`~wildsmoke.suite.synthetic.simulate_density`.
-Each sample picks a frame and a camera at random (orbit azimuth, pitch, radius, focal, the smoke's
-place in the frame) and a shading (ambient, top light and its self-shadowing, extinction), and
+Each sample picks a frame and a camera at random (azimuth, pitch and radius about the smoke's
+centroid, focal, the smoke's place in the frame) and a shading (ambient, top light and its self-shadowing, extinction), and
 renders with :func:`~wildsmoke.render.volume.render_density`: the frame and its two neighbours at
 that camera (the input, and what temporal consistency is measured on), and the frame at that
-camera turned about the pivot by each azimuth offset (the views to predict), as
-:func:`~wildsmoke.views.schedule.orbit_pose` turns the views stage's cameras.
+camera turned about the smoke's centroid by each azimuth offset (the views to predict), as
+:func:`~wildsmoke.views.schedule.orbit_pose` turns the views stage's cameras about the centre of
+the smoke points; SMOKE_POINTS such points, drawn by density, come with each sample.
 No scored scene (toy, the development scenes, real footage) or its ground truth is used.
 """
 
@@ -36,11 +37,12 @@ BUOYANCY = (0.05, 0.16)  # cells / frame^2 per unit density
 WIND = (0.0, 0.012)  # cells / frame^2
 WIND_TURN_DEG = (-120.0, 120.0)
 PITCH_DEG = (-10.0, 35.0)
-RADIUS = (1.6, 2.8)  # world units from the pivot
+RADIUS = (1.6, 2.8)  # world units from the smoke's centroid
 FOCAL_FACTOR = (0.9, 1.8)  # focal length / image width, at most radius / MIN_FIELD_WIDTH
-MIN_FIELD_WIDTH = 1.2  # world units the image spans at the pivot: the plume (about 1 wide) stays in frame
-PIVOT_JITTER = 0.08  # world units: the smoke's place in the frame, each axis
-PIVOT_HEIGHT = (0.5, 1.0)  # the look-at point's y (the grid spans y 0 .. 1.67)
+MIN_FIELD_WIDTH = 1.2  # world units the image spans at the centroid: the plume (about 1 wide) stays in frame
+LOOK_JITTER = 0.08  # world units, each axis: the look-at point about the smoke's centroid (its place in the frame)
+SMOKE_POINTS = 200  # smoke points a sample carries (the cameras stage gives 100-300): cells drawn by density
+DENSITY_FLOOR = 1e-12  # a frame whose density sums below this has no centroid: the grid's centre stands in
 SIGMA_SCALE = (6.0, 80.0)  # extinction per unit density, log-uniform: the suite's light (9) to dense (80)
 AMBIENT = (0.35, 0.75)
 LIGHT = (0.15, 0.6)
@@ -74,8 +76,9 @@ class PriorSamples:
     """Rendered training pairs, N = plumes x samples_per_plume, V offsets, S px.
 
     ``input_smoke``, ``input_alpha`` (N,3,S,S) IMAGE_DTYPE: frames t-1, t, t+1 at the input camera;
-    ``view_smoke``, ``view_alpha`` (N,V,S,S): frame t at the camera turned by each of ``offsets``
-    (V,) deg; ``c2w`` (N,4,4) OpenGL, ``k`` (N,3,3) px, ``pitch_deg`` (N,), ``focal_factor`` (N,)
+    ``view_smoke``, ``view_alpha`` (N,V,S,S): frame t at the camera turned about ``pivot`` (N,3) (the
+    smoke's centroid, world units) by each of ``offsets`` (V,) deg; ``points`` (N,P,3) smoke points of
+    frame t; ``c2w`` (N,4,4) OpenGL, ``k`` (N,3,3) px, ``pitch_deg`` (N,), ``focal_factor`` (N,)
     (focal / S), ``sigma_scale`` (N,), ``plume`` (N,) the plume index, ``frame`` (N,) t.
     """
 
@@ -84,6 +87,8 @@ class PriorSamples:
     view_smoke: np.ndarray
     view_alpha: np.ndarray
     offsets: np.ndarray
+    pivot: np.ndarray
+    points: np.ndarray
     c2w: np.ndarray
     k: np.ndarray
     pitch_deg: np.ndarray
@@ -111,16 +116,30 @@ def random_plume(rng: np.random.Generator, frames: int, size: int) -> SceneSpec:
     )
 
 
-def random_camera(rng: np.random.Generator, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-    """(c2w (4,4) OpenGL, K (3,3) px, pivot (3,), pitch deg, focal factor) of a camera looking at the smoke."""
+def random_camera(rng: np.random.Generator, size: int, pivot: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(c2w (4,4) OpenGL, K (3,3) px, pitch deg, focal factor) of a camera on a sphere about ``pivot`` (3,), looking at
+    a point near it."""
     azimuth, pitch = math.radians(rng.uniform(0.0, 360.0)), rng.uniform(*PITCH_DEG)
     radius = rng.uniform(*RADIUS)
     focal = rng.uniform(FOCAL_FACTOR[0], max(FOCAL_FACTOR[0], min(FOCAL_FACTOR[1], radius / MIN_FIELD_WIDTH)))
-    pivot = np.array([0.0, rng.uniform(*PIVOT_HEIGHT), 0.0]) + rng.uniform(-PIVOT_JITTER, PIVOT_JITTER, 3)
     p = math.radians(pitch)
     position = pivot + radius * np.array([math.cos(p) * math.sin(azimuth), math.sin(p), math.cos(p) * math.cos(azimuth)])
     k = np.array([[focal * size, 0.0, size / 2.0], [0.0, focal * size, size / 2.0], [0.0, 0.0, 1.0]])
-    return look_at(position, pivot), k, pivot, float(pitch), float(focal)
+    return look_at(position, pivot + rng.uniform(-LOOK_JITTER, LOOK_JITTER, 3)), k, float(pitch), float(focal)
+
+
+def smoke_points(density: np.ndarray, rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid (3,), ``count`` points (count,3)) of one frame's density (X,Y,Z), world units: cell centres drawn
+    with probability by density (the grid's centre and its cells uniformly for an empty frame)."""
+    weights = np.asarray(density, np.float64).ravel()
+    total = weights.sum()
+    if total < DENSITY_FLOOR:
+        weights, total = np.ones_like(weights), float(weights.size)
+    cells = np.stack(np.unravel_index(np.arange(weights.size), density.shape), axis=1)
+    centres = GRID_LO + (cells + 0.5) * VOXEL
+    centroid = (centres * weights[:, None]).sum(0) / total
+    drawn = rng.choice(weights.size, size=count, p=weights / total)
+    return centroid, centres[drawn] + rng.uniform(-0.5, 0.5, (count, 3)) * VOXEL
 
 
 def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | None = None) -> PriorSamples:
@@ -133,7 +152,8 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
         density = simulate_density(spec, np.random.default_rng(spec.seed))
         for _ in range(config.samples_per_plume):
             t = int(rng.integers(1, config.frames - 1))
-            c2w, k, pivot, pitch, focal = random_camera(rng, size)
+            pivot, points = smoke_points(density[t], rng, SMOKE_POINTS)
+            c2w, k, pitch, focal = random_camera(rng, size, pivot)
             sigma = float(math.exp(rng.uniform(*np.log(SIGMA_SCALE))))
             shading = {"ambient": float(rng.uniform(*AMBIENT)), "light": float(rng.uniform(*LIGHT))}
             inputs = [render_density(density[s], GRID_LO, VOXEL, sigma, c2w, k, size, size, **shading) for s in (t - 1, t, t + 1)]
@@ -145,8 +165,9 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
             out["input_alpha"].append(np.stack([a for _, a in inputs]))
             out["view_smoke"].append(np.stack([s for s, _ in views]))
             out["view_alpha"].append(np.stack([a for _, a in views]))
-            for name, value in (("c2w", c2w), ("k", k), ("pitch_deg", pitch), ("focal_factor", focal)):
+            for name, value in (("pivot", pivot), ("points", points), ("c2w", c2w), ("k", k), ("pitch_deg", pitch)):
                 out[name].append(value)
+            out["focal_factor"].append(focal)
             out["sigma_scale"].append(sigma)
             out["plume"].append(plume)
             out["frame"].append(t)
@@ -156,3 +177,25 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
     for name in ("input_smoke", "input_alpha", "view_smoke", "view_alpha"):
         arrays[name] = arrays[name].astype(IMAGE_DTYPE)
     return PriorSamples(offsets=offsets, **arrays)
+
+
+def builtin_views(samples: PriorSamples) -> tuple[np.ndarray, np.ndarray]:
+    """The built-in generator's views of each sample's frame t at ``samples.offsets`` about the centre of its smoke
+    points (as the views stage runs it) -> (smoke, alpha) (N,V,S,S) float32: the baseline a learned prior must beat."""
+    from wildsmoke.views.lift import builtin
+    from wildsmoke.views.schedule import ViewsConfig
+
+    config = ViewsConfig(offsets=tuple(float(a) for a in samples.offsets))
+    smoke, alpha = [], []
+    for i in range(len(samples.plume)):
+        views = builtin(
+            samples.input_smoke[i, 1:2],
+            samples.input_alpha[i, 1:2],
+            samples.c2w[i : i + 1],
+            samples.k[i],
+            samples.points[i],
+            config,
+        )
+        smoke.append(views.images[0])
+        alpha.append(views.alpha[0])
+    return np.asarray(smoke, np.float32), np.asarray(alpha, np.float32)

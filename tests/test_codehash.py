@@ -79,16 +79,18 @@ def test_an_edit_to_the_structure_from_motion_reruns_only_the_cameras_stage(part
 
 def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
     assert stages_covering("render/volume.py") == {
-        "blender",
+        "blender",  # its silhouettes
         "evaluate_views",
+        "prior_data",  # renders the plumes it simulates
         "simulate",
         "synthesize",
-    }  # blender: its silhouettes
+    }
 
 
-def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generator():
-    """On a user's clip that is simulate, then export through its outputs; synthesize makes the suite's scenes."""
-    assert stages_covering("simulate/") == {"simulate", "synthesize"}
+def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generators():
+    """On a user's clip that is simulate, then export through its outputs; synthesize makes the suite's scenes,
+    prior_data the view prior's training plumes."""
+    assert stages_covering("simulate/") == {"prior_data", "simulate", "synthesize"}
 
 
 def test_the_geometry_stage_covers_only_the_dust3r_import():

@@ -21,8 +21,7 @@ BLENDER_ENV = "BLENDER"  # the Blender executable, when not ``blender`` on PATH
 SCENE_SCRIPT = Path(__file__).with_name("blender_scene.py")
 Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # (x, y, z) -> (x, -z, y)
 SENSOR_WIDTH_MM = 36.0
-PEAK_OPTICAL_DEPTH = 3.0  # the material's extinction makes the densest column of the first frame this deep
-DEPTH_FLOOR = 1e-8  # an empty first frame is given this column depth instead of 0
+PEAK_OPTICAL_DEPTH = 3.0  # the material's extinction makes the first frame's densest column (along y) this deep
 SILHOUETTE_ALPHA = 0.1  # a pixel is smoke where the opacity exceeds this
 PIXEL_FLOOR = 1  # the union of two silhouettes counts at least this many pixels (empty: IoU 0)
 
@@ -45,13 +44,6 @@ def blender_cameras(c2w: np.ndarray, k: np.ndarray, width: int, height: int) -> 
             }
         )
     return cameras
-
-
-def material_extinction(density: np.ndarray, voxel: float) -> float:
-    """Extinction per unit density (1 / world unit) that makes the densest column of ``density`` (X,Y,Z)
-    PEAK_OPTICAL_DEPTH deep along y (cells of ``voxel`` world units)."""
-    column = float(np.asarray(density, np.float64).sum(axis=1).max()) * voxel
-    return PEAK_OPTICAL_DEPTH / max(column, DEPTH_FLOOR)
 
 
 def silhouette_iou(alpha: np.ndarray, other: np.ndarray) -> float:
@@ -142,19 +134,19 @@ def build_scene(
     ``grid``: the asset's :class:`~wildsmoke.io.asset.Grid`; ``cameras`` its AssetCameras;
     ``input_frames`` (T,H,W,3) in [0,1]; ``sequences`` {name: {first_file, saved_file, files, frame_start
     (Blender frame), frames_per_file}} (:func:`scene_job`), ``reconstruction`` among them (the one rendered).
-    Returns (report, preview
-    (rows, 3 panels) RGB in [0,1]): the report holds what Blender read back and, per rendered
-    frame, the IoU of the Cycles silhouette with :func:`render_density`'s at the same extinction.
+    Returns (report, preview (rows, 3 panels) RGB in [0,1]): the report holds what Blender read back and,
+    per rendered frame, the IoU of the Cycles silhouette with :func:`render_density`'s at the same extinction.
     """
     import cv2
 
-    from wildsmoke.render.volume import render_density
+    from wildsmoke.core.geometry import scale_intrinsics
+    from wildsmoke.render.volume import column_extinction, render_density
 
     folder = Path(folder)
     (folder / "renders").mkdir(parents=True, exist_ok=True)
     scale = PREVIEW_LONG_SIDE / max(cameras.width, cameras.height)
     size = max(1, round(cameras.width * scale)), max(1, round(cameras.height * scale))
-    extinction = material_extinction(grid.density[0], grid.voxel_size)
+    extinction = column_extinction(np.asarray(grid.density[0], np.float64), grid.voxel_size, PEAK_OPTICAL_DEPTH, axis=1)
     frames = len(grid.density)
     shown = sorted({0, (frames - 1) // 2, frames - 1})[:PREVIEW_FRAMES]
     volumes = [{"name": name, **entry, "render": name == "reconstruction"} for name, entry in sequences.items()]
@@ -170,7 +162,7 @@ def build_scene(
         threads,
     )
     found = run_blender(job, folder, blender)
-    k_scale = np.diag([size[0] / cameras.width, size[1] / cameras.height, 1.0])
+    k_render = scale_intrinsics(np.asarray(cameras.K, np.float64), (cameras.height, cameras.width), (size[1], size[0]))
     rows, overlap = [], {}
     for t in shown:
         rendered = cv2.imread(f"{job['renders']}/frame_{t + 1:04d}.png", cv2.IMREAD_UNCHANGED)
@@ -178,7 +170,7 @@ def build_scene(
             raise RuntimeError(f"{job['renders']}/frame_{t + 1:04d}.png: Blender's render is missing or not RGBA {size}")
         rgba = rendered[..., [2, 1, 0, 3]].astype(np.float32) / 255.0
         _, ours = render_density(
-            grid.density[t], grid.origin, grid.voxel_size, extinction, cameras.c2w[t], k_scale @ cameras.K[t], size[1], size[0]
+            grid.density[t], grid.origin, grid.voxel_size, extinction, cameras.c2w[t], k_render[t], size[1], size[0]
         )
         overlap[t] = silhouette_iou(rgba[..., 3], ours)
         frame = cv2.resize(np.asarray(input_frames[t], np.float32), size, interpolation=cv2.INTER_AREA)

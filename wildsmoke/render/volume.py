@@ -16,6 +16,9 @@ from wildsmoke.core.geometry import camera_rays_gl, pixel_centres
 # Ray-direction components smaller than this are treated as parallel to a box face.
 DIRECTION_FLOOR = 1e-12
 
+# A density with no column deeper than this (world units x density) is given this depth instead.
+COLUMN_DEPTH_FLOOR = 1e-8
+
 # Rays x samples per chunk of the ray marcher: bounds its memory to about 200 MB.
 MARCH_CHUNK = 1 << 21
 
@@ -29,6 +32,14 @@ SHADING_AMBIENT = 0.600
 # ---------------------------------------------------------------------------------------------
 # Ground-truth renderer
 # ---------------------------------------------------------------------------------------------
+def column_extinction(density: np.ndarray, voxel: float, optical_depth: float, axis: int) -> float:
+    """Extinction per unit density (1 / world unit) that makes the densest column of ``density`` (X,Y,Z) along
+    grid ``axis`` ``optical_depth`` deep (cells of ``voxel`` world units, summed in density's own dtype; an empty
+    density as COLUMN_DEPTH_FLOOR deep)."""
+    column = float(np.asarray(density).sum(axis=axis).max()) * voxel
+    return optical_depth / max(column, COLUMN_DEPTH_FLOOR)
+
+
 def light_transmittance(density: np.ndarray, voxel: float, sigma_scale: float) -> np.ndarray:
     """Transmittance (X,Y,Z) from each cell centre straight up (+y, grid axis 1) out of the grid."""
     tau = np.asarray(density, np.float64)[:, ::-1, :] * (voxel * sigma_scale)

@@ -8,14 +8,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from wildsmoke.core.geometry import scale_intrinsics
 from wildsmoke.core.preview import letterbox, strip
-from wildsmoke.render.volume import render_density
+from wildsmoke.render.volume import column_extinction, render_density
 from wildsmoke.simulate.scenarios import Scenario, top_view
 
 PREVIEW_FRAMES = 48  # states shown in each MP4
 PREVIEW_LONG_SIDE = 256  # px of the camera render's long side
-PREVIEW_PEAK_OPTICAL_DEPTH = 3.0  # the start state's densest column is this opaque in the preview
-DEPTH_FLOOR = 1e-8  # an empty start state renders with this column depth instead of 0
+PREVIEW_PEAK_OPTICAL_DEPTH = 3.0  # the start state's densest column (along z) is this opaque in the preview
 BRIGHTNESS_FLOOR = 1e-6  # camera renders are divided by their maximum, floored here (an empty render stays black)
 
 
@@ -38,9 +38,8 @@ def camera_previews(
     """
     scale = PREVIEW_LONG_SIDE / max(width, height)
     size = max(1, round(width * scale)), max(1, round(height * scale))
-    k_preview = np.diag([size[0] / width, size[1] / height, 1.0]) @ k
-    column = float(density[0].sum(axis=2).max()) * voxel
-    sigma = PREVIEW_PEAK_OPTICAL_DEPTH / max(column, DEPTH_FLOOR)
+    k_preview = scale_intrinsics(np.asarray(k, np.float64), (height, width), (size[1], size[0]))
+    sigma = column_extinction(density[0], voxel, PREVIEW_PEAK_OPTICAL_DEPTH, axis=2)
     renders = []
     for s in shown:
         renders.append(render_density(density[s], origin, voxel, sigma, c2w, k_preview, size[1], size[0])[0])

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from wildsmoke.core.geometry import umeyama
+from wildsmoke.core.geometry import scale_intrinsics, umeyama
 from wildsmoke.render.volume import fit_shading, render_density
 from wildsmoke.views.scores import view_scores
 
@@ -38,7 +38,7 @@ def evaluate_views(
     gt_c2w, density = gt["c2w"], gt["density"].astype(np.float32)
     grid_lo, voxel, sigma_scale = gt["grid_lo"], float(gt["voxel"]), float(gt["sigma_scale"])
     gt_height, gt_width = gt["video"].shape[1:3]
-    gt_k = np.diag([width / gt_width, height / gt_height, 1.0]) @ gt["K"].astype(np.float64)
+    gt_k = scale_intrinsics(gt["K"].astype(np.float64), (gt_height, gt_width), (height, width))
     scale, rotation, translation = umeyama(c2w[:, :3, 3], gt_c2w[:, :3, 3])
 
     def to_gt(pose: np.ndarray) -> np.ndarray:

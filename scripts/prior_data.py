@@ -15,9 +15,7 @@ from wildsmoke.views.prior_data import PriorDataConfig, make_samples
 PREVIEW_SAMPLES = 4  # rows of the preview: input frame t, then the views at each offset
 
 log = start(snakemake.log[0], "prior_data", snakemake.output, snakemake.threads)
-settings = dict(snakemake.params.settings)
-settings["offsets"] = tuple(float(v) for v in settings.get("offsets", PriorDataConfig().offsets))
-config = stage_config(PriorDataConfig, settings, "prior")
+config = stage_config(PriorDataConfig, snakemake.params.settings, "prior")
 with progress(config.plumes, "simulating and rendering plumes") as bar:
     samples = make_samples(config, progress=bar.update)
 arrays = {field.name: getattr(samples, field.name) for field in dataclasses.fields(samples)}

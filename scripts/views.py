@@ -13,10 +13,7 @@ from wildsmoke.views.sv4d import import_clips
 
 log = start(snakemake.log[0], "views", snakemake.output, snakemake.threads)
 
-settings = dict(snakemake.params.settings)
-if "offsets" in settings:
-    settings["offsets"] = tuple(float(v) for v in settings["offsets"])
-config = stage_config(ViewsConfig, settings, "views")
+config = stage_config(ViewsConfig, snakemake.params.settings, "views")
 smoke, alpha = read_h5(snakemake.input.smoke, "smoke", "alpha")
 c2w, K = read_h5(snakemake.input.cameras, "c2w", "K")
 points, frame_points = read_points(snakemake.input.points)  # frame_points: each frame's own, where the backend measured them

@@ -270,3 +270,12 @@ def test_each_tradeoff_point_is_a_copy_of_each_base_scene_with_its_settings(conf
     del config["scenes"]["toy"]["gt"]
     with pytest.raises(ConfigError, match=r"tradeoff\.scenes: 'toy' has no `gt`"):
         add_tradeoff_scenes(config)
+
+
+def test_a_yaml_list_for_a_tuple_setting_becomes_that_tuple():
+    from wildsmoke.config import stage_config
+    from wildsmoke.views.schedule import ViewsConfig
+
+    config = stage_config(ViewsConfig, {"offsets": [-20, 15.5]}, "views")
+    assert config.offsets == (-20.0, 15.5) and all(type(v) is float for v in config.offsets)
+    assert stage_config(ViewsConfig, {}, "views").offsets == ViewsConfig().offsets

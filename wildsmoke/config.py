@@ -8,6 +8,7 @@ import copy
 import dataclasses
 import math
 import os
+import typing
 
 import jsonschema
 import yaml
@@ -142,12 +143,21 @@ def check_scenes(config: dict) -> None:
 
 
 def stage_config(cls, section: dict, key: str):
-    """Build the frozen dataclass ``cls`` from config section ``key``; unknown keys are errors."""
+    """Build the frozen dataclass ``cls`` from config section ``key``; unknown keys are errors. A list (as YAML
+    gives it) for a ``tuple[X, ...]`` setting becomes that tuple of X (the schema has checked its items)."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(section) - set(fields))
     if unknown:
         raise ConfigError(f"config: {key}.{unknown[0]} is not a setting of {key}; allowed: {', '.join(fields)}")
-    return cls(**section)
+    hints = typing.get_type_hints(cls)
+    return cls(**{name: _as_declared(hints[name], value) for name, value in section.items()})
+
+
+def _as_declared(hint, value):
+    """``value`` as the setting's declared type where YAML cannot say it: a list for a ``tuple[X, ...]``."""
+    if typing.get_origin(hint) is tuple and isinstance(value, list):
+        return tuple(typing.get_args(hint)[0](item) for item in value)
+    return value
 
 
 def stage_configs(section: dict, key: str, cls, sub_key: str, sub_cls) -> tuple:

@@ -161,16 +161,23 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
                 render_density(density[t], GRID_LO, VOXEL, sigma, orbit_pose(c2w, pivot, float(a)), k, size, size, **shading)
                 for a in offsets
             ]
-            out["input_smoke"].append(np.stack([s for s, _ in inputs]))
-            out["input_alpha"].append(np.stack([a for _, a in inputs]))
-            out["view_smoke"].append(np.stack([s for s, _ in views]))
-            out["view_alpha"].append(np.stack([a for _, a in views]))
-            for name, value in (("pivot", pivot), ("points", points), ("c2w", c2w), ("k", k), ("pitch_deg", pitch)):
+            sample = {
+                "input_smoke": np.stack([s for s, _ in inputs]),
+                "input_alpha": np.stack([a for _, a in inputs]),
+                "view_smoke": np.stack([s for s, _ in views]),
+                "view_alpha": np.stack([a for _, a in views]),
+                "pivot": pivot,
+                "points": points,
+                "c2w": c2w,
+                "k": k,
+                "pitch_deg": pitch,
+                "focal_factor": focal,
+                "sigma_scale": sigma,
+                "plume": plume,
+                "frame": t,
+            }
+            for name, value in sample.items():
                 out[name].append(value)
-            out["focal_factor"].append(focal)
-            out["sigma_scale"].append(sigma)
-            out["plume"].append(plume)
-            out["frame"].append(t)
         if progress is not None:
             progress(1)
     arrays = {name: np.asarray(values) for name, values in out.items()}

@@ -249,22 +249,23 @@ STATUS_TARGET = "results/{name}/export.done"  # the asset, its simulations and t
 
 def _as_given(path: Path) -> str:
     """``path`` relative to the working directory when it is inside it (the workflow's root), else absolute."""
-    resolved = path.resolve()
-    return str(resolved.relative_to(Path.cwd().resolve())) if resolved.is_relative_to(Path.cwd().resolve()) else str(resolved)
+    resolved, root = path.resolve(), Path.cwd().resolve()
+    return str(resolved.relative_to(root)) if resolved.is_relative_to(root) else str(resolved)
 
 
-def new_scene(args) -> str:
-    """Write the scene file of ``wildsmoke new`` after validating it as the workflow would; return the command that builds it."""
+def new_scene(args) -> tuple[Path, str]:
+    """Write the scene file of ``wildsmoke new`` after validating it as the workflow would -> (the file, the command
+    that builds it)."""
     import yaml
 
+    from wildsmoke.clean.annotate import working_box
     from wildsmoke.config import ConfigError, check_scenes, schema_errors
     from wildsmoke.io.atomic import atomic_path
+    from wildsmoke.io.video import clip_shape
 
     video = Path(args.video)
     if not video.exists():
         raise ValueError(f"{video}: no such video file or frame folder")
-    from wildsmoke.io.video import clip_shape
-
     count, height, width = clip_shape(video, count_frames=True)
     total = args.frames or count
     if not 2 <= total <= count:
@@ -272,8 +273,6 @@ def new_scene(args) -> str:
     frames = {"total": total, "train": args.train or round(TRAIN_SHARE * total)}
     scene = {"video": _as_given(video), "smoke": args.smoke, "frames": frames}
     if args.box is not None:
-        from wildsmoke.clean.annotate import working_box
-
         _, note = working_box(args.box, (height, width), (height, width), "--box")  # refuses a box outside the frame
         if note:
             print(f"wildsmoke: {note}", file=sys.stderr)
@@ -285,15 +284,11 @@ def new_scene(args) -> str:
     if args.dust3r is not None:
         scene["dust3r"] = _as_given(Path(args.dust3r))
     config = {"scenes": {args.name: scene}}
-    root = Path(__file__).resolve().parent.parent
-    shipped = yaml.safe_load((root / "config.yaml").read_text()).get("scenes", {}) if (root / "config.yaml").exists() else {}
-    if args.name in shipped:
-        raise ValueError(
-            f"scene {args.name!r} is in {root / 'config.yaml'} already (--configfile would merge the two); choose another name"
-        )
-    schema = root / "schemas" / "config.schema.yaml"
+    workflow_config = Path("config.yaml")  # the workflow's own, in the folder snakemake runs in
+    if workflow_config.exists() and args.name in (yaml.safe_load(workflow_config.read_text()) or {}).get("scenes", {}):
+        raise ValueError(f"scene {args.name!r} is in config.yaml already (--configfile would merge the two); choose another name")
     try:
-        schema_errors(config, schema)
+        schema_errors(config, Path(__file__).resolve().parent.parent / "schemas" / "config.schema.yaml")
         check_scenes(config)
     except ConfigError as error:
         raise ValueError(str(error)) from None
@@ -304,7 +299,7 @@ def new_scene(args) -> str:
     with atomic_path(out) as tmp:
         header = f"# wildsmoke new {args.name}: one clip, merged over config.yaml by --configfile\n"
         Path(tmp).write_text(header + yaml.safe_dump(config, sort_keys=False))
-    return f"snakemake --cores 2 results/{args.name}/asset.h5 --configfile {out}"
+    return out, f"snakemake --cores 2 results/{args.name}/asset.h5 --configfile {out}"
 
 
 def stage_status(summary: str, running: set[str]) -> dict[str, str]:
@@ -355,6 +350,8 @@ def scene_status(args) -> str:
     """``wildsmoke status``: each stage of scene ``args.name`` towards its export, as Snakemake sees it now."""
     import subprocess
 
+    from wildsmoke.config import PIPELINE_STAGES
+
     scene_file = SCENE_FOLDER / f"{args.name}.yaml"
     configs = args.configfile or ([str(scene_file)] if scene_file.exists() else [])
     command = [sys.executable, "-m", "snakemake", "--summary", "--nolock", STATUS_TARGET.format(name=args.name)]
@@ -364,8 +361,6 @@ def scene_status(args) -> str:
         tail = "\n".join(run.stderr.strip().splitlines()[-5:])
         raise ValueError(f"scene {args.name}: snakemake cannot plan {STATUS_TARGET.format(name=args.name)}:\n{tail}")
     states = stage_status(run.stdout, running_outputs(Path.cwd()))
-    from wildsmoke.config import PIPELINE_STAGES
-
     order = sorted(states, key=lambda rule: PIPELINE_STAGES.index(rule) if rule in PIPELINE_STAGES else len(PIPELINE_STAGES))
     width = max(map(len, states), default=5)
     lines = [f"{'stage':<{width}}  state"] + [f"{rule:<{width}}  {states[rule]}" for rule in order]
@@ -398,8 +393,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "inspect":
             print(inspect(args.file))
         elif args.command == "new":
-            command = new_scene(args)
-            print(f"wrote {args.out or SCENE_FOLDER / (args.name + '.yaml')}; build the asset with:\n    {command}")
+            out, command = new_scene(args)
+            print(f"wrote {out}; build the asset with:\n    {command}")
         else:
             print(scene_status(args))
     except ValueError as error:

@@ -14,8 +14,8 @@ rule ablation:
         "logs/{scene}/ablation.log",
     threads: 1
     resources:
-        mem_mb=job_memory("ablation"),
-        runtime=job_runtime("ablation"),
+        mem_mb=job_resource("ablation", "mem_mb"),
+        runtime=job_resource("ablation", "runtime"),
     params:
         physical=stage_settings("physical"),
         visual=stage_settings("visual"),

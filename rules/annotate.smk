@@ -16,8 +16,8 @@ rule annotate:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("annotate"),
-        runtime=job_runtime("annotate"),
+        mem_mb=job_resource("annotate", "mem_mb"),
+        runtime=job_resource("annotate", "runtime"),
     params:
         box=lambda w: scene(w).get("box"),
         reference_frame=annotated_frame,

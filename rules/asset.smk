@@ -12,8 +12,8 @@ rule asset:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("asset"),
-        runtime=job_runtime("asset"),
+        mem_mb=job_resource("asset", "mem_mb"),
+        runtime=job_resource("asset", "runtime"),
     params:
         settings=stage_settings("asset"),
         train=lambda w: frame_counts(w)[0],

@@ -15,8 +15,8 @@ rule cameras:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("cameras"),
-        runtime=job_runtime("cameras"),
+        mem_mb=job_resource("cameras", "mem_mb"),
+        runtime=job_resource("cameras", "runtime"),
     params:
         backend=camera_backend,
         video_name=transforms_video_name,

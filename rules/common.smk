@@ -107,14 +107,10 @@ def clip_size(wildcards):
     return SCENES[name]["frames"]["total"], min(cap, source_long_side(SCENES[name]["video"]) or cap)
 
 
-def job_memory(stage):
-    """Resource function: the MB a job of ``stage`` asks for (wildsmoke/resources.py), more on each retry."""
-    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)["mem_mb"]
-
-
-def job_runtime(stage):
-    """Resource function: the minutes a job of ``stage`` asks for (wildsmoke/resources.py), more on each retry."""
-    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)["runtime"]
+def job_resource(stage, name):
+    """Resource function: what a job of ``stage`` asks for as ``name`` (mem_mb: MB, runtime: minutes;
+    wildsmoke/resources.py), more on each retry."""
+    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)[name]
 
 
 def checked(path):

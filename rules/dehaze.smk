@@ -22,8 +22,8 @@ rule dehaze:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("dehaze"),
-        runtime=job_runtime("dehaze"),
+        mem_mb=job_resource("dehaze", "mem_mb"),
+        runtime=job_resource("dehaze", "runtime"),
         gpu=GPUS,
     params:
         settings=lambda w: {k: v for k, v in settings_of(w, "dehaze").items() if k != "weights"},

@@ -10,8 +10,8 @@ rule evaluate_extraction:
         "logs/{scene}/evaluate_extraction.log",
     threads: 1
     resources:
-        mem_mb=job_memory("evaluate_extraction"),
-        runtime=job_runtime("evaluate_extraction"),
+        mem_mb=job_resource("evaluate_extraction", "mem_mb"),
+        runtime=job_resource("evaluate_extraction", "runtime"),
     params:
         gt_alpha_threshold=lambda w: settings_of(w, "evaluate")["gt_alpha_threshold"],
         reference_frame=annotated_frame,
@@ -32,8 +32,8 @@ rule evaluate_cameras:
         "logs/{scene}/evaluate_cameras.log",
     threads: 1
     resources:
-        mem_mb=job_memory("evaluate_cameras"),
-        runtime=job_runtime("evaluate_cameras"),
+        mem_mb=job_resource("evaluate_cameras", "mem_mb"),
+        runtime=job_resource("evaluate_cameras", "runtime"),
     params:
         code=script_digest("evaluate_cameras"),
     script:
@@ -53,8 +53,8 @@ rule evaluate_views:
         "logs/{scene}/evaluate_views.log",
     threads: 1
     resources:
-        mem_mb=job_memory("evaluate_views"),
-        runtime=job_runtime("evaluate_views"),
+        mem_mb=job_resource("evaluate_views", "mem_mb"),
+        runtime=job_resource("evaluate_views", "runtime"),
     params:
         frame_stride=lambda w: settings_of(w, "evaluate")["view_frame_stride"],
         code=script_digest("evaluate_views"),
@@ -82,8 +82,8 @@ rule evaluate:
         "logs/{scene}/evaluate.log",
     threads: 1
     resources:
-        mem_mb=job_memory("evaluate"),
-        runtime=job_runtime("evaluate"),
+        mem_mb=job_resource("evaluate", "mem_mb"),
+        runtime=job_resource("evaluate", "runtime"),
     params:
         code=script_digest("evaluate"),
     script:
@@ -106,8 +106,8 @@ rule cost:
         "logs/{scene}/cost.log",
     threads: 1
     resources:
-        mem_mb=job_memory("cost"),
-        runtime=job_runtime("cost"),
+        mem_mb=job_resource("cost", "mem_mb"),
+        runtime=job_resource("cost", "runtime"),
     params:
         logs=stage_logs,
         job_keys=stage_keys,

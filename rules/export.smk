@@ -11,8 +11,8 @@ rule export:
         "logs/{scene}/export.log",
     threads: 1
     resources:
-        mem_mb=job_memory("export"),
-        runtime=job_runtime("export"),
+        mem_mb=job_resource("export", "mem_mb"),
+        runtime=job_resource("export", "runtime"),
     params:
         code=script_digest("export"),
     script:
@@ -40,8 +40,8 @@ rule blender:
         "logs/{scene}/blender.log",
     threads: 2
     resources:
-        mem_mb=job_memory("blender"),
-        runtime=job_runtime("blender"),
+        mem_mb=job_resource("blender", "mem_mb"),
+        runtime=job_resource("blender", "runtime"),
     params:
         code=script_digest("blender"),
         scene_code=library_digest(Path(workflow.basedir) / "wildsmoke" / "io" / "blender_scene.py"),

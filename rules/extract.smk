@@ -12,8 +12,8 @@ rule extract:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("extract"),
-        runtime=job_runtime("extract"),
+        mem_mb=job_resource("extract", "mem_mb"),
+        runtime=job_resource("extract", "runtime"),
     params:
         settings=stage_settings("extract"),
         code=script_digest("extract"),

@@ -10,8 +10,8 @@ rule geometry:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("geometry"),
-        runtime=job_runtime("geometry"),
+        mem_mb=job_resource("geometry", "mem_mb"),
+        runtime=job_resource("geometry", "runtime"),
     params:
         settings=stage_settings("geometry"),
         code=script_digest("geometry"),

@@ -12,8 +12,8 @@ rule ingest:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("ingest"),
-        runtime=job_runtime("ingest"),
+        mem_mb=job_resource("ingest", "mem_mb"),
+        runtime=job_resource("ingest", "runtime"),
     params:
         total=lambda w: scene(w)["frames"]["total"],
         source=lambda w: scene(w)["video"],

@@ -17,8 +17,8 @@ checkpoint masks:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("masks"),
-        runtime=job_runtime("masks"),
+        mem_mb=job_resource("masks", "mem_mb"),
+        runtime=job_resource("masks", "runtime"),
     params:
         smoke=lambda w: scene(w)["smoke"],
         reference_frame=annotated_frame,

@@ -16,8 +16,8 @@ rule physical:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("physical"),
-        runtime=job_runtime("physical"),
+        mem_mb=job_resource("physical", "mem_mb"),
+        runtime=job_resource("physical", "runtime"),
         gpu=GPUS,
     params:
         settings=stage_settings("physical"),

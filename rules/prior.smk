@@ -7,8 +7,8 @@ rule prior_data:
         "logs/prior/prior_data.log",
     threads: 1
     resources:
-        mem_mb=job_memory("prior_data"),
-        runtime=job_runtime("prior_data"),
+        mem_mb=job_resource("prior_data", "mem_mb"),
+        runtime=job_resource("prior_data", "runtime"),
     params:
         settings=config["prior"],
         code=script_digest("prior_data"),

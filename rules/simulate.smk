@@ -22,8 +22,8 @@ rule simulate:
     cache: CACHING
     threads: 2
     resources:
-        mem_mb=job_memory("simulate"),
-        runtime=job_runtime("simulate"),
+        mem_mb=job_resource("simulate", "mem_mb"),
+        runtime=job_resource("simulate", "runtime"),
         gpu=GPUS,
     params:
         scenario=scenario_settings,

@@ -14,8 +14,8 @@ rule synthesize:
         "logs/synthetic/{name}/synthesize.log",
     threads: 1
     resources:
-        mem_mb=job_memory("synthesize"),
-        runtime=job_runtime("synthesize"),
+        mem_mb=job_resource("synthesize", "mem_mb"),
+        runtime=job_resource("synthesize", "runtime"),
     params:
         settings=lambda w: synthetic_spec(SUITE[w.name]),
         frames=lambda w: (SUITE[w.name]["frames"], train_frames(SUITE[w.name]["frames"])),
@@ -35,8 +35,8 @@ rule suite_report:
         "logs/suite/suite_report.log",
     threads: 1
     resources:
-        mem_mb=job_memory("suite_report"),
-        runtime=job_runtime("suite_report"),
+        mem_mb=job_resource("suite_report", "mem_mb"),
+        runtime=job_resource("suite_report", "runtime"),
     params:
         stages=list(SUITE_STAGE_FILES),
         scenes=list(SUITE),
@@ -59,8 +59,8 @@ rule suite_extraction_report:
         "logs/suite/suite_extraction_report.log",
     threads: 1
     resources:
-        mem_mb=job_memory("suite_extraction_report"),
-        runtime=job_runtime("suite_extraction_report"),
+        mem_mb=job_resource("suite_extraction_report", "mem_mb"),
+        runtime=job_resource("suite_extraction_report", "runtime"),
     params:
         stages=["extraction"],
         scenes=list(SUITE),
@@ -84,8 +84,8 @@ rule scaling:
         "logs/scaling/scaling.log",
     threads: 1
     resources:
-        mem_mb=job_memory("scaling"),
-        runtime=job_runtime("scaling"),
+        mem_mb=job_resource("scaling", "mem_mb"),
+        runtime=job_resource("scaling", "runtime"),
     params:
         scenes=list(SUITE),
         sizes={name: {"frames": s["frames"], "size": s["size"]} for name, s in SUITE.items()},
@@ -109,8 +109,8 @@ rule tradeoff:
         "logs/tradeoff/tradeoff.log",
     threads: 1
     resources:
-        mem_mb=job_memory("tradeoff"),
-        runtime=job_runtime("tradeoff"),
+        mem_mb=job_resource("tradeoff", "mem_mb"),
+        runtime=job_resource("tradeoff", "runtime"),
     params:
         points=TRADEOFF,
         settings={p["name"]: GIVEN.points.get(p["point"], {}) for p in TRADEOFF},

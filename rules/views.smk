@@ -15,8 +15,8 @@ rule views:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("views"),
-        runtime=job_runtime("views"),
+        mem_mb=job_resource("views", "mem_mb"),
+        runtime=job_resource("views", "runtime"),
     params:
         settings=stage_settings("views"),
         code=script_digest("views"),

@@ -17,8 +17,8 @@ rule visual:
     cache: CACHING
     threads: 1
     resources:
-        mem_mb=job_memory("visual"),
-        runtime=job_runtime("visual"),
+        mem_mb=job_resource("visual", "mem_mb"),
+        runtime=job_resource("visual", "runtime"),
         gpu=GPUS,
     params:
         settings=stage_settings("visual"),

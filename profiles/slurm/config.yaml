@@ -7,7 +7,7 @@
 # ~/.config/snakemake/YOURS/config.yaml), for example
 #     default-resources: {slurm_account: mylab, slurm_partition: cpu}
 # Every rule declares threads, mem_mb and runtime from the scene's size (rules/common.smk:
-# job_memory, job_runtime); add `--config gpus=1` to ask a GPU for the stages that use one.
+# job_resource); add `--config gpus=1` to ask a GPU for the stages that use one.
 executor: slurm
 jobs: 50
 latency-wait: 60

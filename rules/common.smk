@@ -184,9 +184,29 @@ def dehaze_weights_input(wildcards):
     return {"weights": weights} if weights else {}
 
 
-def views_import_input(wildcards):
-    folder = scene(wildcards).get("views")
-    return {"imported": folder} if folder else {}
+SHIPPED_VIEW_PRIOR = os.path.join(workflow.basedir, "wildsmoke", "views", "weights", "view_prior.pt")
+
+
+def views_generator(wildcards):
+    """sv4d | prior | builtin: config views.generator, or (auto) sv4d where the scene has SV4D clips, else builtin
+    (the prior does not yet beat it on the development scenes: bench/results/view_prior.md)."""
+    chosen = settings_of(wildcards, "views")["generator"]
+    has_clips = bool(scene(wildcards).get("views"))
+    if chosen == "auto":
+        return "sv4d" if has_clips else "builtin"
+    if chosen == "sv4d" and not has_clips:
+        raise WorkflowError(f"config: views.generator = 'sv4d' but scene {wildcards.scene!r} has no `views` (SV4D clips) input")
+    return chosen
+
+
+def views_generator_input(wildcards):
+    """The SV4D clips (sv4d), the view prior's weights (prior: views.prior_weights, or the shipped ones), or none."""
+    generator = views_generator(wildcards)
+    if generator == "sv4d":
+        return {"imported": scene(wildcards)["views"]}
+    if generator == "prior":
+        return {"prior": settings_of(wildcards, "views")["prior_weights"] or SHIPPED_VIEW_PRIOR}
+    return {}
 
 
 def camera_backend(wildcards):

@@ -1,7 +1,7 @@
 rule views:
     """SV4D-style multi-view supervision at azimuth offsets about the point cloud's centre."""
     input:
-        unpack(views_import_input),
+        unpack(views_generator_input),
         smoke=result("smoke.h5"),
         cameras=result("cameras.h5"),
         points=result("points.h5"),

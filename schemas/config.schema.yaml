@@ -226,6 +226,15 @@ properties:
     default: {}
     description: 'Generated views (paper 3.3): generated from wildsmoke.views.schedule.ViewsConfig'
     properties:
+      generator:
+        type: string
+        enum: [auto, prior, builtin, sv4d]
+        default: auto
+        description: 'where the views come from (auto: sv4d if the scene has clips, else builtin)'
+      prior_weights:
+        type: [string, 'null']
+        default: null
+        description: 'the view prior''s weights (rule prior_model''s view_prior.pt); null: the shipped ones'
       offsets:
         type: array
         items: {type: number, minimum: -180, maximum: 180}
@@ -466,7 +475,7 @@ properties:
     default: {}
     description: 'View prior training data: generated from wildsmoke.views.prior_data.PriorDataConfig'
     properties:
-      plumes: {type: integer, minimum: 1, default: 48, description: 'plumes simulated, each drawn at random'}
+      plumes: {type: integer, minimum: 1, default: 160, description: 'plumes simulated, each drawn at random'}
       frames: {type: integer, minimum: 3, default: 32, description: frames simulated a plume}
       samples_per_plume: {type: integer, minimum: 1, default: 4, description: 'frames rendered a plume, each at its own random camera
           and shading'}
@@ -478,6 +487,23 @@ properties:
         default: [-30.0, -20.0, -10.0, 10.0, 20.0, 30.0]
         description: azimuth offsets of the views to predict (the views stage's), each in [-180, 180] [deg]
       seed: {type: integer, minimum: 0, default: 0, description: seed of every draw}
+  prior_model:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: 'View prior: the network and its training: generated from wildsmoke.views.prior_model.PriorModelConfig'
+    properties:
+      width: {type: integer, minimum: 4, maximum: 64, default: 16, description: channels at full resolution; doubled at each coarser
+          level}
+      steps: {type: integer, minimum: 1, default: 4000, description: training steps (Adam)}
+      batch: {type: integer, minimum: 1, default: 16, description: crops a step}
+      crop: {type: integer, minimum: 8, default: 64, description: 'side of the square training crops [px]'}
+      learning_rate: {type: number, exclusiveMinimum: 0, default: 0.002, description: Adam's step size at the start; cosine decay to
+          zero}
+      held_out_plumes: {type: integer, minimum: 0, default: 16, description: 'the dataset''s last plumes, kept out of training to measure
+          the prior on'}
+      validate_every: {type: integer, minimum: 1, default: 500, description: steps between two scores on the held-out plumes}
+      seed: {type: integer, minimum: 0, default: 0, description: seed of the initial weights and of the crops drawn}
 $defs:
   path: {type: string, minLength: 1}
   pair:

@@ -1,12 +1,17 @@
-"""views: SV4D-style novel views of every frame (built-in, or imported SV4D 2.0 clips) -> views.h5."""
+"""views: SV4D-style novel views of every frame (the view prior on the built-in views, the built-in alone, or
+imported SV4D 2.0 clips) -> views.h5."""
+
+import json
 
 from wildsmoke.config import stage_config
+from wildsmoke.core.device import compute_device
 from wildsmoke.io.h5 import read_h5, read_points, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import start
+from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.sv4d import sv4d_clips
 from wildsmoke.views.lift import builtin
+from wildsmoke.views.prior_model import load_prior, prior_views
 from wildsmoke.views.schedule import ViewsConfig, clips, views_file
 from wildsmoke.views.scores import contact_sheet
 from wildsmoke.views.sv4d import import_clips
@@ -22,6 +27,13 @@ total = len(smoke)
 if "imported" in snakemake.input.keys():
     clip_videos = sv4d_clips(snakemake.input.imported, clips(total, config.clip_length), config.offsets)  # all checked first
     views, backend = import_clips(smoke, alpha, c2w, points, config, clip_videos), "import"
+elif "prior" in snakemake.input.keys():
+    model, prior_provenance = load_prior(snakemake.input.prior)
+    log.info("view prior %s: %s", snakemake.input.prior, json.dumps(prior_provenance.get("summary", {})))
+    base = builtin(smoke, alpha, c2w, K, points, config, frame_points)
+    with progress(total, "view prior") as bar:
+        views = prior_views(model, base, smoke, alpha, c2w, K, compute_device(), bar.update)
+    backend = "prior"
 else:
     views, backend = builtin(smoke, alpha, c2w, K, points, config, frame_points), "builtin"
 log.info("%s views at %s deg: %d frames, mean opacity %.3f", backend, config.offsets, total, float(views.alpha.mean()))

@@ -509,3 +509,15 @@ def test_evaluate_views_scores_views_that_are_the_truth_as_nearly_perfect():
     assert "alignment scale 1" in alignment and set(metrics["views"]) == {"-10", "10"}
     assert min(m["smoke_psnr"] for m in metrics["views"].values()) > 40.0
     assert metrics["frames_scored"] == [0, 1, 2, 3]
+
+
+def test_the_change_score_tells_flicker_from_a_steady_error():
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(0.2, 0.6, (5, 1, 12, 12))
+    steady = truth + 0.05  # the same error every frame: each frame off, the changes exact
+    flicker = truth + rng.choice([-0.05, 0.05], (5, 1, 1, 1))  # as far off, in a sign that changes from frame to frame
+    scores = {name: view_scores(v, v, truth, truth, (10.0,))["10"] for name, v in (("steady", steady), ("flicker", flicker))}
+    assert scores["steady"]["smoke_psnr"] == pytest.approx(scores["flicker"]["smoke_psnr"])
+    assert scores["steady"]["smoke_change_psnr"] > scores["flicker"]["smoke_change_psnr"] + 20.0
+    assert len(scores["steady"]["smoke_psnr_frames"]) == 5
+    assert np.isnan(view_scores(truth[:1], truth[:1], truth[:1], truth[:1], (10.0,))["10"]["smoke_change_psnr"])

@@ -467,3 +467,26 @@ def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, 
     assert measured["smoke_psnr"] == pytest.approx(psnr(smoke, smoke_truth), abs=1e-3)
     assert measured["smoke_psnr"] > psnr(masked, smoke_truth) + 5.0  # measured 29.3 against 18.2 dB on toy's bench masks
     assert (results / "smoke.png").exists() and not (results / "background.h5").exists()
+
+
+def test_the_view_prior_generator_runs_on_the_shipped_weights(built, tmp_path):
+    # last in this file: it leaves the toy's views made by the prior
+    import h5py
+
+    override = tmp_path / "prior.yaml"
+    override.write_text("views: {generator: prior}\n")
+    configs = ("config.yaml", "tests/fast.yaml", str(override))
+    assert planned(snakemake(built, VIEWS, "-n", configs=configs)) == {"views": 1}
+    with h5py.File(built / VIEWS) as f:
+        builtin_images = f["images"][()]
+    snakemake(built, VIEWS, configs=configs)
+    with h5py.File(built / VIEWS) as f:
+        images, alpha = f["images"][()], f["alpha"][()]
+        assert f.attrs["backend"] == "prior"
+    assert images.shape == builtin_images.shape and np.isfinite(images).all() and 0 <= alpha.min() <= alpha.max() <= 1
+    assert 0 < np.abs(images - builtin_images).mean() < 0.05  # a correction of the built-in views, not another image
+    assert "view prior" in (built / "logs" / "toy" / "views.log").read_text()
+    assert planned(snakemake(built, VIEWS, "-n", configs=configs)) == {}
+    override.write_text("views: {generator: prior, prior_weights: missing.pt}\n")
+    code, output = run(built, VIEWS, "-n", configs=configs)
+    assert code != 0 and "missing.pt" in output

@@ -28,6 +28,7 @@ from wildsmoke.particles.physical import PhysicalConfig
 from wildsmoke.particles.visual import VisualConfig
 from wildsmoke.settings import range_text, schema_properties
 from wildsmoke.views.prior_data import PriorDataConfig
+from wildsmoke.views.prior_model import PriorModelConfig
 from wildsmoke.views.schedule import ViewsConfig
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,6 +50,7 @@ SECTIONS = {
     "asset": ("Asset export (paper 3.5)", (AssetConfig,), {}),
     "evaluate": ("Evaluation", (EvaluateConfig,), {}),
     "prior": ("View prior training data", (PriorDataConfig,), {}),
+    "prior_model": ("View prior: the network and its training", (PriorModelConfig,), {}),
 }
 
 

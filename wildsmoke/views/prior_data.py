@@ -53,7 +53,7 @@ IMAGE_DTYPE = np.float16  # renders stored at 11 bits of mantissa, finer than th
 class PriorDataConfig:
     """How much training data for the view prior, and at what size."""
 
-    plumes: int = setting(48, "plumes simulated, each drawn at random", minimum=1)
+    plumes: int = setting(160, "plumes simulated, each drawn at random", minimum=1)
     frames: int = setting(32, "frames simulated a plume", minimum=3)
     samples_per_plume: int = setting(4, "frames rendered a plume, each at its own random camera and shading", minimum=1)
     size: int = setting(128, "side of the square renders", unit="px", minimum=16, maximum=512)

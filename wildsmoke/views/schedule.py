@@ -29,11 +29,21 @@ import numpy as np
 
 from wildsmoke.settings import check_settings, setting
 
+GENERATORS = ("auto", "prior", "builtin", "sv4d")
+
 
 @dataclass(frozen=True)
 class ViewsConfig:
     """Settings of the views stage (units and ranges in the comments)."""
 
+    # auto: sv4d where the scene has SV4D clips (its `views` folder), else builtin; prior: the learned view
+    # prior's correction of the built-in views (wildsmoke/views/prior_model.py); builtin: the 2.5-D lift alone
+    generator: str = setting(
+        "auto", "where the views come from (auto: sv4d if the scene has clips, else builtin)", choices=GENERATORS
+    )
+    prior_weights: str | None = setting(
+        None, "the view prior's weights (rule prior_model's view_prior.pt); null: the shipped ones"
+    )
     # three each side of the input path, so that a novel camera on either side is near some. The paper
     # asks SV4D 2.0 for -10, 10, 20, 30: set those (or whatever was generated) when importing SV4D videos.
     # Six views scored a little better than four on the asset bench; the visual stage takes 1.5x as long.

@@ -16,15 +16,22 @@ def view_scores(
 ) -> dict[str, dict[str, float]]:
     """PSNR (dB, peak 1) and SSIM per offset of views (T,V,H,W) against the truth (T,V,H,W).
 
-    Returns {f"{offset:g}": {"smoke_psnr", "smoke_ssim", "alpha_psnr", "alpha_ssim"}}.
+    Returns {f"{offset:g}": {"smoke_psnr", "smoke_ssim", "alpha_psnr", "alpha_ssim", "smoke_change_psnr",
+    "smoke_psnr_frames"}}: ``smoke_change_psnr`` scores the frame-to-frame change of the views (T-1 changes)
+    against the truth's, so views that flicker (or lag) score low where each frame alone may score well
+    (NaN for one frame); ``smoke_psnr_frames`` (T,) each frame's own PSNR.
     """
     out = {}
     for i, offset in enumerate(offsets):
+        change = np.diff(np.asarray(images[:, i], np.float64), axis=0)
+        true_change = np.diff(np.asarray(true_images[:, i], np.float64), axis=0)
         out[f"{offset:g}"] = {
             "smoke_psnr": psnr(images[:, i], true_images[:, i]),
             "smoke_ssim": ssim(images[:, i], true_images[:, i]),
             "alpha_psnr": psnr(alpha[:, i], true_alpha[:, i]),
             "alpha_ssim": ssim(alpha[:, i], true_alpha[:, i]),
+            "smoke_change_psnr": psnr(change, true_change) if len(change) else float("nan"),
+            "smoke_psnr_frames": [psnr(image, truth) for image, truth in zip(images[:, i], true_images[:, i])],
         }
     return out
 

@@ -25,7 +25,7 @@ def test_shapes_ranges_and_no_nan(samples):
     assert samples.c2w.shape == (n, 4, 4) and samples.k.shape == (n, 3, 3) and np.array_equal(samples.offsets, TINY.offsets)
     for image in (samples.input_smoke, samples.input_alpha, samples.view_smoke, samples.view_alpha):
         assert np.isfinite(image).all() and image.min() >= 0 and image.max() <= 1
-    assert samples.pivot.shape == (n, 3) and samples.points.shape == (n, SMOKE_POINTS, 3)
+    assert samples.pivot.shape == (n, 3) and samples.points.shape == samples.frame_points.shape == (n, SMOKE_POINTS, 3)
     assert np.allclose(samples.points.mean(1), samples.pivot, atol=0.15)  # drawn by density about its centroid
     assert np.array_equal(samples.plume, [0, 0, 1, 1]) and ((samples.frame >= 1) & (samples.frame <= TINY.frames - 2)).all()
     assert (samples.input_alpha[:, 1].reshape(n, -1).max(1) > 0.05).all()  # every sample sees smoke

@@ -47,7 +47,8 @@ STAGE_COSTS = {  # bench/results/cost_scaling.md; negative exponents (noise) as 
     "evaluate": StageCost(8.4, 0.00, 1.05, 481, 0.43, 1.16),
     # the view prior's stages work on no clip (exponents 0); their default settings' cost,
     # bench/results/view_prior.md (it grows with prior.plumes and prior_model.steps)
-    "prior_data": StageCost(1220.0, 0.0, 0.0, 2304, 0.0, 0.0),
+    "prior_data": StageCost(588.0, 0.0, 0.0, 2236, 0.0, 0.0),
+    "prior_model": StageCost(387.0, 0.0, 0.0, 3343, 0.0, 0.0),
 }
 OTHER_STAGE = StageCost(60.0, 1.0, 1.0, 500, 0.5, 1.0)  # not in the scaling runs (simulate, blender, reports): a guess
 GPU_STAGES = ("dehaze", "physical", "visual", "simulate")  # stages that run on CUDA when a job is given one

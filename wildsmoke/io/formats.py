@@ -104,8 +104,11 @@ FORMATS: dict[tuple[str, str], DatasetFormat] = {
     ("prior_data.h5", "view_smoke"): DatasetFormat("N,V,S,S", RADIANCE, "(N, V, S, S): frame t at each offset", 0.0),
     ("prior_data.h5", "view_alpha"): DatasetFormat("N,V,S,S", "opacity, [0, 1]", "(N, V, S, S)", 0.0, 1.0),
     ("prior_data.h5", "offsets"): DatasetFormat("V", "deg, azimuth about the pivot from the input camera", "(V,)"),
-    ("prior_data.h5", "pivot"): DatasetFormat("N,3", "world units: the smoke's centroid, the views' orbit centre", "(N, 3)"),
-    ("prior_data.h5", "points"): DatasetFormat("N,P,3", "world units: smoke points of frame t, drawn by density", "(N, P, 3)"),
+    ("prior_data.h5", "pivot"): DatasetFormat("N,3", "world units: the views' orbit centre, a centroid of frame <= t", "(N, 3)"),
+    ("prior_data.h5", "points"): DatasetFormat(
+        "N,P,3", "world units: smoke points of the pivot's frame, by density", "(N, P, 3)"
+    ),
+    ("prior_data.h5", "frame_points"): DatasetFormat("N,P,3", "world units: smoke points of frame t, by density", "(N, P, 3)"),
     ("prior_data.h5", "c2w"): DatasetFormat("N,4,4", "input camera-to-world, OpenGL, world units", "(N, 4, 4)"),
     ("prior_data.h5", "k"): DatasetFormat("N,3,3", "intrinsics, px", "(N, 3, 3)"),
     ("prior_data.h5", "pitch_deg"): DatasetFormat("N", "deg, the input camera's pitch", "(N,)"),

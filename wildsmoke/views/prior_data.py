@@ -8,9 +8,10 @@ Each sample picks a frame and a camera at random (azimuth, pitch and radius abou
 centroid, focal, the smoke's place in the frame) and a shading (ambient, top light and its self-shadowing, extinction), and
 renders with :func:`~wildsmoke.render.volume.render_density`: the frame and its two neighbours at
 that camera (the input, and what temporal consistency is measured on), and the frame at that
-camera turned about the smoke's centroid by each azimuth offset (the views to predict), as
-:func:`~wildsmoke.views.schedule.orbit_pose` turns the views stage's cameras about the centre of
-the smoke points; SMOKE_POINTS such points, drawn by density, come with each sample.
+camera turned by each azimuth offset (the views to predict) about the smoke's centroid at a frame
+from 0 to t, as :func:`~wildsmoke.views.schedule.orbit_pose` turns the views stage's cameras about
+the centre of the initial points (of the clip's first frame) while the plume rises away from it;
+SMOKE_POINTS such points of that frame, drawn by density, and as many of frame t come with each sample.
 No scored scene (toy, the development scenes, real footage) or its ground truth is used.
 """
 
@@ -77,9 +78,10 @@ class PriorSamples:
 
     ``input_smoke``, ``input_alpha`` (N,3,S,S) IMAGE_DTYPE: frames t-1, t, t+1 at the input camera;
     ``view_smoke``, ``view_alpha`` (N,V,S,S): frame t at the camera turned about ``pivot`` (N,3) (the
-    smoke's centroid, world units) by each of ``offsets`` (V,) deg; ``points`` (N,P,3) smoke points of
-    frame t; ``c2w`` (N,4,4) OpenGL, ``k`` (N,3,3) px, ``pitch_deg`` (N,), ``focal_factor`` (N,)
-    (focal / S), ``sigma_scale`` (N,), ``plume`` (N,) the plume index, ``frame`` (N,) t.
+    smoke's centroid at a frame from 0 to t, world units) by each of ``offsets`` (V,) deg; ``points`` (N,P,3)
+    smoke points of that frame (the pipeline's initial points), ``frame_points`` (N,P,3) those of frame t
+    (each frame's own, as DUSt3R measures them); ``c2w`` (N,4,4) OpenGL, ``k`` (N,3,3) px, ``pitch_deg`` (N,),
+    ``focal_factor`` (N,) (focal / S), ``sigma_scale`` (N,), ``plume`` (N,) the plume index, ``frame`` (N,) t.
     """
 
     input_smoke: np.ndarray
@@ -89,6 +91,7 @@ class PriorSamples:
     offsets: np.ndarray
     pivot: np.ndarray
     points: np.ndarray
+    frame_points: np.ndarray
     c2w: np.ndarray
     k: np.ndarray
     pitch_deg: np.ndarray
@@ -152,7 +155,9 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
         density = simulate_density(spec, np.random.default_rng(spec.seed))
         for _ in range(config.samples_per_plume):
             t = int(rng.integers(1, config.frames - 1))
-            pivot, points = smoke_points(density[t], rng, SMOKE_POINTS)
+            pivot_frame = int(rng.integers(0, t + 1))  # the pipeline's orbit centre: its initial points' frame, earlier
+            pivot, points = smoke_points(density[pivot_frame], rng, SMOKE_POINTS)
+            _, frame_points = smoke_points(density[t], rng, SMOKE_POINTS)
             c2w, k, pitch, focal = random_camera(rng, size, pivot)
             sigma = float(math.exp(rng.uniform(*np.log(SIGMA_SCALE))))
             shading = {"ambient": float(rng.uniform(*AMBIENT)), "light": float(rng.uniform(*LIGHT))}
@@ -168,6 +173,7 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
                 "view_alpha": np.stack([a for _, a in views]),
                 "pivot": pivot,
                 "points": points,
+                "frame_points": frame_points,
                 "c2w": c2w,
                 "k": k,
                 "pitch_deg": pitch,
@@ -187,8 +193,9 @@ def make_samples(config: PriorDataConfig, progress: Callable[[int], object] | No
 
 
 def builtin_views(samples: PriorSamples) -> tuple[np.ndarray, np.ndarray]:
-    """The built-in generator's views of each sample's frame t at ``samples.offsets`` about the centre of its smoke
-    points (as the views stage runs it) -> (smoke, alpha) (N,V,S,S) float32: the baseline a learned prior must beat."""
+    """The built-in generator's views of each sample's frame t at ``samples.offsets`` about the centre of its initial
+    points, its depth from frame t's own (as the views stage runs it on a DUSt3R scene) -> (smoke, alpha)
+    (N,V,S,S) float32: the baseline a learned prior must beat."""
     from wildsmoke.views.lift import builtin
     from wildsmoke.views.schedule import ViewsConfig
 
@@ -202,6 +209,7 @@ def builtin_views(samples: PriorSamples) -> tuple[np.ndarray, np.ndarray]:
             samples.k[i],
             samples.points[i],
             config,
+            [samples.frame_points[i]],
         )
         smoke.append(views.images[0])
         alpha.append(views.alpha[0])

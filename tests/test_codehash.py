@@ -82,6 +82,7 @@ def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
         "blender",  # its silhouettes
         "evaluate_views",
         "prior_data",  # renders the plumes it simulates
+        "prior_model",  # reads them through prior_data's module (and reruns on a new dataset anyway)
         "simulate",
         "synthesize",
     }
@@ -89,8 +90,8 @@ def test_an_edit_to_the_volume_renderer_reruns_no_particle_stage():
 
 def test_an_edit_to_the_simulator_reruns_only_simulate_and_the_scene_generators():
     """On a user's clip that is simulate, then export through its outputs; synthesize makes the suite's scenes,
-    prior_data the view prior's training plumes."""
-    assert stages_covering("simulate/") == {"prior_data", "simulate", "synthesize"}
+    prior_data the view prior's training plumes, which prior_model reads through prior_data's module."""
+    assert stages_covering("simulate/") == {"prior_data", "prior_model", "simulate", "synthesize"}
 
 
 def test_the_geometry_stage_covers_only_the_dust3r_import():

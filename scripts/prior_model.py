@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from wildsmoke.config import stage_config
+from wildsmoke.core.metrics import psnr_of_mse
 from wildsmoke.core.preview import curve
 from wildsmoke.io.atomic import atomic_path
 from wildsmoke.io.h5 import read_h5
@@ -15,7 +16,9 @@ from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, start
 from wildsmoke.views.prior_data import PriorSamples, builtin_views
-from wildsmoke.views.prior_model import PriorModelConfig, mean_squared_errors, save_prior, train_prior, training_set
+from wildsmoke.views.prior_model import PriorModelConfig, held_out_rows, save_prior, train_prior, training_set
+
+LOSS_SMOOTHING_STEPS = 50  # the loss curve's moving average (steps)
 
 log = start(snakemake.log[0], "prior_model", snakemake.output, snakemake.threads)
 config = stage_config(PriorModelConfig, snakemake.params.settings, "prior_model")
@@ -27,24 +30,17 @@ log.info("built-in views of %d samples: %.1f s", len(samples.plume), time.perf_c
 data = training_set(samples, base_smoke, base_alpha)
 began = time.perf_counter()
 with progress(config.steps, "training the view prior") as bar:
-    model, curves = train_prior(data, config, progress=bar.update, log=log.info)
+    model, curves, scores = train_prior(data, config, progress=bar.update, log=log.info)
 seconds = time.perf_counter() - began
-held = np.unique(data.plume)[-config.held_out_plumes :] if config.held_out_plumes else []
-scores = mean_squared_errors(model, data.subset(np.isin(data.plume, held))) if len(held) else {}
-
-
-def db(mse: float) -> float:
-    return float(-10.0 * np.log10(max(mse, 1e-12)))  # PSNR (peak 1) of a mean squared error floored at 1e-12 (120 dB)
-
-
+held = held_out_rows(data.plume, config.held_out_plumes)
 summary = {
     "training_seconds": seconds,
     "parameters": int(sum(p.numel() for p in model.parameters())),
-    "training_views": int((~np.isin(data.plume, held)).sum()),
-    "held_out_views": int(np.isin(data.plume, held).sum()),
+    "training_views": int((~held).sum()),
+    "held_out_views": int(held.sum()),
     "held_out_psnr_db": {
-        f"{offset:g}": {"prior_smoke": db(s[0]), "prior_alpha": db(s[1]), "builtin_smoke": db(s[2]), "builtin_alpha": db(s[3])}
-        for offset, s in scores.items()
+        f"{offset:g}": dict(zip(("prior_smoke", "prior_alpha", "builtin_smoke", "builtin_alpha"), map(psnr_of_mse, mse)))
+        for offset, mse in scores.items()
     },
     "final_loss": float(curves["loss"][-1]),
 }
@@ -57,5 +53,6 @@ with atomic_path(snakemake.output.scores) as tmp:
     tmp.write_text(
         json.dumps({"summary": summary, "curves": {k: v.tolist() for k, v in curves.items()}, "provenance": provenance}, indent=2)
     )
-smoothed = np.convolve(curves["loss"], np.ones(min(50, len(curves["loss"]))) / min(50, len(curves["loss"])), mode="valid")
+window = min(LOSS_SMOOTHING_STEPS, len(curves["loss"]))
+smoothed = np.convolve(curves["loss"], np.ones(window) / window, mode="valid")
 write_png(snakemake.output.curve, curve(smoothed.tolist()), provenance)

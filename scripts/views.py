@@ -27,15 +27,13 @@ total = len(smoke)
 if "imported" in snakemake.input.keys():
     clip_videos = sv4d_clips(snakemake.input.imported, clips(total, config.clip_length), config.offsets)  # all checked first
     views, backend = import_clips(smoke, alpha, c2w, points, config, clip_videos), "import"
-elif "prior" in snakemake.input.keys():
-    model, prior_provenance = load_prior(snakemake.input.prior)
-    log.info("view prior %s: %s", snakemake.input.prior, json.dumps(prior_provenance.get("summary", {})))
-    base = builtin(smoke, alpha, c2w, K, points, config, frame_points)
-    with progress(total, "view prior") as bar:
-        views = prior_views(model, base, smoke, alpha, c2w, K, compute_device(), bar.update)
-    backend = "prior"
 else:
     views, backend = builtin(smoke, alpha, c2w, K, points, config, frame_points), "builtin"
+    if "prior" in snakemake.input.keys():
+        model, prior_provenance = load_prior(snakemake.input.prior)
+        log.info("view prior %s: %s", snakemake.input.prior, json.dumps(prior_provenance.get("summary", {})))
+        with progress(total, "view prior") as bar:
+            views, backend = prior_views(model, views, smoke, alpha, c2w, K, compute_device(), bar.update), "prior"
 log.info("%s views at %s deg: %d frames, mean opacity %.3f", backend, config.offsets, total, float(views.alpha.mean()))
 
 provenance = make_provenance("views", dict(snakemake.params.items()), dict(snakemake.input.items()))

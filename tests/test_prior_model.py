@@ -49,12 +49,13 @@ def test_an_untrained_prior_is_the_builtin_generator():
 
 
 def test_training_lowers_the_error_below_the_builtin_on_the_plumes_it_saw(data):
-    model, curves = train_prior(data, TINY_MODEL)
+    model, curves, held_out = train_prior(data, TINY_MODEL)
     seen = data.subset(data.plume < 2)
     errors = np.array(list(mean_squared_errors(model, seen).values()))
     assert errors[:, :2].sum() < errors[:, 2:].sum()  # prior radiance + opacity MSE below the built-in's
     assert curves["loss"].shape == (TINY_MODEL.steps,) and np.isfinite(curves["loss"]).all()
     assert curves["validation_step"].tolist() == [20, 40] and curves["validation_mse"].shape == (2, 2)
+    assert held_out == mean_squared_errors(model, data.subset(data.plume == 2))  # the last validation, plume 2 held out
 
 
 def test_weights_round_trip_and_a_bad_file_names_itself(tmp_path, data):

@@ -42,7 +42,12 @@ def psnr(prediction: np.ndarray, target: np.ndarray, where: np.ndarray | None = 
         if not region.any():
             return float("nan")
         sq = sq[region]
-    return float(10.0 * np.log10(1.0 / max(float(sq.mean()), MSE_FLOOR)))
+    return psnr_of_mse(float(sq.mean()))
+
+
+def psnr_of_mse(mse: float) -> float:
+    """PSNR in dB (peak 1) of a mean squared error, floored at MSE_FLOOR (100 dB)."""
+    return float(10.0 * np.log10(1.0 / max(mse, MSE_FLOOR)))
 
 
 def ssim(a: np.ndarray, b: np.ndarray) -> float:

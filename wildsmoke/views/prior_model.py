@@ -206,10 +206,13 @@ def training_set(samples, base_smoke: np.ndarray, base_alpha: np.ndarray) -> Tra
     def per_view(values):
         return np.repeat(np.asarray(values), v, axis=0)
 
+    def view_rows(smoke, alpha):  # (N,V,S,S) twice -> (N*V,2,S,S)
+        return np.stack([smoke, alpha], axis=2).reshape(n * v, 2, *smoke.shape[2:]).astype(half)
+
     return TrainingSet(
-        base=np.stack([base_smoke, base_alpha], axis=2).reshape(n * v, 2, *base_smoke.shape[2:]).astype(half),
+        base=view_rows(base_smoke, base_alpha),
         frame=per_view(np.stack([samples.input_smoke[:, 1], samples.input_alpha[:, 1]], axis=1)).astype(half),
-        target=np.stack([samples.view_smoke, samples.view_alpha], axis=2).reshape(n * v, 2, *base_smoke.shape[2:]).astype(half),
+        target=view_rows(samples.view_smoke, samples.view_alpha),
         offset_deg=np.tile(np.asarray(samples.offsets, np.float32), n),
         pitch_deg=per_view(samples.pitch_deg).astype(np.float32),
         focal_factor=per_view(samples.focal_factor).astype(np.float32),
@@ -282,26 +285,31 @@ def mean_squared_errors(model: ViewPrior, data: TrainingSet, batch: int = 32) ->
     return {offset: tuple(float(x) for x in sums[offset] / counts[offset]) for offset in sorted(sums)}
 
 
+def held_out_rows(plume: np.ndarray, count: int) -> np.ndarray:
+    """(M,) bool: the rows of the last ``count`` plumes of ``plume`` (M,), at most all but one of them."""
+    plumes = np.unique(plume)
+    return np.isin(plume, plumes[len(plumes) - min(count, len(plumes) - 1) :] if count else plumes[:0])
+
+
 def train_prior(
     data: TrainingSet,
     config: PriorModelConfig,
     progress: Callable[[int], object] | None = None,
     log: Callable[[str], object] | None = None,
-) -> tuple[ViewPrior, dict[str, np.ndarray]]:
+) -> tuple[ViewPrior, dict[str, np.ndarray], dict[float, tuple[float, float, float, float]]]:
     """Train a :class:`ViewPrior` on the plumes of ``data`` except its last ``held_out_plumes``; mean squared error of
     radiance and opacity on crops. Returns (model, curves): ``loss`` (steps,), ``validation_step`` (K,) and
-    ``validation_mse`` (K,2) (radiance, opacity, all offsets) on the held-out plumes, where there are any.
+    ``validation_mse`` (K,2) (radiance, opacity, all offsets) on the held-out plumes, where there are any; and the
+    last validation's :func:`mean_squared_errors` per offset (empty without held-out plumes).
     ``progress(1)`` a step; ``log(line)`` at each validation."""
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    plumes = np.unique(data.plume)
-    held = plumes[len(plumes) - min(config.held_out_plumes, len(plumes) - 1) :] if config.held_out_plumes else plumes[:0]
-    train = data.subset(~np.isin(data.plume, held))
-    validation = data.subset(np.isin(data.plume, held))
+    held = held_out_rows(data.plume, config.held_out_plumes)
+    train, validation = data.subset(~held), data.subset(held)
     model = ViewPrior(config.width)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda step: 0.5 * (1.0 + math.cos(math.pi * step / config.steps)))
-    losses, validation_step, validation_mse = np.zeros(config.steps, np.float32), [], []
+    losses, validation_step, validation_mse, held_out = np.zeros(config.steps, np.float32), [], [], {}
     for step in range(config.steps):
         model.train()
         inputs, target = _crops(data=train, rows=rng.integers(len(train.plume), size=config.batch), side=config.crop, rng=rng)
@@ -315,7 +323,8 @@ def train_prior(
         if progress is not None:
             progress(1)
         if len(validation.plume) and ((step + 1) % config.validate_every == 0 or step + 1 == config.steps):
-            scores = np.array(list(mean_squared_errors(model, validation).values()))
+            held_out = mean_squared_errors(model, validation)
+            scores = np.array(list(held_out.values()))
             validation_step.append(step + 1)
             validation_mse.append(scores[:, :2].mean(0))
             if log is not None:
@@ -325,7 +334,7 @@ def train_prior(
         "validation_step": np.asarray(validation_step, np.int64),
         "validation_mse": np.asarray(validation_mse, np.float32).reshape(-1, 2),
     }
-    return model, curves
+    return model, curves, held_out
 
 
 def save_prior(path, model: ViewPrior, config: PriorModelConfig, provenance: dict) -> None:

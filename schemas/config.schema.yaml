@@ -182,38 +182,26 @@ properties:
       feature_size: {type: integer, minimum: 64, maximum: 4096, default: 256, description: long side (px) frames are upscaled to for
           SIFT}
       sift_features: {type: integer, minimum: 50, maximum: 20000, default: 1500, description: SIFT features per keyframe}
-      sift_contrast: {type: number, maximum: 0.1, exclusiveMinimum: 0, default: 0.02, description: SIFT contrast threshold}
+      sift_contrast: {type: number, maximum: 0.1, exclusiveMinimum: 0, default: 0.02, description: SIFT contrast threshold (COLMAP's
+          peak threshold x 3)}
       mask_dilate: {type: number, minimum: 0, maximum: 0.5, default: 0.03, description: 'smoke mask dilation before detection, fraction
           of max(W,H)'}
       border: {type: number, minimum: 0.0, maximum: 0.5, default: 0.02, description: 'keypoints nearer the image border are dropped,
           fraction of max(W,H)'}
       ratio_test: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8, description: Lowe's ratio}
-      match_window: {type: integer, minimum: 1, maximum: 64, default: 8, description: match each keyframe with the next n keyframes}
-      ransac_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: 'fundamental-matrix RANSAC threshold, px of the working
+      colmap_runs: {type: integer, minimum: 1, maximum: 50, default: 5, description: 'COLMAP mappings (seeds seed, seed+1, ..): the
+          median-focal model is kept'}
+      focal_prior: {type: number, exclusiveMinimum: 0, default: 1.2, description: 'focal the adjustment starts from, x max(W,H) (COLMAP''s
+          default)'}
+      focal_min: {type: number, exclusiveMinimum: 0, default: 0.5, description: 'smallest focal accepted or tried by the fallback, x
+          max(W,H)'}
+      focal_max: {type: number, exclusiveMinimum: 0.0, default: 3.0, description: 'largest focal accepted or tried by the fallback,
+          x max(W,H), > focal_min'}
+      ransac_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: 'fallback: homography RANSAC threshold, px of the working
           size [px]'}
-      min_matches: {type: integer, minimum: 8, default: 15, description: fewest verified matches for a keyframe pair to count}
-      min_parallax_px: {type: number, exclusiveMinimum: 0, default: 0.75, description: '75th-percentile homography residual showing
-          a baseline, px [px]'}
-      focal_min: {type: number, exclusiveMinimum: 0, default: 0.5, description: 'smallest focal tried, x max(W,H)'}
-      focal_max: {type: number, exclusiveMinimum: 0.0, default: 3.0, description: 'largest focal tried, x max(W,H), > focal_min'}
-      focal_steps: {type: integer, minimum: 1, maximum: 50, default: 6, description: 'focals tried (log-spaced, plus the prior) by the
-          search'}
-      focal_prior: {type: number, exclusiveMinimum: 0, default: 1.2, description: 'prior focal, x max(W,H) (COLMAP''s default guess)'}
-      focal_prior_sigma: {type: number, minimum: 0, default: 0.25, description: prior width (log units); 0 = focal fixed at the search
-          result}
-      focal_tolerance: {type: number, minimum: 0, default: 1.0, description: keep the prior unless another focal's median error times
-          (1 + this) is below the prior's}
-      search_keyframes: {type: integer, minimum: 3, default: 32, description: keyframes used by the focal search}
+      min_matches: {type: integer, minimum: 8, default: 15, description: 'fallback: fewest matches for a keyframe step''s homography'}
       fallback_focal: {type: number, exclusiveMinimum: 0.0, default: 1.2, description: 'focal when it cannot be observed (static camera),
           x max(W,H)'}
-      pnp_px: {type: number, exclusiveMinimum: 0, default: 3.0, description: 'PnP RANSAC threshold, px [px]'}
-      min_pnp_points: {type: integer, minimum: 6, default: 12, description: fewest 2D-3D matches to register a keyframe}
-      huber_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: 'Huber scale of the bundle adjustment, px [px]'}
-      ba_iterations: {type: integer, minimum: 1, maximum: 1000, default: 60, description: Levenberg-Marquardt iterations of the final
-          adjustment}
-      search_iterations: {type: integer, minimum: 1, maximum: 1000, default: 12, description: Levenberg-Marquardt iterations of the
-          adjustments inside each reconstruction}
-      max_tracks: {type: integer, minimum: 50, default: 4000, description: tracks kept for bundle adjustment (longest first)}
       axis_views: {type: integer, minimum: 2, default: 32, description: most views used to triangulate the smoke's axis (evenly spaced)}
       silhouette_shrink: {type: number, maximum: 1, exclusiveMinimum: 0, default: 0.5, description: fill only this inner fraction of
           each silhouette chord}
@@ -547,6 +535,7 @@ $defs:
       target_height: {type: number}
       shake_deg: {type: number, minimum: 0}
       shake_units: {type: number, minimum: 0}
+      focal: {type: number, exclusiveMinimum: 0, description: focal length / width (default 1.25)}
       preset: {$ref: '#/$defs/preset'}
       settings: {$ref: '#/$defs/scene_settings'}
   preset:

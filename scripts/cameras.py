@@ -30,7 +30,7 @@ if backend == "transforms":
     source_height, source_width = view.camera_hw or source_hw
     transforms = (view.transform_matrix, view.camera_angle_x, (source_width, source_height))
 
-cameras = stage_cameras(backend, frames, masks, config, geometry=geometry, transforms=transforms)
+cameras = stage_cameras(backend, frames, masks, config, geometry=geometry, transforms=transforms, threads=snakemake.threads)
 for note in cameras.notes:
     log.warning("%s", note)
 log.info("%s cameras: %d frames, %d points", cameras.backend, len(cameras.c2w), len(cameras.points))

@@ -523,9 +523,9 @@ def test_builtin_acceptance_dev_light():
     e = evaluate_cameras(
         cam.c2w, cam.K, cam.points, gt["c2w"], gt["K"], gt["density"], gt["grid_lo"], float(gt["voxel"]), density_frame=0
     )
-    assert e["rel_rot_err_median_deg"] <= 2.0
-    assert e["focal_err_rel"] <= 0.1
-    assert e["points_inside_frac_pose_aligned"] >= 0.7
+    assert e["rel_rot_err_median_deg"] <= 1.0  # measured 0.29 (COLMAP, five runs)
+    assert e["focal_err_rel"] <= 0.02  # measured 0.006
+    assert e["points_inside_frac_pose_aligned"] >= 0.85  # measured 0.99
     assert 100 <= e["points"] <= 300
 
 

@@ -71,7 +71,7 @@ def test_an_edit_to_the_particle_code_reruns_no_stage_before_it(stage):
     assert not {f for f in covered(stage) if f.startswith(("particles/", "render/splat"))}
 
 
-@pytest.mark.parametrize("part", ["cameras/sfm.py", "cameras/bundle_adjustment.py"])
+@pytest.mark.parametrize("part", ["cameras/sfm.py", "cameras/colmap.py"])
 def test_an_edit_to_the_structure_from_motion_reruns_only_the_cameras_stage(part):
     """A DUSt3R scene's masks, dehaze and extract never run the builtin backend, so they do not rerun."""
     assert stages_covering(part) == {"cameras"}
@@ -122,9 +122,9 @@ def _cameras_files(backend: str) -> set[str]:
 def test_a_dust3r_scenes_cameras_digest_leaves_out_the_structure_from_motion():
     """So that editing the SfM reruns no DUSt3R scene's cameras, nor dehaze and extract after them."""
     dust3r, builtin = _cameras_files("dust3r"), _cameras_files("builtin")
-    assert not {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py"} & dust3r
-    assert {"cameras/sfm.py", "cameras/bundle_adjustment.py", "cameras/transforms.py", "cameras/dust3r.py"} <= builtin | dust3r
-    assert "cameras/transforms.py" in builtin  # the SfM imports it (MIN_FOV): followed whole, not skipped
+    assert not {"cameras/sfm.py", "cameras/colmap.py", "cameras/transforms.py"} & dust3r
+    assert {"cameras/sfm.py", "cameras/colmap.py"} <= builtin and "cameras/dust3r.py" in dust3r
+    assert "cameras/transforms.py" not in builtin  # another backend's module, which the SfM does not import
     assert "cameras/stereo.py" in builtin and "cameras/stereo.py" not in dust3r  # the sweep runs on builtin scenes only
     assert "cameras/transforms.py" in _cameras_files("transforms")
 

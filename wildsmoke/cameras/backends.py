@@ -22,12 +22,14 @@ def stage_cameras(
     config: CameraConfig,
     geometry: Geometry | None = None,
     transforms: tuple[np.ndarray, float | np.ndarray, tuple[int, int]] | None = None,
+    threads: int = 1,
 ) -> Cameras:
     """The cameras of a clip by ``backend``: "dust3r" | "transforms" | "builtin".
 
     frames (T,H,W,3) RGB in [0,1]; masks (T,H,W) soft in [0,1]. dust3r: ``geometry`` (the
     geometry stage's); transforms: ``transforms`` = (transform_matrix (T,4,4) or (4,4),
-    camera_angle_x (rad), the calibrated image size (W,H) px); builtin: structure from motion.
+    camera_angle_x (rad), the calibrated image size (W,H) px); builtin: structure from motion
+    on ``threads`` threads.
     """
     height, width = frames.shape[1:3]
     if backend == "dust3r":
@@ -36,5 +38,5 @@ def stage_cameras(
         matrices, angle_x, source = transforms
         return from_transforms(matrices, angle_x, source, (width, height), masks, config)
     if backend == "builtin":
-        return builtin(frames, masks, config)
+        return builtin(frames, masks, config, threads)
     raise ValueError(f"cameras: backend {backend!r}: expected dust3r, transforms or builtin")

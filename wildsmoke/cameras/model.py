@@ -79,39 +79,30 @@ class CameraConfig:
         0.0, "smoke depth (source world units) when one view cannot triangulate it; 0 = automatic", minimum=0
     )
 
-    # -- builtin: features and matching
+    # -- builtin: structure from motion by COLMAP (cameras/colmap.py)
     max_keyframes: int = setting(64, "frames used for structure from motion (evenly spaced)", minimum=3)
     feature_size: int = setting(256, "long side (px) frames are upscaled to for SIFT", minimum=64, maximum=4096)
     sift_features: int = setting(1500, "SIFT features per keyframe", minimum=50, maximum=20000)
-    sift_contrast: float = setting(0.02, "SIFT contrast threshold", exclusive_minimum=0, maximum=0.1)
+    sift_contrast: float = setting(
+        0.02, "SIFT contrast threshold (COLMAP's peak threshold x 3)", exclusive_minimum=0, maximum=0.1
+    )
     mask_dilate: float = setting(0.03, "smoke mask dilation before detection, fraction of max(W,H)", minimum=0, maximum=0.5)
     border: float = setting(0.02, "keypoints nearer the image border are dropped, fraction of max(W,H)", minimum=0.0, maximum=0.5)
     ratio_test: float = setting(0.8, "Lowe's ratio", exclusive_minimum=0, exclusive_maximum=1)
-    match_window: int = setting(8, "match each keyframe with the next n keyframes", minimum=1, maximum=64)
-    ransac_px: float = setting(1.0, "fundamental-matrix RANSAC threshold, px of the working size", unit="px", exclusive_minimum=0)
-    min_matches: int = setting(15, "fewest verified matches for a keyframe pair to count", minimum=8)
-    min_parallax_px: float = setting(
-        0.75, "75th-percentile homography residual showing a baseline, px", unit="px", exclusive_minimum=0
+    colmap_runs: int = setting(
+        5, "COLMAP mappings (seeds seed, seed+1, ..): the median-focal model is kept", minimum=1, maximum=50
     )
-    # -- builtin: focal search and bundle adjustment
-    focal_min: float = setting(0.5, "smallest focal tried, x max(W,H)", exclusive_minimum=0)
-    focal_max: float = setting(3.0, "largest focal tried, x max(W,H), > focal_min", exclusive_minimum=0.0)
-    focal_steps: int = setting(6, "focals tried (log-spaced, plus the prior) by the search", minimum=1, maximum=50)
-    focal_prior: float = setting(1.2, "prior focal, x max(W,H) (COLMAP's default guess)", exclusive_minimum=0)
-    focal_prior_sigma: float = setting(0.25, "prior width (log units); 0 = focal fixed at the search result", minimum=0)
-    focal_tolerance: float = setting(
-        1.0, "keep the prior unless another focal's median error times (1 + this) is below the prior's", minimum=0
+    focal_prior: float = setting(1.2, "focal the adjustment starts from, x max(W,H) (COLMAP's default)", exclusive_minimum=0)
+    focal_min: float = setting(0.5, "smallest focal accepted or tried by the fallback, x max(W,H)", exclusive_minimum=0)
+    focal_max: float = setting(
+        3.0, "largest focal accepted or tried by the fallback, x max(W,H), > focal_min", exclusive_minimum=0.0
     )
-    search_keyframes: int = setting(32, "keyframes used by the focal search", minimum=3)
+    # -- builtin: rotation-only fallback (no reconstruction: pure rotation, static camera)
+    ransac_px: float = setting(
+        1.0, "fallback: homography RANSAC threshold, px of the working size", unit="px", exclusive_minimum=0
+    )
+    min_matches: int = setting(15, "fallback: fewest matches for a keyframe step's homography", minimum=8)
     fallback_focal: float = setting(1.2, "focal when it cannot be observed (static camera), x max(W,H)", exclusive_minimum=0.0)
-    pnp_px: float = setting(3.0, "PnP RANSAC threshold, px", unit="px", exclusive_minimum=0)
-    min_pnp_points: int = setting(12, "fewest 2D-3D matches to register a keyframe", minimum=6)
-    huber_px: float = setting(1.0, "Huber scale of the bundle adjustment, px", unit="px", exclusive_minimum=0)
-    ba_iterations: int = setting(60, "Levenberg-Marquardt iterations of the final adjustment", minimum=1, maximum=1000)
-    search_iterations: int = setting(
-        12, "Levenberg-Marquardt iterations of the adjustments inside each reconstruction", minimum=1, maximum=1000
-    )
-    max_tracks: int = setting(4000, "tracks kept for bundle adjustment (longest first)", minimum=50)
     # -- builtin / transforms: smoke points from the masks
     axis_views: int = setting(32, "most views used to triangulate the smoke's axis (evenly spaced)", minimum=2)
     silhouette_shrink: float = setting(

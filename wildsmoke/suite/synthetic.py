@@ -57,7 +57,7 @@ VOXEL = 1.0 / 30.0
 GRID_LO = np.array([-0.5, 0.0, -0.5])
 # Extinction per unit density and world unit: the provided scenes' (light: 9, dense: 80).
 SIGMA_SCALE = {"light": 9.0, "dense": 80.0}
-FOCAL_FACTOR = 1.25  # focal length in px = 1.25 x width (data/README.md)
+FOCAL_FACTOR = 1.25  # default focal length in px = 1.25 x width (data/README.md)
 REFERENCE_ALPHA = 0.03  # the reference mask: opacity of the reference frame above this (data/README.md)
 
 # Smoke source, in cells: its centre's height above the grid floor, the z offset of each of two
@@ -130,6 +130,7 @@ class SceneSpec:
     background: one of BACKGROUNDS. camera: one of CAMERAS; azimuth_deg, pitch_deg, radius
     (world units): (start, end) of the path (which ones move depends on ``camera``);
     target_height: the look-at point's y; shake_deg, shake_units: handheld shake amplitudes.
+    focal: focal length / width (a wide lens below FOCAL_FACTOR, a long one above).
     reference_frame: the frame whose opacity gives the reference mask (a later one when the
     smoke is absent at first).
     """
@@ -156,6 +157,7 @@ class SceneSpec:
     target_height: float = 0.8
     shake_deg: float = 0.6
     shake_units: float = 0.015
+    focal: float = FOCAL_FACTOR
     reference_frame: int = 0
 
     def __post_init__(self):
@@ -174,6 +176,7 @@ class SceneSpec:
             "density_scale": self.density_scale > 0,
             "plumes": self.plumes in (1, 2),
             "source_radius": self.source_radius > 0,
+            "focal": self.focal > 0,
             "buoyancy": self.buoyancy >= 0,
             "radius": min(self.radius) > 0 and max(self.radius) < CYLINDER_RADIUS,
         }
@@ -310,9 +313,9 @@ def camera_path(spec: SceneSpec, rng: np.random.Generator) -> np.ndarray:
     return c2w
 
 
-def intrinsics(size: int) -> np.ndarray:
-    """K (3,3) in px: focal FOCAL_FACTOR x width, principal point at the centre."""
-    return np.array([[FOCAL_FACTOR * size, 0.0, size / 2.0], [0.0, FOCAL_FACTOR * size, size / 2.0], [0.0, 0.0, 1.0]])
+def intrinsics(size: int, focal: float = FOCAL_FACTOR) -> np.ndarray:
+    """K (3,3) in px: focal ``focal`` x width, principal point at the centre."""
+    return np.array([[focal * size, 0.0, size / 2.0], [0.0, focal * size, size / 2.0], [0.0, 0.0, 1.0]])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -591,7 +594,7 @@ def synthesize(spec: SceneSpec, progress=None) -> Scene:
     sim_rng, camera_rng, texture_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**31, 3))
     density = simulate_density(spec, sim_rng)
     c2w = camera_path(spec, camera_rng)
-    k = intrinsics(spec.size)
+    k = intrinsics(spec.size, spec.focal)
     cylinder, ground = background_textures(spec.background, texture_rng)
     disc = moving_disc(c2w[0], spec.target_height, spec.frames, texture_rng) if spec.background == "moving" else None
     sigma = SIGMA_SCALE[spec.smoke]

@@ -3,9 +3,9 @@
 COLMAP's SIFT on the background (the dilated smoke masks and a border masked out), exhaustive
 matching with two-view geometric verification, and its incremental mapper, whose bundle
 adjustments refine one focal for the whole clip (a SIMPLE_PINHOLE camera, principal point at the
-image centre). It replaced a hand-written SfM whose focal stayed near its prior: on scenes made
-with wide, default and long lenses it was 19-60% off where COLMAP is within a few percent
-(bench/results/focal_calibration.md).
+image centre), run several times on the same matches (:func:`_consensus`). It replaced a
+hand-written SfM whose focal stayed near its prior: on eight scenes made with wide, default and
+long lenses the median focal error went from 23% to 7% (bench/results/focal_calibration.md).
 
 Frames and masks go through PNG files in a temporary folder, which COLMAP reads.
 """
@@ -38,7 +38,7 @@ COLMAP_LOG_LEVEL = 2
 
 @dataclass(frozen=True)
 class Reconstruction:
-    """COLMAP's largest model of the keyframes: ``registered (K,)`` bool, ``c2w (K,4,4)`` OpenCV
+    """The model kept (:func:`_consensus`): ``registered (K,)`` bool, ``c2w (K,4,4)`` OpenCV
     camera-to-world (identity where not registered), ``focal`` px of the frames given, its
     ``points`` (3D points), their median distance ``scene_depth`` from the mean camera centre
     (COLMAP's units), the mean ``error_px`` (reprojection error, px of the frames given) and

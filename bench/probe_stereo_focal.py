@@ -3,8 +3,9 @@
     python bench/probe_stereo_focal.py [--scenes toy dev_light] [--scales 0.9 ... 1.1]
 
 For each scene of ../shared/data and focal scale s, the sweep (wildsmoke/cameras/stereo.py)
-runs with (a) the ground-truth poses and s x the true focal, and (b) on toy, the built-in SfM
-run with its focal held at s x the true focal (focal_prior = s f / max(W,H), sigma 0). Scores:
+runs with the ground-truth poses and s x the true focal (the built-in SfM run with its focal held
+at s x the true one, measured in stereo_focal.md, was the hand-written SfM's, since replaced by
+COLMAP, which holds no focal). Scores:
 the confident share of the background and the mean best matching cost (1 - ZNCC) there. A score
 that peaks at s = 1 would let the stereo choose the focal the bundle adjustment cannot observe.
 Writes bench/results/stereo_focal.md (+ .json).
@@ -21,8 +22,6 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from wildsmoke.cameras.model import CameraConfig  # noqa: E402
-from wildsmoke.cameras.sfm import builtin  # noqa: E402
 from wildsmoke.cameras.stereo import StereoConfig, plane_sweep_depth  # noqa: E402
 from wildsmoke.core.imaging import resize_stack, working_size  # noqa: E402
 from wildsmoke.io.provenance import measurement_origin  # noqa: E402
@@ -45,7 +44,6 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data")
     parser.add_argument("--scenes", nargs="+", default=["toy", "dev_light"])
     parser.add_argument("--scales", nargs="+", type=float, default=[0.92, 0.96, 1.0, 1.04, 1.08])
-    parser.add_argument("--sfm-scene", default="toy")
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -68,11 +66,6 @@ def main() -> None:
             k[0, 0] *= s
             k[1, 1] *= s
             row = {"gt_poses": score(frames, gt["c2w"], np.broadcast_to(k, (n, 3, 3)).copy(), masks, background, config)}
-            if scene == args.sfm_scene:
-                prior = s * k_true[0, 0] / max(width, height)
-                cameras = builtin(frames, masks, CameraConfig(focal_prior=prior, focal_prior_sigma=0.0, focal_tolerance=1e6))
-                row["sfm_poses"] = score(frames, cameras.c2w, cameras.K, masks, background, config)
-                row["sfm_focal_px"] = float(cameras.K[0, 0, 0])
             rows[s] = row
             print(scene, s, json.dumps(row), flush=True)
         results[scene] = {"true_focal_px": float(k_true[0, 0]), "scales": rows}
@@ -86,17 +79,15 @@ def main() -> None:
         f"- machine: {origin['machine']}",
         f"- date: {origin['date']}",
         "",
-        "Confident share of the background (mean confidence) at s x the true focal; gt: the true poses;",
-        f"sfm: the built-in SfM with its focal held at s x the true one ({args.sfm_scene} only).",
+        "Confident share of the background (mean confidence) at s x the true focal, the true poses.",
         "",
-        "| scene | s | gt poses | sfm poses |",
-        "|---|---|---|---|",
+        "| scene | s | gt poses |",
+        "|---|---|---|",
     ]
     for scene, result in results.items():
         for s, row in result["scales"].items():
             gt_text = "{confident_share:.3f} ({mean_confidence:.3f})".format(**row["gt_poses"])
-            sfm_text = "{confident_share:.3f} ({mean_confidence:.3f})".format(**row["sfm_poses"]) if "sfm_poses" in row else "–"
-            lines.append(f"| {scene} | {s} | {gt_text} | {sfm_text} |")
+            lines.append(f"| {scene} | {s} | {gt_text} |")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "stereo_focal.json").write_text(json.dumps({"origin": origin, "results": results}, indent=2))
     (args.out / "stereo_focal.md").write_text("\n".join(lines) + "\n")

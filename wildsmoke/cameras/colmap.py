@@ -54,6 +54,18 @@ class Reconstruction:
     run_focals: tuple[float, ...]
 
 
+def feature_frame_size(height: int, width: int, config: CameraConfig) -> tuple[int, int]:
+    """(W, H) px frames are brought to for SIFT: upscaled so the long side is ``feature_size``,
+    never downscaled."""
+    upscale = max(1.0, config.feature_size / max(height, width))
+    return int(round(width * upscale)), int(round(height * upscale))
+
+
+def _focal_px(model) -> float:
+    """The focal (px of the images COLMAP read) of a model's one SIMPLE_PINHOLE camera."""
+    return float(next(iter(model.cameras.values())).params[0])
+
+
 def background_masks(smoke: np.ndarray, config: CameraConfig) -> np.ndarray:
     """(K,H,W) uint8, 255 where COLMAP may detect features: outside the smoke masks (K,H,W) bool
     dilated by ``mask_dilate`` x max(H,W) and inside a border of ``border`` x max(H,W)."""
@@ -137,7 +149,7 @@ def _consensus(models: list, count: int):
     kept = [m for m in models if m.num_reg_images() >= max(CONSENSUS_SHARE * most, min(MIN_MODEL_KEYFRAMES, count))]
     if not kept:
         return None
-    kept.sort(key=lambda m: next(iter(m.cameras.values())).params[0])
+    kept.sort(key=_focal_px)
     return kept[(len(kept) - 1) // 2]
 
 
@@ -156,8 +168,7 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
     import pycolmap
 
     count, height, width = frames.shape[:3]
-    upscale = max(1.0, config.feature_size / max(height, width))
-    size = (int(round(width * upscale)), int(round(height * upscale)))
+    size = feature_frame_size(height, width, config)
     scale = size[0] / width  # the focal's and the errors' factor, after rounding
     level = pycolmap.logging.minloglevel
     pycolmap.logging.minloglevel = COLMAP_LOG_LEVEL
@@ -183,10 +194,9 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
         c2w[i, :3, :3] = w2c[:3, :3].T
         c2w[i, :3, 3] = -w2c[:3, :3].T @ w2c[:3, 3]
         registered[i] = True
-    camera = next(iter(model.cameras.values()))
     xyz = np.array([p.xyz for p in model.points3D.values()]).reshape(-1, 3)
     centre = c2w[registered, :3, 3].mean(axis=0)
     depth = float(np.median(np.linalg.norm(xyz - centre, axis=1))) if len(xyz) else 0.0
     error = float(model.compute_mean_reprojection_error()) / scale
-    focals = tuple(float(next(iter(m.cameras.values())).params[0]) / scale for m in runs)
-    return Reconstruction(registered, c2w, float(camera.params[0]) / scale, len(xyz), depth, error, focals)
+    focals = tuple(_focal_px(m) / scale for m in runs)
+    return Reconstruction(registered, c2w, _focal_px(model) / scale, len(xyz), depth, error, focals)

@@ -13,7 +13,7 @@ import math
 import cv2
 import numpy as np
 
-from wildsmoke.cameras.colmap import MIN_MODEL_KEYFRAMES, background_masks, reconstruct
+from wildsmoke.cameras.colmap import MIN_MODEL_KEYFRAMES, background_masks, feature_frame_size, reconstruct
 from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
 from wildsmoke.cameras.stereo import plane_sweep_depth
@@ -53,15 +53,13 @@ def _detect(frame: np.ndarray, smoke: np.ndarray, config: CameraConfig, sift) ->
     """SIFT on the background of one frame: (keypoints (n,2) px, OpenCV convention (pixel
     centres at integers) of the working size, descriptors (n,128) float32)."""
     height, width = smoke.shape
-    side = max(height, width)
-    bg = background_masks(smoke[None], config)[0] // 255
+    keep = background_masks(smoke[None], config)[0]
     gray = _gray_u8(frame)
-    scale = max(1.0, config.feature_size / side)
-    if scale > 1.0:
-        size = (int(round(width * scale)), int(round(height * scale)))
+    size = feature_frame_size(height, width, config)
+    if size != (width, height):
         gray = cv2.resize(gray, size, interpolation=cv2.INTER_CUBIC)
-        bg = cv2.resize(bg, size, interpolation=cv2.INTER_NEAREST)
-    kp, des = sift.detectAndCompute(gray, bg * 255)
+        keep = cv2.resize(keep, size, interpolation=cv2.INTER_NEAREST)
+    kp, des = sift.detectAndCompute(gray, keep)
     if des is None or len(kp) == 0:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
     sx, sy = gray.shape[1] / width, gray.shape[0] / height

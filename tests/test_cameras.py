@@ -13,7 +13,7 @@ from tests.conftest import SHARED_DATA
 from wildsmoke.cameras.dust3r import from_dust3r
 from wildsmoke.cameras.evaluation import evaluate_cameras, plot_cameras
 from wildsmoke.cameras.model import CameraConfig
-from wildsmoke.cameras.points import frame_points_from_views, initial_row_depths, multiview_vote, vertical_axis_depths
+from wildsmoke.cameras.points import multiview_vote, vertical_axis_depths
 from wildsmoke.cameras.sfm import builtin
 from wildsmoke.cameras.transforms import from_transforms
 from wildsmoke.cameras.world import voxel_downsample
@@ -28,7 +28,6 @@ from wildsmoke.core.geometry import (
     project_gl,
     rotation_angle_deg,
     umeyama,
-    unit,
 )
 
 SMOKE_CENTRE = np.array([0.0, 0.3, 0.0])
@@ -426,7 +425,6 @@ def test_builtin_pure_rotation_falls_back_without_nan():
     assert cam.depth is None and "no baseline: no plane-sweep depth" in cam.notes  # nothing to triangulate
     assert np.all(np.isfinite(cam.c2w)) and np.all(np.isfinite(cam.K)) and np.all(np.isfinite(cam.points))
     assert 100 <= len(cam.points) <= 300
-    assert len(cam.frame_points) == len(frames) and all(np.all(np.isfinite(p)) for p in cam.frame_points)
     assert np.ptp(cam.c2w[:, :3, 3], axis=0).max() < 1e-9  # one centre
     turn = rotation_angle_deg(cam.c2w[0, :3, :3].T @ cam.c2w[-1, :3, :3])
     assert turn == pytest.approx(np.hypot(9.0, 2.7), abs=1.0)
@@ -442,7 +440,6 @@ def test_builtin_static_featureless_and_empty_masks():
     assert np.allclose(cam.c2w[:, :3, :3], cam.c2w[:1, :3, :3])
     black = builtin(np.zeros_like(frames), np.zeros_like(masks))
     assert np.all(np.isfinite(black.c2w)) and 100 <= len(black.points) <= 300
-    assert [len(p) for p in black.frame_points] == [0] * len(frames)  # no mask, no frame of its own
     with pytest.raises(ValueError, match="masks"):
         builtin(frames, masks[:-1])
 
@@ -556,42 +553,6 @@ def test_pixel_bins_keeps_the_points_in_front_and_inside_with_their_pixel_and_de
     masks[:, 0, 0] = True
     vote = multiview_vote(points, np.stack([c2w, c2w]), np.stack([K, K]), masks, dilate_px=0)
     assert np.allclose(vote, [0.5, 1.0, 0.0, 0.0, 0.0])
-
-
-def test_initial_row_depths_follow_the_points_near_each_row():
-    K = np.array([[50.0, 0, 16.0], [0, 50.0, 20.0], [0, 0, 1]])
-    c2w = np.eye(4)  # looking along -z
-    upper = np.array([[0.0, 0.3, -2.0]])  # row 20 - 50 * 0.15 = 12.5
-    lower = np.array([[0.0, -0.6, -3.0]])  # row 30
-    rows = initial_row_depths(np.concatenate([upper, lower]), c2w, K, height=40, width=32)
-    assert rows.shape == (40,) and np.all(np.isfinite(rows))
-    assert rows[12] == pytest.approx(2.0, abs=0.05) and rows[30] == pytest.approx(3.0, abs=0.05)
-    assert np.all(np.diff(rows[12:31]) >= 0)  # from one depth to the other between them
-    assert initial_row_depths(np.array([[0.0, 0.0, 2.0]]), c2w, K, 40, 32) is None  # behind the camera
-    # one point whose Gaussian weight underflows far from it: the far rows take its depth
-    far = initial_row_depths(np.array([[0.0, 0.39, -1.0]]), c2w, K, height=4000, width=32)
-    assert np.all(np.isfinite(far)) and np.allclose(far, 1.0)
-
-
-def test_frame_points_lie_in_each_frames_mask_on_the_side_of_the_smoke_facing_the_camera(scene):
-    cams = scene["gt"]
-    k = np.broadcast_to(scene["k"], (len(cams), 3, 3))
-    masks = scene["masks"] > 0.5
-    masks[5] = False  # a frame without smoke gets no points
-    rng = np.random.default_rng(0)
-    initial = SMOKE_CENTRE + SMOKE_RADIUS * np.cbrt(rng.uniform(size=(300, 1))) * unit(rng.normal(size=(300, 3)))
-    own = frame_points_from_views(initial, cams, k, masks, CameraConfig())
-    assert len(own) == len(cams) and len(own[5]) == 0
-    for f, pts in enumerate(own):
-        if f == 5:
-            continue
-        assert 50 <= len(pts) <= CameraConfig().frame_points and np.all(np.isfinite(pts))
-        index, depth, inside = pixel_indices(pts, cams[f], k[f], scene["h"], scene["w"])
-        assert inside.all() and masks[f].ravel()[index].all()
-        centre_depth = float((SMOKE_CENTRE - cams[f, :3, 3]) @ -cams[f, :3, 2])
-        assert np.all(depth < centre_depth) and np.all(depth > centre_depth - 1.05 * SMOKE_RADIUS)
-        assert np.all(np.linalg.norm(pts - SMOKE_CENTRE, axis=1) <= 1.05 * SMOKE_RADIUS)
-    assert all(len(p) == 0 for p in frame_points_from_views(initial, cams, k, masks, CameraConfig(frame_points=0)))
 
 
 def test_vertical_axis_depths_put_the_rows_on_a_vertical_line():

@@ -8,9 +8,8 @@ Output (:class:`Cameras`): per frame ``c2w (T,4,4)`` camera-to-world in the Open
 ``(W,H)`` with pixel ``(col j, row i)`` covering ``[j, j+1) x [i, i+1)`` (so its centre is at
 ``j + 0.5``, and ``cx = W/2`` is the image centre; DUSt3R's pointmaps and the ground truth use
 the same convention), and initial smoke points ``points (N,3)``, ``min_points <= N <= max_points``
-(100-300 by default); the DUSt3R and builtin backends also give ``frame_points``, each frame's
-own smoke surface points, from its pointmap or from its mask about the initial points' depth
-(the views stage takes its depths from them). Project a world
+(100-300 by default); the DUSt3R backend also gives ``frame_points``, each frame's own smoke
+surface points from its pointmap (the views stage takes its depths from them). Project a world
 point ``X`` with ``x_c = R^T (X - C)``, ``u = fx x_c/(-z_c) + cx``, ``v = cy - fy y_c/(-z_c)``.
 
 World unit (every backend): the world is translated so that the smoke points' centroid is the
@@ -71,7 +70,7 @@ class CameraConfig:
     level_world: bool = setting(True, 'level "up" from the cameras\' x axes (wildsmoke/cameras/model.py)')
     seed: int = setting(0, "random generator seed (subsampling, jitter)", minimum=0)
 
-    # -- from_dust3r (frame_points: builtin too)
+    # -- from_dust3r
     conf_steps: int = setting(6, "fallback: halve (geometry.conf_threshold - 1) this many times", minimum=0, maximum=20)
     frame_points: int = setting(400, "most surface points kept per frame (random subset); 0 = none", minimum=0, maximum=100000)
 
@@ -135,8 +134,8 @@ class Cameras:
     width, height: the working size (px); backend: "dust3r" | "transforms" | "builtin";
     notes: warnings and fallbacks taken, in words; source_to_world (4,4): the similarity
     ``x_world = s R x_source + t`` applied to the backend's own world (after the F flip for
-    DUSt3R); frame_points: per frame (P_t,3) smoke surface points of that frame (DUSt3R
-    pointmaps; builtin: its mask, :func:`wildsmoke.cameras.points.frame_points_from_views`), or None; depth: (T,H,W)
+    DUSt3R); frame_points: per frame (P_t,3) smoke surface points measured in that frame
+    (DUSt3R pointmaps), or None when the backend measures no per-frame depth; depth: (T,H,W)
     float32 each working pixel's depth along its camera's view axis (world units) from the
     pointmaps (smoke surface or background, whichever DUSt3R saw), NaN where not confident, or
     None likewise.
@@ -162,7 +161,7 @@ _CONSISTENCY = ("consistency_vote", "consistency_dilate")
 BACKEND_SETTINGS: dict[str, frozenset[str]] = {
     "dust3r": frozenset(_POINTS + _CONSISTENCY + ("frame_points", "outlier_factor", "level_world", "conf_steps")),
     "transforms": frozenset(_POINTS + _CONSISTENCY + ("single_view_depth", "axis_views", "silhouette_shrink")),
-    "builtin": frozenset(f.name for f in fields(CameraConfig)) - {"outlier_factor", "conf_steps"},
+    "builtin": frozenset(f.name for f in fields(CameraConfig)) - {"frame_points", "outlier_factor", "conf_steps"},
 }
 
 

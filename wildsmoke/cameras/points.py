@@ -21,7 +21,6 @@ from wildsmoke.core.geometry import (
     camera_rays_gl,
     closest_point_to_rays,
     lift_gl,
-    pixel_bins,
     pixel_indices,
     project_gl,
     unit,
@@ -31,17 +30,6 @@ from wildsmoke.core.geometry import (
 # Rays whose direction per unit depth has a component along a vertical plane's normal below
 # this (more than ~89 deg from facing it) do not meet the plane at a usable depth.
 FACING_FLOOR = 1e-2
-# Depths at which a silhouette is filled, in units of its half-thickness about the axis.
-SILHOUETTE_LAYERS = (-1.0, -0.5, 0.0, 0.5, 1.0)
-# A frame's own points (frame_points_from_views): the initial points' depths are averaged over
-# the image rows near each row with a Gaussian of this sigma x max(H, W) (as the views stage's
-# initial_depth_radius); rows whose weight is below ROW_WEIGHT_FLOOR take the median depth.
-ROW_DEPTH_SIGMA = 0.1
-ROW_WEIGHT_FLOOR = 1e-6
-# Those points lie on the side of the silhouette's body facing the camera (half-thickness -1),
-# as a pointmap's surface would: on the scenes of bench/probe_frame_points.py this was nearer
-# the ground truth's smoke surface than the axis (0) or halfway (-0.5).
-FRAME_POINT_LAYERS = (-1.0,)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -107,20 +95,14 @@ def vertical_axis_depths(c2w: np.ndarray, k: np.ndarray, height: int, depth: flo
 
 
 def silhouette_points(
-    mask: np.ndarray,
-    c2w: np.ndarray,
-    k: np.ndarray,
-    row_depth: np.ndarray,
-    config: CameraConfig,
-    layers: tuple[float, ...] = SILHOUETTE_LAYERS,
+    mask: np.ndarray, c2w: np.ndarray, k: np.ndarray, row_depth: np.ndarray, config: CameraConfig
 ) -> np.ndarray:
     """Points (N,3) filling a silhouette (H,W) bool seen by one OpenGL camera.
 
     Each mask row is taken as the section of a body of revolution about a vertical axis whose
     depth (along the principal axis) at that row is ``row_depth`` (H,): a pixel at offset x
     from the row's chord centre, in a chord of half-width r, spans depths
-    ``depth +- sqrt(r^2 - x^2)`` (world units at that depth), sampled at ``layers`` (-1: the
-    side facing the camera, 1: the far side). Only the
+    ``depth +- sqrt(r^2 - x^2)`` (world units at that depth), sampled at 5 layers. Only the
     inner ``silhouette_shrink`` of each chord is used: a silhouette's rim is faint smoke.
     """
     ys, xs = np.nonzero(mask)
@@ -142,7 +124,7 @@ def silhouette_points(
         r = shrink * half * depth / fx
         x = (cols + 0.5 - centre) * depth / fx
         thick = np.sqrt(np.maximum(r**2 - x**2, 0.0))
-        for f in layers:
+        for f in np.linspace(-1.0, 1.0, 5):
             pts.append(lift_gl(uv, np.maximum(depth + f * thick, MIN_DEPTH), c2w, k))
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
@@ -235,49 +217,6 @@ def blob_points(centre: np.ndarray, radius: float, config: CameraConfig) -> np.n
     d = unit(rng.normal(size=(config.target_points, 3)))
     r = radius * np.cbrt(rng.uniform(size=(config.target_points, 1)))
     return centre + d * r
-
-
-def initial_row_depths(points: np.ndarray, c2w: np.ndarray, k: np.ndarray, height: int, width: int) -> np.ndarray | None:
-    """Depth (H,) along -z_c of the points (N,3) seen by one OpenGL camera, per image row: the
-    Gaussian-weighted mean (ROW_DEPTH_SIGMA x max(H, W) rows) of the depths of those that
-    project into the image; None when none does."""
-    index, depth = pixel_bins(points, c2w, k, height, width)
-    if len(index) == 0:
-        return None
-    rows = index // width + 0.5
-    sigma = ROW_DEPTH_SIGMA * max(height, width)
-    weight = np.exp(-0.5 * ((np.arange(height)[:, None] + 0.5 - rows[None]) / sigma) ** 2)
-    total = weight.sum(axis=1)
-    mean = (weight @ depth) / np.maximum(total, ROW_WEIGHT_FLOOR)
-    return np.where(total > ROW_WEIGHT_FLOOR, mean, float(np.median(depth)))
-
-
-def frame_points_from_views(
-    points: np.ndarray, c2w: np.ndarray, k: np.ndarray, smoke: np.ndarray, config: CameraConfig
-) -> list[np.ndarray]:
-    """Each frame's own smoke points (the DUSt3R backend's surface points, from masks and cameras).
-
-    points (N,3) the initial smoke points; masks (T,H,W) bool; OpenGL cameras (T,4,4), (T,3,3).
-    Frame t's silhouette is filled as a body of revolution (:func:`silhouette_points`) about an
-    axis at the initial points' depth in that frame (:func:`initial_row_depths`), on its side
-    facing the camera only (what a pointmap sees): the plume moves away from the initial points,
-    its own mask says where it went. At most ``frame_points`` per frame (a seeded random
-    subset). Returns T arrays (P_t,3), P_t >= 0 (0 where the mask is empty).
-    """
-    t_n, height, width = smoke.shape
-    out = [np.zeros((0, 3)) for _ in range(t_n)]
-    if config.frame_points == 0:
-        return out
-    rng = np.random.default_rng(config.seed)
-    for t in range(t_n):
-        rows = initial_row_depths(points, c2w[t], k[t], height, width) if smoke[t].any() else None
-        if rows is None:
-            continue
-        pts = silhouette_points(smoke[t], c2w[t], k[t], rows, config, FRAME_POINT_LAYERS)
-        if len(pts) > config.frame_points:
-            pts = pts[rng.choice(len(pts), config.frame_points, replace=False)]
-        out[t] = pts
-    return out
 
 
 # ---------------------------------------------------------------------------------------------

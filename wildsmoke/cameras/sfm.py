@@ -15,7 +15,7 @@ import numpy as np
 
 from wildsmoke.cameras.colmap import MIN_MODEL_KEYFRAMES, background_masks, feature_frame_size, reconstruct
 from wildsmoke.cameras.model import CameraConfig, Cameras
-from wildsmoke.cameras.points import frame_points_from_views, points_from_views, resize_masks
+from wildsmoke.cameras.points import points_from_views, resize_masks
 from wildsmoke.cameras.stereo import plane_sweep_depth
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import (
@@ -183,9 +183,7 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
        from the masks of up to ``axis_views`` frames, filled as a body of revolution, checked
        against the other masks, voxel downsampled (:func:`points_from_views`); then the
        normalised world (module docstring).
-    5. Each frame's own points: its mask about the initial points' depth there
-       (:func:`frame_points_from_views`).
-    6. Depth: plane-sweep stereo of the background (:func:`background_depth`, at ``stereo_size``
+    5. Depth: plane-sweep stereo of the background (:func:`background_depth`, at ``stereo_size``
        px), NaN under the smoke and where not confident; none after the fallback.
     """
     frames = np.asarray(frames)
@@ -251,14 +249,13 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
     notes += n2
     points = fill_points(found, config, notes, "builtin")
     c2w, points, sim, n3 = normalise_world(c2w, points, config.level_world)
-    frame_points = frame_points_from_views(points, c2w, k, smoke, config)
     depth = None
     if config.stereo_size > 0 and not degenerate:
         depth = background_depth(frames, masks, c2w, k, config.stereo_size)
         n3.append(f"plane-sweep depth of the background at {100.0 * float(np.isfinite(depth).mean()):.1f}% of the pixels")
     elif config.stereo_size > 0:
         n3.append("no baseline: no plane-sweep depth")
-    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim, frame_points, depth)
+    return Cameras(c2w, k, points, width, height, "builtin", notes + n3, sim, depth=depth)
 
 
 def background_depth(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: np.ndarray, side: int) -> np.ndarray:

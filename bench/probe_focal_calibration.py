@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from wildsmoke.cameras import colmap
 from wildsmoke.cameras.evaluation import evaluate_cameras
 from wildsmoke.cameras.model import CameraConfig
 from wildsmoke.cameras.sfm import builtin
@@ -39,12 +38,6 @@ SCENES = {
 
 # Camera settings tried (CameraConfig fields); "default" is the settings as they are.
 STRATEGIES = {"default": {}}
-# COLMAP mapping options tried (wildsmoke.cameras.colmap.MAPPING_OPTIONS); "colmap" is COLMAP's own.
-MAPPINGS = {
-    "colmap": {},
-    "ba_iterations": {"ba_global_max_num_iterations": 25, "ba_local_max_num_iterations": 15},
-    "ba_refinements": {"ba_global_max_refinements": 1, "ba_local_max_refinements": 1},
-}
 
 
 def scene_arrays(workdir: Path, name: str) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -67,7 +60,6 @@ def main() -> None:
     parser.add_argument("workdir", type=Path)
     parser.add_argument("--strategies", nargs="+", default=list(STRATEGIES))
     parser.add_argument("--scenes", nargs="+", default=list(SCENES))
-    parser.add_argument("--mappings", nargs="+", default=["colmap"], choices=list(MAPPINGS))
     args = parser.parse_args()
     args.workdir.mkdir(parents=True, exist_ok=True)
     out = args.workdir / "focal.json"
@@ -77,9 +69,7 @@ def main() -> None:
     for name in args.scenes:
         frames, masks, gt = scene_arrays(args.workdir, name)
         side = max(frames.shape[1:3])
-        for strategy, mapping in [(s, m) for s in args.strategies for m in args.mappings]:
-            colmap.MAPPING_OPTIONS = MAPPINGS[mapping]
-            key = strategy if mapping == "colmap" else f"{strategy}+{mapping}"
+        for strategy in args.strategies:
             start = time.time()
             cameras = builtin(frames, masks, replace(CameraConfig(), stereo_size=0, **STRATEGIES[strategy]))
             score = evaluate_cameras(
@@ -92,21 +82,20 @@ def main() -> None:
                 "inside": score["points_inside_frac_pose_aligned"],
                 "seconds": time.time() - start,
             }
-            rows.setdefault(name, {})[key] = row
+            rows.setdefault(name, {})[strategy] = row
             print(
-                f"| {name} | {row['true_focal']:.2f} | {key} | {row['focal_err']:+.3f} | {row['rel_rot_deg']:.2f} | "
+                f"| {name} | {row['true_focal']:.2f} | {strategy} | {row['focal_err']:+.3f} | {row['rel_rot_deg']:.2f} | "
                 f"{row['inside']:.3f} | {row['seconds']:.0f} |",
                 flush=True,
             )
             out.write_text(json.dumps(rows, indent=1))
-    for key in [s if m == "colmap" else f"{s}+{m}" for s in args.strategies for m in args.mappings]:
-        done = [rows[n][key] for n in args.scenes if key in rows.get(n, {})]
-        errs = [abs(r["focal_err"]) for r in done]
+    for strategy in args.strategies:
+        errs = [abs(rows[n][strategy]["focal_err"]) for n in args.scenes if strategy in rows.get(n, {})]
+        inside = [rows[n][strategy]["inside"] for n in args.scenes if strategy in rows.get(n, {})]
+        rot = [rows[n][strategy]["rel_rot_deg"] for n in args.scenes if strategy in rows.get(n, {})]
         print(
-            f"| all | | {key} | median {np.median(errs):.3f}, max {np.max(errs):.3f} | "
-            f"median {np.median([r['rel_rot_deg'] for r in done]):.2f} | "
-            f"median {np.median([r['inside'] for r in done]):.3f}, min {np.min([r['inside'] for r in done]):.3f} | "
-            f"total {sum(r['seconds'] for r in done):.0f} |"
+            f"| all | | {strategy} | median {np.median(errs):.3f}, max {np.max(errs):.3f} | median {np.median(rot):.2f} | "
+            f"median {np.median(inside):.3f}, min {np.min(inside):.3f} | |"
         )
 
 

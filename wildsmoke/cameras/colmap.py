@@ -32,9 +32,6 @@ MIN_INIT_INLIERS = 50
 MIN_PAIR_MATCHES = 10
 # Models registering at least this share of the most any run registers take part in the consensus.
 CONSENSUS_SHARE = 0.9
-# Options of each mapping beyond COLMAP's defaults (IncrementalPipelineOptions attributes): none
-# yet; bench/probe_focal_calibration.py tries others (--mapping).
-MAPPING_OPTIONS: dict[str, float] = {}
 # COLMAP's log level while it runs: errors only (its INFO and WARNING lines run to thousands).
 COLMAP_LOG_LEVEL = 2
 
@@ -138,8 +135,6 @@ def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int, 
     mapping.min_num_matches = MIN_PAIR_MATCHES
     mapping.mapper.abs_pose_min_num_inliers = MIN_PNP_INLIERS
     mapping.mapper.init_min_num_inliers = MIN_INIT_INLIERS
-    for name, value in MAPPING_OPTIONS.items():
-        setattr(mapping, name, value)
     pycolmap.set_random_seed(seed)
     output = root / f"sparse_{seed}"
     output.mkdir()

@@ -84,7 +84,8 @@ class StereoConfig:
     offsets: tuple[int, ...] = setting(
         (-12, -6, -3, 3, 6, 12), "source frames, as offsets from the reference frame (those inside the clip)", min_items=1
     )
-    planes: int = setting(96, "depth planes, evenly spaced in inverse depth", minimum=3, maximum=1024)
+    # 64: as near the truth as 96 on scenes made for it at 0.6x the time (bench/results/stereo_planes.md)
+    planes: int = setting(64, "depth planes, evenly spaced in inverse depth", minimum=3, maximum=1024)
     near: float = setting(
         0.3, "nearest plane, x the scene distance (cameras to the point their view axes meet)", exclusive_minimum=0
     )

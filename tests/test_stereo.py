@@ -159,7 +159,7 @@ def test_the_toys_builtin_cameras_carry_a_stereo_depth_that_agrees_with_dust3r()
     arrays = read_dust3r(SHARED_DATA / "toy" / "dust3r.npz", len(masks))
     geometry = dust3r_geometry(arrays["poses"], arrays["focals"], arrays["pp"], arrays["pts3d"], arrays["conf"], (96, 96))
     ok = (masks < 0.5) & np.isfinite(depth) & np.isfinite(geometry.depth)
-    assert ok.sum() > 0.2 * (masks < 0.5).sum()  # measured 26% (bench/results/stereo.md)
+    assert ok.sum() > 0.2 * (masks < 0.5).sum()  # measured 26% (COLMAP cameras, 64 planes)
     assert np.isnan(depth[masks > 0.5]).all()
     ratio = depth[ok] / geometry.depth[ok]
-    assert np.mean(np.abs(ratio / np.median(ratio) - 1) < 0.05) > 0.7  # measured 79%
+    assert np.mean(np.abs(ratio / np.median(ratio) - 1) < 0.05) > 0.7  # measured 86%

@@ -40,15 +40,22 @@ SCENES = {
 STRATEGIES = {"default": {}}
 
 
+def dust3r_file(workdir: Path, name: str) -> Path:
+    """Where :func:`scene_arrays` caches a scene's dust3r.npz (the exact pointmaps, DESIGN.md)."""
+    return workdir / f"{name}_dust3r.npz"
+
+
 def scene_arrays(workdir: Path, name: str) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(frames (T,H,W,3) float in [0,1] as decoded from the mp4, masks (T,H,W), gt arrays)."""
+    """(frames (T,H,W,3) float in [0,1] as decoded from the mp4, masks (T,H,W), gt arrays); the
+    scene's DUSt3R-like alignment is cached beside them (:func:`dust3r_file`)."""
     spec = SCENES[name]
     npz, mp4 = workdir / f"{name}.npz", workdir / f"{name}.mp4"
-    if not npz.exists():
+    if not (npz.exists() and dust3r_file(workdir, name).exists()):
         scene = synthesize(spec)
         write_mp4(mp4, scene.video.astype(np.float32) / 255.0, spec.fps)
         keep = ("K", "c2w", "density", "grid_lo", "voxel", "alpha_input")
         np.savez_compressed(npz, **{k: scene.gt[k] for k in keep})
+        np.savez_compressed(dust3r_file(workdir, name), **scene.dust3r)
     gt = dict(np.load(npz))
     frames = read_clip(mp4, spec.frames, spec.size).frames
     masks = (gt["alpha_input"] > REFERENCE_ALPHA).astype(np.float32)

@@ -2,8 +2,8 @@
 
     python bench/probe_stereo_planes.py WORKDIR [--planes 96 64 48 32] [--scenes NAME ...]
 
-On the scenes of bench/probe_focal_calibration.py (seeds 401-408, made once into WORKDIR/NAME/ as
-video.mp4, gt.npz and dust3r.npz by wildsmoke.suite.synthetic), the sweep
+On the scenes of bench/probe_focal_calibration.py (seeds 401-408, made once into WORKDIR by its
+scene_arrays, with their dust3r.npz), the sweep
 (wildsmoke.cameras.stereo.plane_sweep_depth) runs with the ground-truth cameras, the masks of the
 ground-truth opacity and each number of planes, and is scored as bench/measure_stereo.py scores
 it (median relative error and share within 5% of the confident background, confident share,
@@ -14,7 +14,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,26 +24,11 @@ sys.path.insert(0, str(BENCH.parent))
 sys.path.insert(0, str(BENCH))
 
 from measure_stereo import BACKGROUND_ALPHA, depth_scores  # noqa: E402
-from probe_focal_calibration import SCENES  # noqa: E402
+from probe_focal_calibration import SCENES, dust3r_file, scene_arrays  # noqa: E402
 
 from wildsmoke.cameras.pointmaps import dust3r_geometry  # noqa: E402
 from wildsmoke.cameras.stereo import StereoConfig, plane_sweep_depth  # noqa: E402
 from wildsmoke.io.dust3r import read_dust3r  # noqa: E402
-from wildsmoke.io.video import read_frames, write_mp4  # noqa: E402
-from wildsmoke.suite.synthetic import synthesize  # noqa: E402
-
-
-def scene_folder(workdir: Path, name: str) -> Path:
-    """WORKDIR/NAME with video.mp4, gt.npz (alpha_input, c2w, K) and dust3r.npz, made once."""
-    folder = workdir / name
-    if not (folder / "dust3r.npz").exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        spec = SCENES[name]
-        scene = synthesize(spec)
-        write_mp4(folder / "video.mp4", scene.video.astype(np.float32) / 255.0, spec.fps)
-        np.savez_compressed(folder / "gt.npz", **{k: scene.gt[k] for k in ("alpha_input", "c2w", "K")})
-        np.savez_compressed(folder / "dust3r.npz", **scene.dust3r)
-    return folder
 
 
 def main() -> None:
@@ -59,20 +43,15 @@ def main() -> None:
     print("| scene | planes | median rel. error | within 5% | confident share | s/frame |")
     print("|---|---|---|---|---|---|")
     for name in args.scenes:
-        folder = scene_folder(args.workdir, name)
-        gt = np.load(folder / "gt.npz")
-        n = len(gt["c2w"])
-        raw, _ = read_frames(folder / "video.mp4", n)
-        frames = raw.astype(np.float32) / 255.0
-        height, width = frames.shape[1:3]
-        arrays = read_dust3r(folder / "dust3r.npz", n)
+        frames, masks, gt = scene_arrays(args.workdir, name)
+        n, height, width = frames.shape[:3]
+        arrays = read_dust3r(dust3r_file(args.workdir, name), n)
         alignment = [arrays[key] for key in ("poses", "focals", "pp", "pts3d", "conf")]
         reference = dust3r_geometry(*alignment, (width, height))
         background = gt["alpha_input"] < BACKGROUND_ALPHA
-        masks = (~background).astype(np.float32)
         for planes in args.planes:
             start = time.perf_counter()
-            depth, _ = plane_sweep_depth(frames, gt["c2w"], gt["K"], masks, replace(StereoConfig(), planes=planes))
+            depth, _ = plane_sweep_depth(frames, gt["c2w"], gt["K"], masks, StereoConfig(planes=planes))
             scores = depth_scores(depth, reference.depth, background)
             scores["s_per_frame"] = (time.perf_counter() - start) / n
             rows.setdefault(name, {})[str(planes)] = scores

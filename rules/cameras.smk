@@ -13,7 +13,7 @@ rule cameras:
     log:
         "logs/{scene}/cameras.log",
     cache: CACHING
-    threads: 1
+    threads: mapping_threads
     resources:
         mem_mb=job_resource("cameras", "mem_mb"),
         runtime=job_resource("cameras", "runtime"),

@@ -220,6 +220,11 @@ def camera_backend(wildcards):
     return chosen
 
 
+def mapping_threads(wildcards):
+    """The cameras stage's threads: built-in, one a COLMAP mapping, all at once (Snakemake caps them at --cores); else 1."""
+    return settings_of(wildcards, "cameras")["colmap_runs"] if camera_backend(wildcards) == "builtin" else 1
+
+
 def dust3r_input(wildcards):
     """The scene's dust3r.npz, which only the geometry stage reads (scenes whose camera backend is dust3r)."""
     if camera_backend(wildcards) != "dust3r":

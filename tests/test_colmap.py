@@ -82,6 +82,15 @@ def test_reconstruct_recovers_the_focal_and_the_relative_rotations(orbit_clip):
     assert np.isfinite(rec.error_px) and rec.error_px < 1.0 and rec.scene_depth > 0
 
 
+def test_mappings_at_once_give_the_models_they_give_one_after_the_other(orbit_clip):
+    frames, smoke, _ = orbit_clip
+    config = replace(CameraConfig(), colmap_runs=3)
+    alone, at_once = reconstruct(frames, smoke, config, threads=1), reconstruct(frames, smoke, config, threads=2)
+    assert alone is not None and at_once is not None
+    assert at_once.run_focals == alone.run_focals and at_once.focal == alone.focal
+    np.testing.assert_array_equal(at_once.c2w, alone.c2w)
+
+
 def test_no_model_from_a_featureless_clip():
     frames = np.full((6, 48, 48, 3), 0.5, np.float32)
     assert reconstruct(frames, np.zeros((6, 48, 48), bool), replace(CameraConfig(), colmap_runs=1)) is None

@@ -12,7 +12,9 @@ Frames and masks go through PNG files in a temporary folder, which COLMAP reads.
 
 from __future__ import annotations
 
+import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,7 +99,7 @@ def _write_inputs(root: Path, frames: np.ndarray, smoke: np.ndarray, config: Cam
     return names
 
 
-def _features_and_matches(pycolmap, root: Path, names: list[str], config: CameraConfig, threads: int) -> Path:
+def _features_and_matches(pycolmap, root: Path, names: list[str], config: CameraConfig) -> Path:
     """SIFT of every image into a new database, one shared SIMPLE_PINHOLE camera starting at
     ``focal_prior``, exhaustive matching with geometric verification; the database's path."""
     database = root / "database.db"
@@ -106,7 +108,7 @@ def _features_and_matches(pycolmap, root: Path, names: list[str], config: Camera
     reader.mask_path = str(root / "masks")
     reader.default_focal_length_factor = config.focal_prior
     extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = threads
+    extraction.num_threads = 1
     extraction.use_gpu = False
     extraction.sift.max_num_features = config.sift_features
     extraction.sift.peak_threshold = config.sift_contrast / 3.0
@@ -119,17 +121,18 @@ def _features_and_matches(pycolmap, root: Path, names: list[str], config: Camera
         extraction_options=extraction,
     )
     matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = threads
+    matching.num_threads = 1
     matching.use_gpu = False
     matching.sift.max_ratio = config.ratio_test
     pycolmap.match_exhaustive(database, matching_options=matching)
     return database
 
 
-def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int, threads: int):
-    """COLMAP's incremental mapping seeded by ``seed``: its model registering most images, or None."""
+def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int):
+    """COLMAP's incremental mapping seeded by ``seed``, on one thread: its model registering most
+    images, or None."""
     mapping = pycolmap.IncrementalPipelineOptions()
-    mapping.num_threads = threads
+    mapping.num_threads = 1
     mapping.random_seed = seed
     mapping.min_model_size = min(MIN_MODEL_KEYFRAMES, count)
     mapping.min_num_matches = MIN_PAIR_MATCHES
@@ -138,7 +141,8 @@ def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int, 
     pycolmap.set_random_seed(seed)
     output = root / f"sparse_{seed}"
     output.mkdir()
-    models = pycolmap.incremental_mapping(database, root / "images", output, mapping)
+    own = shutil.copyfile(database, output / database.name)  # SQLite opened by mappings at once fails at times
+    models = pycolmap.incremental_mapping(own, root / "images", output, mapping)
     return max(models.values(), key=lambda m: m.num_reg_images()) if models else None
 
 
@@ -162,8 +166,10 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
     three scales an octave), matches pass Lowe's ``ratio_test``, the focal starts at
     ``focal_prior`` x max(W,H). The mapping runs ``colmap_runs`` times (seeds ``seed``, ``seed``
     + 1, ...) on the same matches: where the focal is weakly observed each run settles
-    elsewhere, and the median-focal model (:func:`_consensus`) is kept. ``threads``: COLMAP's
-    worker threads.
+    elsewhere, and the median-focal model (:func:`_consensus`) is kept. ``threads``: how many
+    mappings run at once. Each COLMAP step runs on one thread, so the model depends on the seed
+    alone: on two threads the features, the matches and a mapping's model depend on the threads'
+    timing. dev_light's five mappings took 145 s one after the other, 62 s two at once.
     """
     import pycolmap
 
@@ -176,9 +182,10 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
         with tempfile.TemporaryDirectory(prefix="wildsmoke-colmap-") as folder:
             root = Path(folder)
             names = _write_inputs(root, frames, smoke, config, size)
-            database = _features_and_matches(pycolmap, root, names, config, threads)
-            runs = [_largest_model(pycolmap, root, database, config.seed + r, count, threads) for r in range(config.colmap_runs)]
-            runs = [m for m in runs if m is not None]
+            database = _features_and_matches(pycolmap, root, names, config)
+            with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+                seeds = [config.seed + r for r in range(config.colmap_runs)]
+                runs = [m for m in pool.map(lambda seed: _largest_model(pycolmap, root, database, seed, count), seeds) if m]
             model = _consensus(runs, count)
     finally:
         pycolmap.logging.minloglevel = level

@@ -169,7 +169,7 @@ def builtin(frames: np.ndarray, masks: np.ndarray, config: CameraConfig = Camera
     """Cameras from the background alone, then smoke points from the masks.
 
     frames (T,H,W,3) float RGB in [0,1]; masks (T,H',W') soft in [0,1] (resized to H,W);
-    ``threads``: COLMAP's worker threads.
+    ``threads``: how many COLMAP mappings run at once.
     1. Keyframes (at most ``max_keyframes``, evenly spaced) reconstructed by COLMAP
        (:func:`wildsmoke.cameras.colmap.reconstruct`: SIFT outside the dilated smoke masks,
        exhaustive verified matching, incremental mapping with one focal refined from

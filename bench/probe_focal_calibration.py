@@ -37,7 +37,7 @@ SCENES = {
 }
 
 # Camera settings tried (CameraConfig fields); "default" is the settings as they are.
-STRATEGIES = {"default": {}, "sift1000": {"sift_features": 1000}, "keyframes48": {"max_keyframes": 48}}
+STRATEGIES = {"default": {}}
 
 
 def dust3r_file(workdir: Path, name: str) -> Path:

@@ -440,7 +440,8 @@ def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, 
     configs = ("config.yaml", "tests/fast.yaml", str(override))
     target = "results/toy_dense/extraction_metrics.json"
     # no dehaze; the cameras (builtin here: the scene has no dust3r.npz) would give the depth that reveals the background
-    assert set(planned(snakemake(built, target, "-n", configs=configs))) == {
+    dry = snakemake(built, target, "-n", configs=configs)
+    assert set(planned(dry)) == {
         "ingest",
         "annotate",
         "masks",
@@ -449,6 +450,10 @@ def test_a_dense_scene_has_no_dehaze_job_and_its_opacity_is_not_the_mask(built, 
         "evaluate_extraction",
     }
     snakemake(built, target, configs=configs)
+    # COLMAP's mappings run at once on both cores; the DUSt3R import of toy took one
+    assert re.search(r"rule cameras:\n(?:\s+\w+: .*\n)*?\s+threads: 2\n", dry)
+    assert " on 2 threads;" in (built / "logs" / "toy_dense" / "cameras.log").read_text()
+    assert " on 1 threads;" in (built / "logs" / "toy" / "cameras.log").read_text()
     results = built / "results" / "toy_dense"
     with h5py.File(results / "smoke.h5") as f:
         smoke, alpha = f["smoke"][()], f["alpha"][()]

@@ -14,7 +14,7 @@ rule physical:
     log:
         "logs/{scene}/physical.log",
     cache: CACHING
-    threads: 1
+    threads: 2  # the same bits on any number (wildsmoke/io/runlog.py set_threads); Snakemake caps it at --cores
     resources:
         mem_mb=job_resource("physical", "mem_mb"),
         runtime=job_resource("physical", "runtime"),

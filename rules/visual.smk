@@ -15,7 +15,7 @@ rule visual:
     log:
         "logs/{scene}/visual.log",
     cache: CACHING
-    threads: 1
+    threads: 2  # the same bits on any number (wildsmoke/io/runlog.py set_threads); Snakemake caps it at --cores
     resources:
         mem_mb=job_resource("visual", "mem_mb"),
         runtime=job_resource("visual", "runtime"),

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from wildsmoke.io.runlog import set_threads
 from wildsmoke.particles.gaussians import Supervision, Switches
 from wildsmoke.particles.pbf.solver import PBFConfig, step
 from wildsmoke.particles.physical import PhysicalConfig, flow_velocity, train_physical
@@ -343,3 +344,29 @@ def test_downsized_supervision_is_what_the_smaller_camera_sees(scene):
     for shift in (-1, 1):
         assert np.abs(np.roll(half.numpy(), shift, axis=2) - averaged).mean() > 2 * error.mean()
         assert np.abs(np.roll(half.numpy(), shift, axis=1) - averaged).mean() > 2 * error.mean()
+
+
+def _fit_both(scene, threads: int):
+    """Both particle fits on ``threads`` torch threads, as a stage sets them (set_threads); the threads restored after."""
+    sup, points = scene
+    before = torch.get_num_threads()
+    set_threads(threads)
+    try:
+        physical = PhysicalConfig(copies_per_point=40, first_frame_iterations=4, iterations_per_frame=2)
+        fitted = train_physical(sup, points, 24.0, physical, PBFConfig(), Switches(), FRAMES)
+        visual = replace(FAST_VISUAL, copies_per_point=40, first_frame_iterations=4, iterations_per_frame=2)
+        looks = train_visual(sup, points, fitted.positions, fitted.kernel_radius, visual, Switches(), FRAMES)
+    finally:
+        set_threads(before)
+    return fitted, looks
+
+
+def test_the_particle_fits_give_the_same_bits_on_one_and_two_threads(scene):
+    """800 particles: the neighbour gathers are large enough for torch to split them over threads."""
+    (physical_1, visual_1), (physical_2, visual_2) = _fit_both(scene, 1), _fit_both(scene, 2)
+    assert physical_1.positions.shape[1] == 800
+    for name in ("positions", "velocities", "losses"):
+        assert np.array_equal(getattr(physical_1, name), getattr(physical_2, name)), name
+    assert np.array_equal(visual_1.losses, visual_2.losses)
+    for one, two in zip(visual_1.frames, visual_2.frames):
+        assert all(np.array_equal(one[k], two[k]) for k in one)

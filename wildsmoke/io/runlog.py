@@ -210,9 +210,17 @@ def progress_bars(total: int):
 
 
 def set_threads(threads: int) -> None:
-    """Use exactly the rule's threads in torch and OpenCV (oversubscription is the main slowdown)."""
+    """Use exactly the rule's threads in torch and OpenCV (oversubscription is the main slowdown).
+
+    Torch runs its deterministic algorithms: the one nondeterministic op the stages use, the
+    accumulating ``index_put`` (the backward of gathering PBF neighbours), sums in a run-dependent
+    order on several threads, and its deterministic form makes the particle stages' bits the same
+    on any number of threads (tests/test_particles.py). ``warn_only``: an op without such a form
+    (some on CUDA) warns instead of stopping the stage.
+    """
     import cv2
     import torch
 
     torch.set_num_threads(max(1, threads))
+    torch.use_deterministic_algorithms(True, warn_only=True)
     cv2.setNumThreads(max(1, threads))

@@ -149,9 +149,12 @@ def test_fine_tune_reduces_the_loss_and_is_deterministic():
 
 
 def test_recover_background_keeps_the_frame_outside_the_masks():
-    frames, masks, _, _ = smoky_scene(t=2, h=37, w=29)
+    frames, masks, _, _ = smoky_scene(t=3, h=37, w=29)
+    masks[1] = 0.0  # a frame without smoke: not run, counted as done first
     model = _randomised(dehazeformer_t())
-    out = recover_background(model, frames, masks, FAST)
+    done = []
+    out = recover_background(model, frames, masks, FAST, progress=done.append)
+    assert done[0] == 1 and sum(done) == 3
     assert out.shape == frames.shape and out.dtype == np.float32
     outside = masks == 0
     np.testing.assert_array_equal(out[outside], frames[outside])

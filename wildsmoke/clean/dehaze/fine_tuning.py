@@ -347,17 +347,21 @@ def recover_background(
     masks: np.ndarray,
     config: DehazeConfig = DehazeConfig(),
     device: str | torch.device = "cpu",
+    progress: Callable[[int], object] | None = None,
 ) -> np.ndarray:
     """Clean background ``(T, H, W, 3)`` float32 in [0, 1] behind the smoke.
 
     The network output is blended in by the soft mask: ``m * net(I) + (1 - m) * I``, so
     outside the masks the result is the input frame itself; frames without smoke are not run.
+    ``progress(n)`` is called with the frames done (the skipped ones first), T in all.
     """
     frames, masks = _check_video(frames, masks)
     device = torch.device(device)
     model.to(device).eval()
     out = frames.copy()
     todo = np.flatnonzero(masks.max(axis=(1, 2)) > 0.0)
+    if progress is not None:
+        progress(len(frames) - len(todo))
     with torch.no_grad():
         for start in range(0, len(todo), config.inference_batch):
             idx = todo[start : start + config.inference_batch]
@@ -368,6 +372,8 @@ def recover_background(
             net = _from_net(y)
             m = masks[idx][..., None]
             out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
+            if progress is not None:
+                progress(len(idx))
     return out
 
 

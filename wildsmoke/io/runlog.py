@@ -216,8 +216,10 @@ def set_threads(threads: int) -> None:
     accumulating ``index_put`` (the backward of gathering PBF neighbours), sums in a run-dependent
     order on several threads, and its deterministic form makes the particle stages' bits the same
     on any number of threads (tests/test_particles.py). ``warn_only``: an op without such a form
-    (some on CUDA) warns instead of stopping the stage.
+    (some on CUDA) warns instead of stopping the stage. cuBLAS is deterministic only with a fixed
+    workspace, set here before CUDA starts (PyTorch's reproducibility notes; untested without a GPU).
     """
+    os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     import cv2
     import torch
 

@@ -347,9 +347,10 @@ def test_downsized_supervision_is_what_the_smaller_camera_sees(scene):
 
 
 def _fit_both(scene, threads: int):
-    """Both particle fits on ``threads`` torch threads, as a stage sets them (set_threads); the threads restored after."""
+    """Both particle fits on ``threads`` torch threads, as a stage sets them (set_threads); the threads and
+    torch's deterministic-algorithms setting restored after, so later tests run as they would alone."""
     sup, points = scene
-    before = torch.get_num_threads()
+    before, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
     set_threads(threads)
     try:
         physical = PhysicalConfig(copies_per_point=40, first_frame_iterations=4, iterations_per_frame=2)
@@ -358,6 +359,7 @@ def _fit_both(scene, threads: int):
         looks = train_visual(sup, points, fitted.positions, fitted.kernel_radius, visual, Switches(), FRAMES)
     finally:
         set_threads(before)
+        torch.use_deterministic_algorithms(deterministic)
     return fitted, looks
 
 

@@ -1,5 +1,6 @@
 """Physical and visual particle training on a tiny synthetic scene rendered by the renderer itself."""
 
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -348,9 +349,10 @@ def test_downsized_supervision_is_what_the_smaller_camera_sees(scene):
 
 def _fit_both(scene, threads: int):
     """Both particle fits on ``threads`` torch threads, as a stage sets them (set_threads); the threads and
-    torch's deterministic-algorithms setting restored after, so later tests run as they would alone."""
+    torch's deterministic-algorithms setting and OMP_NUM_THREADS restored after, so later tests run as they would alone."""
     sup, points = scene
     before, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    omp = os.environ.get("OMP_NUM_THREADS")
     set_threads(threads)
     try:
         physical = PhysicalConfig(copies_per_point=40, first_frame_iterations=4, iterations_per_frame=2)
@@ -360,6 +362,10 @@ def _fit_both(scene, threads: int):
     finally:
         set_threads(before)
         torch.use_deterministic_algorithms(deterministic)
+        if omp is None:
+            os.environ.pop("OMP_NUM_THREADS")
+        else:
+            os.environ["OMP_NUM_THREADS"] = omp
     return fitted, looks
 
 

@@ -93,14 +93,26 @@ def usage(began: float) -> tuple[float, float, float]:
 
 
 def machine() -> str:
-    """The machine in words: CPU model, its cores, and the GPU where torch sees one."""
-    import torch  # already imported by set_threads
+    """The machine in words: CPU model, its cores, and its GPU (:func:`gpu_name`)."""
+    return f"{cpu_model()}, {os.cpu_count()} cores, {gpu_name()}"
 
-    try:
-        gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
-    except RuntimeError:  # a driver that answers is_available but not the name: the usage line must still be written
-        gpu = "a GPU torch cannot name"
-    return f"{cpu_model()}, {os.cpu_count()} cores, {gpu}"
+
+def gpu_name() -> str:
+    """The GPU as torch names it where the stage runs torch, else as the NVIDIA driver lists it; "no GPU" where neither
+    sees one. A stage without torch does not import it for this (1.5 s)."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        try:
+            return torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+        except RuntimeError:  # a driver that answers is_available but not the name: the usage line must still be written
+            return "a GPU torch cannot name"
+    for information in sorted(Path("/proc/driver/nvidia/gpus").glob("*/information")):
+        with contextlib.suppress(OSError):
+            for line in information.read_text().splitlines():
+                key, _, value = line.partition(":")
+                if key.strip() == "Model" and value.strip():
+                    return value.strip()
+    return "no GPU"
 
 
 def logged_usage(log_path: str | os.PathLike) -> dict | None:
@@ -212,17 +224,25 @@ def progress_bars(total: int):
 def set_threads(threads: int) -> None:
     """Use exactly the rule's threads in torch and OpenCV (oversubscription is the main slowdown).
 
+    Torch is set up where the stage has loaded it (its library modules import it at their top,
+    before :func:`start`); a stage without torch does not import it (1.5 s of every small job's
+    time), and a torch imported later still starts on these threads (``OMP_NUM_THREADS``).
     Torch runs its deterministic algorithms: the one nondeterministic op the stages use, the
     accumulating ``index_put`` (the backward of gathering PBF neighbours), sums in a run-dependent
     order on several threads, and its deterministic form makes the particle stages' bits the same
     on any number of threads (tests/test_particles.py). ``warn_only``: an op without such a form
-    (some on CUDA) warns instead of stopping the stage. cuBLAS is deterministic only with a fixed
+    (some on CUDA) warns instead of stopping the stage. The flag is set in torch's core alone:
+    ``torch.use_deterministic_algorithms`` also sets it for ``torch.compile``, which no stage uses,
+    and imports the compiler for that (another 1.5 s). cuBLAS is deterministic only with a fixed
     workspace, set here before CUDA starts (PyTorch's reproducibility notes; untested without a GPU).
     """
+    count = max(1, threads)
+    os.environ["OMP_NUM_THREADS"] = str(count)
     os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     import cv2
-    import torch
 
-    torch.set_num_threads(max(1, threads))
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    cv2.setNumThreads(max(1, threads))
+    cv2.setNumThreads(count)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(count)
+        torch._C._set_deterministic_algorithms(True, warn_only=True)

@@ -35,7 +35,7 @@ log.info("atmospheric light A = %s", light.round(4).tolist())
 with progress(config.iterations, "fine-tuning DehazeFormer-T") as bar:
     losses = fine_tune(model, frames, masks, light, config, device, progress=bar.update)
 with progress(len(frames), "the network on the frames") as bar:
-    network = recover_background(model, frames, masks, config, device, progress=bar.update)
+    network = recover_background(model, frames, masks, config, device, progress=bar.update, workers=snakemake.threads)
 blended = None  # the network's background, or with a reveal its blend with what other frames show
 if config.reveal_window > 0:
     geometry = read_depth_cameras(snakemake.input.cameras) if config.reveal_method == "depth" else None  # None: by flow

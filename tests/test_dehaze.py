@@ -162,6 +162,41 @@ def test_recover_background_keeps_the_frame_outside_the_masks():
     assert np.isfinite(out).all() and out.min() >= 0 and out.max() <= 1
 
 
+def test_the_background_has_the_same_bits_for_any_workers_and_caller_threads():
+    """Frames large enough for torch to split a convolution over threads (96x160); several batches."""
+    frames, masks, _, _ = smoky_scene(t=6, h=96, w=160)
+    model = _randomised(dehazeformer_t())
+    config = dataclasses.replace(FAST, inference_batch=2)
+    before = torch.get_num_threads()
+    runs = []
+    try:
+        for caller_threads, workers in ((1, 1), (2, 2), (2, 3)):
+            torch.set_num_threads(caller_threads)
+            done = []
+            runs.append(recover_background(model, frames, masks, config, progress=done.append, workers=workers))
+            assert sum(done) == len(frames)
+            assert torch.get_num_threads() == caller_threads  # restored after the pass
+    finally:
+        torch.set_num_threads(before)
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other, runs[0])
+
+
+def test_the_fine_tuning_curve_does_not_depend_on_the_caller_threads():
+    frames, masks, _, _ = smoky_scene(t=3, h=96, w=160)
+    config = dataclasses.replace(FAST, iterations=4, crop=96)
+    a = atmospheric_light(frames, masks, config)
+    before = torch.get_num_threads()
+    curves = []
+    try:
+        for caller_threads in (1, 2):
+            torch.set_num_threads(caller_threads)
+            curves.append(fine_tune(dehazeformer_t(seed=0), frames, masks, a, config))
+    finally:
+        torch.set_num_threads(before)
+    assert curves[0] == curves[1]
+
+
 def test_identity_network_inverts_nothing():
     # the from-scratch initialisation is the identity (K = B = 0)
     model = dehazeformer_t().eval()

@@ -1,4 +1,7 @@
-"""Where torch work runs: CUDA when torch sees a GPU, else the CPU (the same code either way)."""
+"""Where torch work runs: CUDA when torch sees a GPU, else the CPU (the same code either way), and on how many threads."""
+
+import contextlib
+from collections.abc import Iterator
 
 import torch
 
@@ -16,3 +19,14 @@ def device_name(device: torch.device) -> str:
         return f"cuda ({torch.cuda.get_device_name(device)})"
     except RuntimeError:  # a driver that answers is_available but not the name
         return "cuda (a GPU torch cannot name)"
+
+
+@contextlib.contextmanager
+def torch_threads(count: int) -> Iterator[None]:
+    """Run the block on ``count`` torch intra-op threads, restoring the caller's setting after."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(max(1, count))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

@@ -11,8 +11,10 @@ official checkpoints apply unchanged.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -29,11 +31,17 @@ from wildsmoke.clean.reveal import (
     reveal_hidden,
     smoke_free,
 )
+from wildsmoke.core.device import torch_threads
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
 from wildsmoke.core.preview import overlay, pick_frames
 from wildsmoke.settings import check_settings, setting
 
 # --- named constants (thresholds and guards) -------------------------------------------
+# torch threads of the fine-tuning and of each batch of the network pass on the CPU: a convolution's
+# bits depend on how many threads share it, so the background does not depend on the rule's threads
+# (the network pass runs batches side by side instead: recover_background's ``workers``).
+CPU_THREADS = 1
+
 # Synthetic-blend crops are placed on a pixel where the coarse smoke is above this share of its maximum.
 CROP_SMOKE_FRACTION = 0.5
 
@@ -299,6 +307,7 @@ def fine_tune(
     (in the network's [-1, 1] units) over smoke-free pixels only. Raises ValueError when no
     pixel is smoke-free (full-frame masks); with empty masks there is no smoke to imitate, the
     model is left as it is and the curve is empty. ``progress(n)`` is called after each step.
+    On the CPU it runs on :data:`CPU_THREADS` torch threads, whatever the caller's.
     """
     frames, masks = _check_video(frames, masks)
     A = np.clip(np.asarray(A, np.float32).reshape(3), 0.0, 1.0)
@@ -323,20 +332,21 @@ def fine_tune(
 
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, schedule)
     losses = []
-    for _ in range(config.iterations):
-        hazy, target, weight = sampler.batch(config.batch)
-        prediction = _run(model, _to_net(hazy, device))
-        w = torch.from_numpy(np.ascontiguousarray(weight)).to(device)[:, None]
-        error = (prediction - _to_net(target, device)).abs() * w
-        loss = error.sum() / (3.0 * w.sum()).clamp_min(LOSS_WEIGHT_FLOOR)
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-        optimiser.step()
-        scheduler.step()
-        losses.append(float(loss.detach()))
-        if progress is not None:
-            progress(1)
+    with torch_threads(CPU_THREADS):
+        for _ in range(config.iterations):
+            hazy, target, weight = sampler.batch(config.batch)
+            prediction = _run(model, _to_net(hazy, device))
+            w = torch.from_numpy(np.ascontiguousarray(weight)).to(device)[:, None]
+            error = (prediction - _to_net(target, device)).abs() * w
+            loss = error.sum() / (3.0 * w.sum()).clamp_min(LOSS_WEIGHT_FLOOR)
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+            optimiser.step()
+            scheduler.step()
+            losses.append(float(loss.detach()))
+            if progress is not None:
+                progress(1)
     model.eval()
     return losses
 
@@ -348,12 +358,15 @@ def recover_background(
     config: DehazeConfig = DehazeConfig(),
     device: str | torch.device = "cpu",
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> np.ndarray:
     """Clean background ``(T, H, W, 3)`` float32 in [0, 1] behind the smoke.
 
     The network output is blended in by the soft mask: ``m * net(I) + (1 - m) * I``, so
     outside the masks the result is the input frame itself; frames without smoke are not run.
-    ``progress(n)`` is called with the frames done (the skipped ones first), T in all.
+    ``progress(n)`` is called with the frames done (the skipped ones first), T in all. On the
+    CPU ``workers`` batches run at once, each on :data:`CPU_THREADS` torch threads (torch's
+    kernels release the GIL): the same bits for any number of workers. On a GPU one at a time.
     """
     frames, masks = _check_video(frames, masks)
     device = torch.device(device)
@@ -362,18 +375,24 @@ def recover_background(
     todo = np.flatnonzero(masks.max(axis=(1, 2)) > 0.0)
     if progress is not None:
         progress(len(frames) - len(todo))
-    with torch.no_grad():
-        for start in range(0, len(todo), config.inference_batch):
-            idx = todo[start : start + config.inference_batch]
+    batches = [todo[start : start + config.inference_batch] for start in range(0, len(todo), config.inference_batch)]
+
+    def network(idx: np.ndarray) -> np.ndarray:
+        with torch.no_grad():  # grad mode is per thread
             x = _to_net(frames[idx], device)
             y = _run(model, x)
             if config.flip_average:
                 y = 0.5 * (y + _run(model, x.flip(3)).flip(3))
-            net = _from_net(y)
-            m = masks[idx][..., None]
-            out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
-            if progress is not None:
-                progress(len(idx))
+            return _from_net(y)
+
+    on_cpu = device.type == "cpu"
+    with torch_threads(CPU_THREADS) if on_cpu else contextlib.nullcontext():
+        with ThreadPoolExecutor(max(1, workers) if on_cpu else 1) as pool:
+            for idx, net in zip(batches, pool.map(network, batches)):
+                m = masks[idx][..., None]
+                out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
+                if progress is not None:
+                    progress(len(idx))
     return out
 
 

@@ -40,15 +40,15 @@ Frames later than the reference are processed forwards from it, earlier ones bac
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-from typing import Callable, Iterator
+from typing import Callable
 
 import cv2
 import numpy as np
 import torch
 from scipy import ndimage
 
+from wildsmoke.core.device import torch_threads
 from wildsmoke.core.imaging import DisFlow, disk
 from wildsmoke.settings import check_settings, setting
 
@@ -426,17 +426,6 @@ def _run_filter(
             progress(1)
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int) -> Iterator[None]:
-    """Run the block with n torch intra-op threads, restoring the caller's setting after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
 def _check_inputs(frames: np.ndarray, reference_mask: np.ndarray, reference_index: int, change: np.ndarray | None) -> None:
     if frames.ndim != 4 or frames.shape[-1] != 3 or min(frames.shape[:3]) == 0:
         raise ValueError(f"frames must be (T,H,W,3) with T, H, W >= 1, got {frames.shape}")
@@ -470,7 +459,7 @@ def propagate_masks(
     background seen in other frames (``change_evidence``), added to the classifier's.
     """
     change = None if change is None else np.asarray(change, np.float32)
-    with _torch_threads(TORCH_THREADS):
+    with torch_threads(TORCH_THREADS):
         return _propagate(
             np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config, progress, change
         )

@@ -10,6 +10,7 @@ import torch
 
 from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig, atmospheric_light, dark_channel, fine_tune, recover_background
 from wildsmoke.clean.dehaze.network import adapt_official_state_dict, dehazeformer_t, load_official_weights
+from wildsmoke.core.device import torch_threads
 
 # Tiny, fast settings for the synthetic scenes below (the defaults are sized for real videos).
 FAST = DehazeConfig(iterations=3, batch=2, crop=32, warmup=1)
@@ -167,17 +168,13 @@ def test_the_background_has_the_same_bits_for_any_workers_and_caller_threads():
     frames, masks, _, _ = smoky_scene(t=6, h=96, w=160)
     model = _randomised(dehazeformer_t())
     config = dataclasses.replace(FAST, inference_batch=2)
-    before = torch.get_num_threads()
     runs = []
-    try:
-        for caller_threads, workers in ((1, 1), (2, 2), (2, 3)):
-            torch.set_num_threads(caller_threads)
+    for caller_threads, workers in ((1, 1), (2, 2), (2, 3)):
+        with torch_threads(caller_threads):
             done = []
             runs.append(recover_background(model, frames, masks, config, progress=done.append, workers=workers))
             assert sum(done) == len(frames)
             assert torch.get_num_threads() == caller_threads  # restored after the pass
-    finally:
-        torch.set_num_threads(before)
     for other in runs[1:]:
         np.testing.assert_array_equal(other, runs[0])
 
@@ -186,14 +183,10 @@ def test_the_fine_tuning_curve_does_not_depend_on_the_caller_threads():
     frames, masks, _, _ = smoky_scene(t=3, h=96, w=160)
     config = dataclasses.replace(FAST, iterations=4, crop=96)
     a = atmospheric_light(frames, masks, config)
-    before = torch.get_num_threads()
     curves = []
-    try:
-        for caller_threads in (1, 2):
-            torch.set_num_threads(caller_threads)
+    for caller_threads in (1, 2):
+        with torch_threads(caller_threads):
             curves.append(fine_tune(dehazeformer_t(seed=0), frames, masks, a, config))
-    finally:
-        torch.set_num_threads(before)
     assert curves[0] == curves[1]
 
 

@@ -11,7 +11,6 @@ official checkpoints apply unchanged.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -307,7 +306,7 @@ def fine_tune(
     (in the network's [-1, 1] units) over smoke-free pixels only. Raises ValueError when no
     pixel is smoke-free (full-frame masks); with empty masks there is no smoke to imitate, the
     model is left as it is and the curve is empty. ``progress(n)`` is called after each step.
-    On the CPU it runs on :data:`CPU_THREADS` torch threads, whatever the caller's.
+    Torch runs on :data:`CPU_THREADS` threads, whatever the caller's.
     """
     frames, masks = _check_video(frames, masks)
     A = np.clip(np.asarray(A, np.float32).reshape(3), 0.0, 1.0)
@@ -364,9 +363,9 @@ def recover_background(
 
     The network output is blended in by the soft mask: ``m * net(I) + (1 - m) * I``, so
     outside the masks the result is the input frame itself; frames without smoke are not run.
-    ``progress(n)`` is called with the frames done (the skipped ones first), T in all. On the
-    CPU ``workers`` batches run at once, each on :data:`CPU_THREADS` torch threads (torch's
-    kernels release the GIL): the same bits for any number of workers. On a GPU one at a time.
+    ``progress(n)`` is called with the frames done (the skipped ones first), T in all. Torch runs
+    on :data:`CPU_THREADS` threads, whatever the caller's; on the CPU ``workers`` batches run at
+    once (torch's kernels release the GIL): the same bits for any number of workers. On a GPU one at a time.
     """
     frames, masks = _check_video(frames, masks)
     device = torch.device(device)
@@ -385,14 +384,13 @@ def recover_background(
                 y = 0.5 * (y + _run(model, x.flip(3)).flip(3))
             return _from_net(y)
 
-    on_cpu = device.type == "cpu"
-    with torch_threads(CPU_THREADS) if on_cpu else contextlib.nullcontext():
-        with ThreadPoolExecutor(max(1, workers) if on_cpu else 1) as pool:
-            for idx, net in zip(batches, pool.map(network, batches)):
-                m = masks[idx][..., None]
-                out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
-                if progress is not None:
-                    progress(len(idx))
+    side_by_side = max(1, workers) if device.type == "cpu" else 1
+    with torch_threads(CPU_THREADS), ThreadPoolExecutor(side_by_side) as pool:
+        for idx, net in zip(batches, pool.map(network, batches)):
+            m = masks[idx][..., None]
+            out[idx] = np.clip(m * net + (1.0 - m) * frames[idx], 0.0, 1.0)
+            if progress is not None:
+                progress(len(idx))
     return out
 
 

@@ -19,6 +19,7 @@ import torch
 
 from wildsmoke.core.geometry import scale_intrinsics
 from wildsmoke.core.imaging import radiance_per_opacity, resize_stack, working_size
+from wildsmoke.core.optim import Adam
 from wildsmoke.particles.losses import fft_loss, inverse_sigmoid, photometric
 from wildsmoke.render.splat.tiles import render
 from wildsmoke.settings import check_settings, setting
@@ -164,16 +165,16 @@ def frame_loss(gaussians: Gaussians, targets: Targets, weights: FitWeights) -> t
     return loss
 
 
-def make_optimizer(gaussians: Gaussians, learning_rates: dict[str, float], extra: list | None = None) -> torch.optim.Adam:
+def make_optimizer(gaussians: Gaussians, learning_rates: dict[str, float], extra: list | None = None) -> Adam:
     """Adam over the fields named in ``learning_rates`` (others frozen), plus ``extra`` param groups."""
     gaussians.requires_grad_(tuple(k for k, lr in learning_rates.items() if lr > 0))
     groups = [{"params": [getattr(gaussians, k)], "lr": lr} for k, lr in learning_rates.items() if lr > 0]
-    return torch.optim.Adam(groups + (extra or []), eps=1e-15)
+    return Adam(groups + (extra or []), eps=1e-15)
 
 
 def fit(
     gaussians: Gaussians,
-    optimizer: torch.optim.Optimizer,
+    optimizer: Adam,
     targets: Targets,
     steps: int,
     weights: Callable[[int], FitWeights],
@@ -188,7 +189,7 @@ def fit(
     """
     history = []
     for step in range(steps):
-        optimizer.zero_grad(set_to_none=True)
+        optimizer.zero_grad()
         if prepare is not None:
             prepare()
         loss = frame_loss(gaussians, targets, weights(step))

@@ -25,6 +25,7 @@ import torch
 from torch import nn
 from torch.nn import functional
 
+from wildsmoke.core.optim import Adam
 from wildsmoke.settings import check_settings, setting
 from wildsmoke.views.schedule import Views
 
@@ -307,10 +308,10 @@ def train_prior(
     held = held_out_rows(data.plume, config.held_out_plumes)
     train, validation = data.subset(~held), data.subset(held)
     model = ViewPrior(config.width)
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda step: 0.5 * (1.0 + math.cos(math.pi * step / config.steps)))
+    optimiser = Adam(model.parameters(), lr=config.learning_rate)
     losses, validation_step, validation_mse, held_out = np.zeros(config.steps, np.float32), [], [], {}
     for step in range(config.steps):
+        optimiser.lr_factor = 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
         model.train()
         inputs, target = _crops(data=train, rows=rng.integers(len(train.plume), size=config.batch), side=config.crop, rng=rng)
         smoke, alpha = corrected(model, inputs)
@@ -318,7 +319,6 @@ def train_prior(
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
-        schedule.step()
         losses[step] = float(loss.detach())
         if progress is not None:
             progress(1)

@@ -32,6 +32,7 @@ from wildsmoke.clean.reveal import (
 )
 from wildsmoke.core.device import torch_threads
 from wildsmoke.core.imaging import SMOKE_MASK_LEVEL
+from wildsmoke.core.optim import Adam
 from wildsmoke.core.preview import overlay, pick_frames
 from wildsmoke.settings import check_settings, setting
 
@@ -321,7 +322,7 @@ def fine_tune(
     device = torch.device(device)
     sampler = _BlendSampler(frames, clean, coarse_opacity(frames, masks, A, config), A, config)
     model.to(device).train()
-    optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    optimiser = Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, decoupled=True)
 
     def schedule(step: int) -> float:
         if step < config.warmup:
@@ -329,20 +330,19 @@ def fine_tune(
         progress_ = (step - config.warmup) / max(config.iterations - config.warmup, 1)
         return 0.5 * (1.0 + math.cos(math.pi * progress_))
 
-    scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, schedule)
     losses = []
     with torch_threads(CPU_THREADS):
-        for _ in range(config.iterations):
+        for step in range(config.iterations):
+            optimiser.lr_factor = schedule(step)
             hazy, target, weight = sampler.batch(config.batch)
             prediction = _run(model, _to_net(hazy, device))
             w = torch.from_numpy(np.ascontiguousarray(weight)).to(device)[:, None]
             error = (prediction - _to_net(target, device)).abs() * w
             loss = error.sum() / (3.0 * w.sum()).clamp_min(LOSS_WEIGHT_FLOOR)
-            optimiser.zero_grad(set_to_none=True)
+            optimiser.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
             optimiser.step()
-            scheduler.step()
             losses.append(float(loss.detach()))
             if progress is not None:
                 progress(1)

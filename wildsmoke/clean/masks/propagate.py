@@ -50,6 +50,7 @@ from scipy import ndimage
 
 from wildsmoke.core.device import torch_threads
 from wildsmoke.core.imaging import DisFlow, disk
+from wildsmoke.core.optim import Adam
 from wildsmoke.settings import check_settings, setting
 
 # ---- numerical guards -------------------------------------------------------------------
@@ -267,7 +268,7 @@ class _MLP:
             wgt = (torch.rand(a, b, generator=self.gen) * 2 - 1) * bound
             bias = (torch.rand(b, generator=self.gen) * 2 - 1) * bound
             self.params += [wgt.requires_grad_(), bias.requires_grad_()]
-        self.opt = torch.optim.Adam(self.params, lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+        self.opt = Adam(self.params, lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
         self.batch = cfg.batch_size
 
     def _forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -299,8 +300,7 @@ class _MLP:
         new = object.__new__(_MLP)
         new.gen = torch.Generator().set_state(self.gen.get_state())
         new.params = [p.detach().clone().requires_grad_() for p in self.params]
-        new.opt = torch.optim.Adam(new.params, lr=self.opt.defaults["lr"], weight_decay=self.opt.defaults["weight_decay"])
-        new.opt.load_state_dict(self.opt.state_dict())
+        new.opt = self.opt.copy_to(new.params)
         new.batch = self.batch
         return new
 

@@ -1,0 +1,122 @@
+"""wildsmoke.core.optim.Adam: torch.optim's arithmetic to the bit, without importing torch's compiler."""
+
+import math
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from wildsmoke.core.optim import Adam
+
+
+def _problem(seed: int) -> tuple[list[torch.Tensor], torch.Tensor]:
+    gen = torch.Generator().manual_seed(seed)
+    weights = [torch.randn(5, 4, generator=gen), torch.randn(4, generator=gen), torch.randn(3, generator=gen)]
+    return weights, torch.randn(16, 5, generator=gen)
+
+
+def _loss(params: list[torch.Tensor], x: torch.Tensor, step: int) -> torch.Tensor:
+    w, b, c = params
+    loss = torch.tanh(x @ w + b).pow(2).mean()
+    if step % 3:  # the third tensor has a gradient on two steps in three only
+        loss = loss + (c * c.sin()).sum()
+    return loss
+
+
+def _run(make, lr_factors, seed: int = 0) -> list[torch.Tensor]:
+    weights, x = _problem(seed)
+    params = [w.clone().requires_grad_() for w in weights]
+    opt, set_factor = make(params)
+    for step, factor in enumerate(lr_factors):
+        set_factor(opt, factor)
+        opt.zero_grad()
+        _loss(params, x, step).backward()
+        opt.step()
+    return [p.detach() for p in params]
+
+
+@pytest.mark.parametrize("weight_decay", [0.0, 0.05])
+def test_adam_matches_torch_bit_for_bit(weight_decay):
+    def ours(params):
+        groups = [{"params": params[:2], "lr": 0.03}, {"params": params[2:]}]
+        return Adam(groups, lr=0.01, eps=1e-15, weight_decay=weight_decay), lambda o, f: None
+
+    def theirs(params):
+        groups = [{"params": params[:2], "lr": 0.03}, {"params": params[2:]}]
+        return torch.optim.Adam(groups, lr=0.01, eps=1e-15, weight_decay=weight_decay), lambda o, f: None
+
+    factors = [1.0] * 40
+    for a, b in zip(_run(ours, factors), _run(theirs, factors)):
+        assert torch.equal(a, b)
+
+
+def test_decoupled_with_a_schedule_matches_adamw_and_lambdalr():
+    def schedule(step: int) -> float:
+        return 0.5 * (1.0 + math.cos(math.pi * step / 30))
+
+    def ours(params):
+        def set_factor(opt, step):
+            opt.lr_factor = schedule(step)
+
+        return Adam(params, lr=2e-3, weight_decay=0.01, decoupled=True), set_factor
+
+    def theirs(params):
+        opt = torch.optim.AdamW(params, lr=2e-3, weight_decay=0.01)
+        scheduler = torch.optim.lr_scheduler.LambdaLR(opt, schedule)
+
+        def set_factor(_, step):
+            if step:
+                scheduler.step()
+
+        return opt, set_factor
+
+    for a, b in zip(_run(ours, range(30)), _run(theirs, range(30))):
+        assert torch.equal(a, b)
+
+
+def test_copy_steps_independently_of_the_original():
+    weights, x = _problem(1)
+    params = [w.clone().requires_grad_() for w in weights]
+    opt = Adam(params, lr=0.05)
+    _loss(params, x, 1).backward()
+    opt.step()
+    before = {id(p): {k: (v.clone() if torch.is_tensor(v) else v) for k, v in s.items()} for p, s in opt.state.items()}
+    twins = [p.detach().clone().requires_grad_() for p in params]
+    copy = opt.copy_to(twins)
+    for _ in range(3):
+        copy.zero_grad()
+        _loss(twins, x, 1).backward()
+        copy.step()
+    for p, state in opt.state.items():  # the original's moments and counts did not move
+        assert state["step"] == before[id(p)]["step"] == 1
+        assert torch.equal(state["exp_avg"], before[id(p)]["exp_avg"])
+        assert torch.equal(state["exp_avg_sq"], before[id(p)]["exp_avg_sq"])
+    assert all(copy.state[t]["step"] == 4 for t in twins)
+    with pytest.raises(ValueError, match="2 tensors for an optimiser over 3"):
+        opt.copy_to(twins[:2])
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e30])
+def test_zero_and_huge_gradients_give_finite_bounded_steps(scale):
+    p = torch.ones(4, requires_grad=True)
+    opt = Adam([p], lr=0.1)
+    for _ in range(5):
+        p.grad = torch.full((4,), scale)
+        opt.step()
+    assert torch.isfinite(p).all()
+    assert (p - 1).abs().max() <= 0.5 + 1e-6  # Adam moves a tensor at most about lr a step
+
+
+def test_fitting_does_not_import_torchs_compiler():
+    code = (
+        "import sys, torch\n"
+        "from wildsmoke.core.optim import Adam\n"
+        "p = torch.zeros(3, requires_grad=True)\n"
+        "opt = Adam([p], lr=0.1, weight_decay=0.1)\n"
+        "for _ in range(3):\n"
+        "    opt.zero_grad(); (p - 1).pow(2).sum().backward(); opt.step()\n"
+        "print('torch._dynamo' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

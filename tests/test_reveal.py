@@ -84,6 +84,19 @@ def test_reveal_looks_no_further_than_its_window():
     assert found.sum() < found_far.sum()  # 2 px a frame cannot uncover a 20 px strip in one frame
 
 
+def test_reveal_of_some_targets_gives_them_what_revealing_all_gives():
+    frames, clean, _ = panning_scene()
+    targets = np.zeros_like(clean)
+    targets[::2, :, ::3] = True  # every other frame, every third column; clean pixels among them too
+    revealed_all, found_all = reveal_background(frames, clean, window=12)
+    revealed, found = reveal_background(frames, clean, window=12, targets=targets)
+    assert np.array_equal(found, found_all & targets) and found.any()
+    assert np.array_equal(revealed[found], revealed_all[found])
+    assert np.array_equal(revealed[~found], frames[~found])
+    with pytest.raises(ValueError, match="targets"):
+        reveal_background(frames, clean, window=2, targets=targets[:, :-1])
+
+
 @pytest.mark.parametrize("case", ["all clean", "nothing clean", "one frame"])
 def test_reveal_hard_cases_are_finite_and_find_nothing_to_reveal(case):
     frames, clean, _ = panning_scene(t=4)

@@ -144,25 +144,34 @@ class _BackgroundFlows:
 
 
 def reveal_background(
-    frames: np.ndarray, clean: np.ndarray, window: int, progress: Callable[[int], object] | None = None
+    frames: np.ndarray,
+    clean: np.ndarray,
+    window: int,
+    progress: Callable[[int], object] | None = None,
+    targets: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The background of each frame where another frame shows it smoke-free.
 
     ``frames (T,H,W,3)``, ``clean (T,H,W)`` bool. Looks up to ``window`` frames each way,
     nearest first (later before earlier at equal distance). Returns ``revealed (T,H,W,3)``
     (the frame itself where nothing was revealed or the pixel is clean) and ``found (T,H,W)``
-    bool (hidden pixels given a revealed value). ``progress(1)`` is called per frame.
+    bool (hidden pixels given a revealed value), for the hidden pixels among ``targets (T,H,W)``
+    bool (default: all of them). A pixel's value does not depend on which others are targets;
+    a frame's search stops once its targets are found, so fewer targets need fewer flows.
+    ``progress(1)`` is called per frame.
     """
     n_frames, height, width, _ = frames.shape
-    if clean.shape != frames.shape[:3]:
-        raise ValueError(f"reveal_background: clean {clean.shape} does not match frames {frames.shape[:3]}")
+    for name, array in (("clean", clean), ("targets", clean if targets is None else targets)):
+        if array.shape != frames.shape[:3]:
+            raise ValueError(f"reveal_background: {name} {array.shape} does not match frames {frames.shape[:3]}")
+    targets = ~clean if targets is None else targets & ~clean
     flows = _BackgroundFlows(frames, clean)
     grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
     for t in range(n_frames):
-        todo = ~clean[t]
+        todo = targets[t].copy()
         maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
         for distance in range(1, window + 1):
             if not todo.any():
@@ -355,8 +364,7 @@ def reveal_hidden(
         revealed, by_depth = reveal_by_depth(frames, clean, *cameras, window, progress)
         if by_depth.sum() == (~clean).sum():
             return Hidden(revealed, clean, by_depth, by_depth)
-    by_flow, flow_found = reveal_background(frames, clean, window, None if cameras is not None else progress)
-    rest = flow_found & ~by_depth
+    by_flow, rest = reveal_background(frames, clean, window, None if cameras is not None else progress, targets=~by_depth)
     revealed = np.where(rest[..., None], by_flow, revealed).astype(np.float32)
     return Hidden(revealed, clean, by_depth | rest, by_depth)
 

@@ -15,7 +15,7 @@ checkpoint masks:
     log:
         "logs/{scene}/masks.log",
     cache: CACHING
-    threads: 1
+    threads: 2
     resources:
         mem_mb=job_resource("masks", "mem_mb"),
         runtime=job_resource("masks", "runtime"),

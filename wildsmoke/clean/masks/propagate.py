@@ -41,7 +41,8 @@ Frames later than the reference are processed forwards from it, earlier ones bac
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -88,6 +89,7 @@ GRADIENT_SIGMA_PX = 1.5
 
 # torch intra-op threads while propagating: the MLP's batches are tiny, and on a shared
 # machine more threads cost far more in contention than they gain (measured 3 s vs 4-25 s).
+# The rule's second thread computes the next frame's features meanwhile (_Clip.along).
 TORCH_THREADS = 1
 
 # Defaults of ``smoke_visibility`` (also the defaults of the matching MaskConfig fields).
@@ -237,20 +239,27 @@ def _appearance_features(img: np.ndarray) -> np.ndarray:
     return np.stack(feats, axis=-1).astype(np.float32)
 
 
-def _motion_features(flow: DisFlow, t: int, n_frames: int, prior: np.ndarray, cfg: MaskConfig) -> np.ndarray:
-    """(H,W,6) float32: flow to the next and previous frame (per frame step) minus the
-    background flow interpolated from outside the dilated ``prior`` mask, and log magnitudes."""
-    h, w = prior.shape
+def _neighbour_flows(flow: DisFlow, t: int, n_frames: int, size: tuple[int, int]) -> list[np.ndarray]:
+    """Frame t's flows (H,W,2) float32 to the next and the previous frame, per frame step (a clip end
+    mirrors the other neighbour; a single frame of ``size (H,W)`` has no motion)."""
+    flows = []
+    for step in (1, -1):
+        if 0 <= t + step < n_frames:
+            flows.append(flow(t, t + step) * step)
+        elif 0 <= t - step < n_frames:
+            flows.append(-flow(t, t - step) * step)
+        else:
+            flows.append(np.zeros(size + (2,), np.float32))
+    return flows
+
+
+def _motion_features(flows: list[np.ndarray], prior: np.ndarray, cfg: MaskConfig) -> np.ndarray:
+    """(H,W,6) float32: ``flows`` (:func:`_neighbour_flows`) minus the background flow interpolated
+    from outside the dilated ``prior`` mask, and log magnitudes."""
     outside = 1.0 - cv2.dilate(prior.astype(np.uint8), disk(cfg.flow_exclusion_px)).astype(np.float32)
     weight = blur(outside, cfg.flow_background_sigma_px) + EPS_WEIGHT
     feats = []
-    for step in (1, -1):
-        if 0 <= t + step < n_frames:
-            f = flow(t, t + step) * step
-        elif 0 <= t - step < n_frames:  # clip end: mirror the other neighbour
-            f = -flow(t, t - step) * step
-        else:  # single frame: no motion
-            f = np.zeros((h, w, 2), np.float32)
+    for f in flows:
         residual = np.stack([f[..., c] - blur(f[..., c] * outside, cfg.flow_background_sigma_px) / weight for c in range(2)], -1)
         feats += [residual[..., 0], residual[..., 1], np.log1p(np.linalg.norm(residual, axis=2))]
     return np.stack(feats, axis=-1).astype(np.float32)
@@ -306,25 +315,49 @@ class _MLP:
 
 
 class _Clip:
-    """Frames on the processing grid with their standardised per-pixel features."""
+    """Frames on the processing grid with their standardised per-pixel features.
+
+    A frame's features are its prior-free part (appearance, the flows to its neighbours) and the
+    motion relative to the background, which needs the previous mask. Along an order of frames,
+    :meth:`along` computes the next frame's prior-free part in a worker thread meanwhile (OpenCV
+    and torch release the GIL): the same features, one core's work overlapped with the other's.
+    """
 
     def __init__(self, frames: np.ndarray, ref_index: int, ref_mask: np.ndarray, cfg: MaskConfig):
         self.frames = frames
         self.n = len(frames)
         self.cfg = cfg
         self.flow = DisFlow(frames, FLOW_CACHE_PAIRS)
-        f0 = self._raw(ref_index, ref_mask)
+        f0 = self._raw(ref_mask, self._prior_free(ref_index))
         flat = f0.reshape(-1, f0.shape[-1])
         self.mean = flat.mean(axis=0)
         self.std = np.maximum(flat.std(axis=0), EPS_FEATURE_STD)
         self.dim = f0.shape[-1]
 
-    def _raw(self, t: int, prior: np.ndarray) -> np.ndarray:
-        return np.concatenate([_appearance_features(self.frames[t]), _motion_features(self.flow, t, self.n, prior, self.cfg)], -1)
+    def _prior_free(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        return _appearance_features(self.frames[t]), _neighbour_flows(self.flow, t, self.n, self.frames.shape[1:3])
 
-    def features(self, t: int, prior: np.ndarray) -> np.ndarray:
-        """(H*W, D) standardised features of frame t given the previous mask ``prior``."""
-        return ((self._raw(t, prior) - self.mean) / self.std).reshape(-1, self.dim)
+    def along(self, order: list[int]) -> Iterator[tuple[int, tuple]]:
+        """(t, prior-free part) for each frame t of ``order``, the next one's computed meanwhile.
+
+        The flows are computed in the worker only, one frame at a time, while the iteration lasts.
+        """
+        with ThreadPoolExecutor(1) as worker:
+            ahead = worker.submit(self._prior_free, order[0]) if order else None
+            for i, t in enumerate(order):
+                part = ahead.result()
+                if i + 1 < len(order):
+                    ahead = worker.submit(self._prior_free, order[i + 1])
+                yield t, part
+
+    def _raw(self, prior: np.ndarray, part: tuple) -> np.ndarray:
+        appearance, flows = part
+        return np.concatenate([appearance, _motion_features(flows, prior, self.cfg)], -1)
+
+    def features(self, prior: np.ndarray, part: tuple) -> np.ndarray:
+        """(H*W, D) standardised features of a frame given the previous mask ``prior`` and the
+        frame's prior-free ``part`` (:meth:`along`)."""
+        return ((self._raw(prior, part) - self.mean) / self.std).reshape(-1, self.dim)
 
 
 def _label_pixels(mask: np.ndarray, band_px: float, state: np.ndarray | None, confidence: float) -> np.ndarray:
@@ -392,8 +425,8 @@ def _run_filter(
     mem_y = np.zeros(len(mem_x), np.float32)
     n_mem = 0
     recent = None
-    for t in order:
-        feats = clip.features(t, prev)
+    for t, part in clip.along(order):
+        feats = clip.features(prev, part)
         if learn and recent is not None:
             xs, ys = [recent[0]], [recent[1]]
             n_new = len(recent[0])
@@ -500,7 +533,8 @@ def _propagate(
     forward = list(range(reference_index + 1, n))
     backward = list(range(reference_index - 1, -1, -1))
 
-    f_ref = clip.features(reference_index, ref)
+    ((_, ref_part),) = clip.along([reference_index])
+    f_ref = clip.features(ref, ref_part)
     anchor = _draw(rng, f_ref, ref, _label_pixels(ref, cfg.label_band_px, None, 0.0), cfg.samples_per_frame)
     base = _MLP(clip.dim, cfg, cfg.seed)
     base.fit(*anchor, cfg.initial_steps)
@@ -514,9 +548,9 @@ def _propagate(
     for p in range(cfg.refine_passes):
         last = p == cfg.refine_passes - 1
         xs, ys = [], []
-        for t in range(n):
+        for t, part in clip.along(list(range(n))):
             prior = masks[t - 1] if t > reference_index else masks[min(t + 1, n - 1)] if t < reference_index else ref
-            feats = clip.features(t, prior)
+            feats = clip.features(prior, part)
             x, y = _draw(
                 rng, feats, masks[t], _label_pixels(masks[t], cfg.label_band_px, None, 0.0), cfg.refine_samples_per_frame
             )

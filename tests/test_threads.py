@@ -1,10 +1,13 @@
 """A stage's threads (wildsmoke.io.runlog.set_threads): held in torch whether the stage loads torch before or after
 its start, torch's deterministic algorithms on, and no torch (seconds of start-up) in a stage that does not use it."""
 
+import ast
 import json
 import os
 import subprocess
 import sys
+
+import pytest
 
 from tests.conftest import REPO
 from wildsmoke.io.runlog import logged_usage
@@ -42,3 +45,20 @@ def test_a_stage_with_torch_runs_deterministic_algorithms_on_its_threads_without
 def test_a_torch_loaded_after_the_start_runs_on_the_stage_threads(tmp_path):
     found = stage(tmp_path, "", "import torch")
     assert found["threads"] == 2
+
+
+# Stages whose work needs no torch on the scene kinds they serve (the cameras stage: a scene with DUSt3R's cameras)
+TORCH_FREE_STAGES = ("ingest", "annotate", "geometry", "cameras", "extract", "export")
+
+
+@pytest.mark.parametrize("name", TORCH_FREE_STAGES)
+def test_a_stage_that_needs_no_torch_does_not_import_it(name):
+    tree = ast.parse((REPO / "scripts" / f"{name}.py").read_text())
+    modules = sorted({n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module.startswith("wildsmoke")})
+    assert modules
+    script = f"import sys\nimport {', '.join(modules)}\nprint('torch' in sys.modules)"
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"

@@ -16,7 +16,6 @@ import numpy as np
 from wildsmoke.cameras.colmap import MIN_MODEL_KEYFRAMES, background_masks, feature_frame_size, reconstruct
 from wildsmoke.cameras.model import CameraConfig, Cameras
 from wildsmoke.cameras.points import points_from_views, resize_masks
-from wildsmoke.cameras.stereo import plane_sweep_depth
 from wildsmoke.cameras.world import fill_points, normalise_world
 from wildsmoke.core.geometry import (
     MIN_COUNT,
@@ -263,6 +262,9 @@ def background_depth(frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: 
     where not confident) of frames (T,H,W,3) in [0,1] with soft masks (T,H',W'), OpenGL c2w
     (T,4,4) and K (T,3,3) px, swept at ``side`` px on the long side (never upscaled) and
     upsampled to (H,W) by nearest neighbour, so no NaN blends into a depth."""
+    # imported here: the sweep runs in torch, whose import (1.3-1.7 s) a scene with DUSt3R's cameras does not need
+    from wildsmoke.cameras.stereo import plane_sweep_depth
+
     t_n, height, width = frames.shape[:3]
     size = working_size(height, width, side)
     small_k = scale_intrinsics(np.asarray(k, np.float64), (height, width), size)

@@ -10,7 +10,7 @@ rule asset:
     log:
         "logs/{scene}/asset.log",
     cache: CACHING
-    threads: 1
+    threads: 2
     resources:
         mem_mb=job_resource("asset", "mem_mb"),
         runtime=job_resource("asset", "runtime"),

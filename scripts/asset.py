@@ -25,7 +25,9 @@ fps = float(pbf["fps"])
 buoyancy = world_buoyancy(float(pbf["buoyancy"]), float(pbf["world_scale"]), float(pbf["pbf_dt"]), fps)
 with progress(total, "grids") as bar:
     resolution = stage_config(AssetConfig, snakemake.params.settings, "asset").grid_resolution
-    density, velocity, origin, voxel = asset_grids(frames, positions, velocities, pbf["render_scale"], resolution, bar.update)
+    density, velocity, origin, voxel = asset_grids(
+        frames, positions, velocities, pbf["render_scale"], resolution, bar.update, workers=snakemake.threads
+    )
 log.info("grid %s cells of %.4g world units from %s", density.shape[1:], voxel, origin.tolist())
 
 provenance = make_provenance("asset", dict(snakemake.params.items()), dict(snakemake.input.items()))

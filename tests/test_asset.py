@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from wildsmoke.asset.grids import density_grid, grid_bounds, velocity_grid
+from wildsmoke.asset.grids import asset_grids, density_grid, grid_bounds, velocity_grid
 from wildsmoke.cli import inspect
 from wildsmoke.io.asset import read_cameras, read_frames_of, read_grid, read_simulation, validate_asset, write_asset
 from wildsmoke.io.h5 import write_h5
@@ -55,6 +55,19 @@ def test_velocity_is_the_particles_velocity_where_they_are_and_zero_in_empty_cel
     assert np.allclose(v[20, 20, 20], [0.1, 0.2, -0.3], atol=1e-4)
     assert np.all(np.isfinite(v)) and np.abs(v[0, 0, 0]).max() == 0.0
     assert np.abs(v).max() <= 0.3 + 1e-5  # a normalised average never exceeds the particles' speeds
+
+
+def test_grids_splatted_side_by_side_are_the_grids_of_one_at_a_time():
+    rng = np.random.default_rng(2)
+    frames = [_frame(300, rng) for _ in range(5)]
+    positions = rng.uniform(-0.3, 0.3, (5, 40, 3)).astype(np.float32)
+    velocities = rng.standard_normal((5, 40, 3)).astype(np.float32)
+    calls = []
+    one = asset_grids(frames, positions, velocities, 0.05, 20, calls.append)
+    two = asset_grids(frames, positions, velocities, 0.05, 20, workers=2)
+    assert calls == [1] * 5
+    assert all(np.array_equal(a, b) for a, b in zip(one, two))
+    assert one[0].shape[0] == 5 and one[0].max() > 0
 
 
 def _write(path, frames_total=3, train=2, rng=None):

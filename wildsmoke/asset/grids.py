@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from wildsmoke.core.device import torch_threads
 from wildsmoke.render.splat.projection import quat_to_rotmat
 from wildsmoke.settings import check_settings, setting
 
@@ -139,20 +141,27 @@ def asset_grids(
     render_scale: float,
     resolution: int,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The asset's density (T,X,Y,Z) and velocity (T,X,Y,Z,3) grids on one box, its origin (3,) and voxel size.
 
     frames: the visual Gaussians of each frame; particle_* (T,M,3) the physical particles (world
     units, per second); render_scale: their kernel radius; resolution: cells on the box's long side.
+    ``workers`` frames are splatted side by side, each on one torch thread (torch releases the GIL):
+    the same grids for any number.
     """
     origin, voxel, shape = grid_bounds(frames, resolution)
     density = np.zeros((len(frames), *shape), np.float32)
     velocity = np.zeros((len(frames), *shape, 3), np.float32)
-    for t, frame in enumerate(frames):
-        density[t] = density_grid(frame, origin, voxel, shape)
+
+    def splat_frame(t: int) -> None:
+        density[t] = density_grid(frames[t], origin, voxel, shape)
         velocity[t] = velocity_grid(particle_positions[t], particle_velocities[t], render_scale, origin, voxel, shape)
-        if progress is not None:
-            progress(1)
+
+    with torch_threads(1), ThreadPoolExecutor(max(1, workers)) as pool:
+        for _ in pool.map(splat_frame, range(len(frames))):
+            if progress is not None:
+                progress(1)
     return density, velocity, origin, voxel
 
 

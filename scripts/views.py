@@ -4,14 +4,12 @@ imported SV4D 2.0 clips) -> views.h5."""
 import json
 
 from wildsmoke.config import stage_config
-from wildsmoke.core.device import compute_device
 from wildsmoke.io.h5 import read_h5, read_points, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
 from wildsmoke.io.runlog import progress, start
 from wildsmoke.io.sv4d import sv4d_clips
 from wildsmoke.views.lift import builtin
-from wildsmoke.views.prior_model import load_prior, prior_views
 from wildsmoke.views.schedule import ViewsConfig, clips, views_file
 from wildsmoke.views.scores import contact_sheet
 from wildsmoke.views.sv4d import import_clips
@@ -29,7 +27,10 @@ if "imported" in snakemake.input.keys():
     views, backend = import_clips(smoke, alpha, c2w, points, config, clip_videos), "import"
 else:
     views, backend = builtin(smoke, alpha, c2w, K, points, config, frame_points), "builtin"
-    if "prior" in snakemake.input.keys():
+    if "prior" in snakemake.input.keys():  # torch (1.3-1.7 s to import) only for the learned prior
+        from wildsmoke.core.device import compute_device
+        from wildsmoke.views.prior_model import load_prior, prior_views
+
         model, prior_provenance = load_prior(snakemake.input.prior)
         log.info("view prior %s: %s", snakemake.input.prior, json.dumps(prior_provenance.get("summary", {})))
         with progress(total, "view prior") as bar:

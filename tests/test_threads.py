@@ -47,14 +47,15 @@ def test_a_torch_loaded_after_the_start_runs_on_the_stage_threads(tmp_path):
     assert found["threads"] == 2
 
 
-# Stages whose work needs no torch on the scene kinds they serve (the cameras stage: a scene with DUSt3R's cameras)
-TORCH_FREE_STAGES = ("ingest", "annotate", "geometry", "cameras", "extract", "export")
+# Stages whose work needs no torch on the scene kinds they serve (cameras: a scene with DUSt3R's; views: the built-in ones)
+TORCH_FREE_STAGES = ("ingest", "annotate", "geometry", "cameras", "extract", "views", "export")
 
 
 @pytest.mark.parametrize("name", TORCH_FREE_STAGES)
 def test_a_stage_that_needs_no_torch_does_not_import_it(name):
     tree = ast.parse((REPO / "scripts" / f"{name}.py").read_text())
-    modules = sorted({n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module.startswith("wildsmoke")})
+    # the script's own top-level imports (a branch may import torch where it needs it)
+    modules = sorted({n.module for n in tree.body if isinstance(n, ast.ImportFrom) and n.module.startswith("wildsmoke")})
     assert modules
     script = f"import sys\nimport {', '.join(modules)}\nprint('torch' in sys.modules)"
     done = subprocess.run(

@@ -166,35 +166,33 @@ def reveal_background(
             raise ValueError(f"reveal_background: {name} {array.shape} does not match frames {frames.shape[:3]}")
     targets = ~clean if targets is None else targets & ~clean
     flows = _BackgroundFlows(frames, clean)
-    grid_y, grid_x = np.mgrid[0:height, 0:width].astype(np.float32)
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
     for t in range(n_frames):
-        todo = targets[t].copy()
-        maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
+        rows, cols = np.nonzero(targets[t])
+        todo = np.arange(len(rows))  # the targets not found yet; chains[sign]: where each is followed to, (x, y) px
+        chains = {sign: (cols.astype(np.float32), rows.astype(np.float32)) for sign in (+1, -1)}
         for distance in range(1, window + 1):
-            if not todo.any():
+            if not len(todo):
                 break
             for sign in (+1, -1):
                 source = t + sign * distance
-                if not 0 <= source < n_frames:
+                if not 0 <= source < n_frames or not len(todo):
                     continue
-                map_x, map_y = maps[sign]
-                step = flows(source - sign, source)
-                shift = cv2.remap(step, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-                map_x, map_y = map_x + shift[..., 0], map_y + shift[..., 1]
-                maps[sign] = (map_x, map_y)
-                inside = (map_x >= 0) & (map_x <= width - 1) & (map_y >= 0) & (map_y <= height - 1)
-                source_clean = cv2.remap(
-                    clean_f[source], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
-                )
-                hit = todo & inside & (source_clean > SOURCE_CLEAN_LEVEL)
+                x, y = chains[sign]
+                shift = sample_at(flows(source - sign, source), x, y, cv2.INTER_LINEAR, cv2.BORDER_REPLICATE)
+                x, y = x + shift[:, 0], y + shift[:, 1]
+                chains[sign] = (x, y)
+                hit = (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
+                hit &= sample_at(clean_f[source], x, y, cv2.INTER_LINEAR) > SOURCE_CLEAN_LEVEL
                 if hit.any():
-                    warped = cv2.remap(frames[source], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-                    revealed[t][hit] = warped[hit]
-                    found[t] |= hit
-                    todo &= ~hit
+                    shown = todo[hit]
+                    colour = sample_at(frames[source], x[hit], y[hit], cv2.INTER_LINEAR, cv2.BORDER_REPLICATE)
+                    revealed[t][rows[shown], cols[shown]] = colour
+                    found[t][rows[shown], cols[shown]] = True
+                    todo = todo[~hit]
+                    chains = {k: (cx[~hit], cy[~hit]) for k, (cx, cy) in chains.items()}
         flows.forget_before(t + 1 - window)
         if progress is not None:
             progress(1)
@@ -234,8 +232,11 @@ def _background_depth(points: list[np.ndarray], c2w: np.ndarray, k: np.ndarray, 
     return 1.0 / np.maximum(inverse, INVERSE_DEPTH_FLOOR)
 
 
-def sample_at(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int) -> np.ndarray:
-    """``image (H,W[,C])`` sampled at the points ``(x, y)`` (N,) float32 pixel coordinates: (N[,C]).
+def sample_at(
+    image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: int, border: int = cv2.BORDER_CONSTANT
+) -> np.ndarray:
+    """``image (H,W[,C])`` sampled at the points ``(x, y)`` (N,) float32 pixel coordinates: (N[,C]), as
+    ``cv2.remap`` samples each point whatever the map's layout (outside: 0, or ``border``'s rule).
 
     cv2.remap takes maps of fewer than SHRT_MAX rows and columns, so the N points are laid out
     as rows of SAMPLE_COLUMNS (the last one padded) rather than one column: a 256 px frame has
@@ -246,7 +247,9 @@ def sample_at(image: np.ndarray, x: np.ndarray, y: np.ndarray, interpolation: in
     grid_x = np.zeros(rows * SAMPLE_COLUMNS, np.float32)
     grid_y = np.zeros(rows * SAMPLE_COLUMNS, np.float32)
     grid_x[:n], grid_y[:n] = x, y
-    sampled = cv2.remap(image, grid_x.reshape(rows, SAMPLE_COLUMNS), grid_y.reshape(rows, SAMPLE_COLUMNS), interpolation)
+    sampled = cv2.remap(
+        image, grid_x.reshape(rows, SAMPLE_COLUMNS), grid_y.reshape(rows, SAMPLE_COLUMNS), interpolation, borderMode=border
+    )
     return sampled.reshape((rows * SAMPLE_COLUMNS,) + image.shape[2:])[:n]
 
 

@@ -33,6 +33,7 @@ result = stage_masks(
     imported_from=folder or "",
     geometry=geometry,
     progress=progress_bars(len(frames)),
+    workers=snakemake.threads,
 )
 for line in result.lines:
     log.info("%s", line)

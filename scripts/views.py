@@ -7,7 +7,7 @@ from wildsmoke.config import stage_config
 from wildsmoke.io.h5 import read_h5, read_points, write_h5
 from wildsmoke.io.png import write_png
 from wildsmoke.io.provenance import make_provenance
-from wildsmoke.io.runlog import progress, start
+from wildsmoke.io.runlog import progress, set_threads, start
 from wildsmoke.io.sv4d import sv4d_clips
 from wildsmoke.views.lift import builtin
 from wildsmoke.views.schedule import ViewsConfig, clips, views_file
@@ -30,6 +30,8 @@ else:
     if "prior" in snakemake.input.keys():  # torch (1.3-1.7 s to import) only for the learned prior
         from wildsmoke.core.device import compute_device
         from wildsmoke.views.prior_model import load_prior, prior_views
+
+        set_threads(snakemake.threads)  # torch is loaded now: its threads and deterministic algorithms
 
         model, prior_provenance = load_prior(snakemake.input.prior)
         log.info("view prior %s: %s", snakemake.input.prior, json.dumps(prior_provenance.get("summary", {})))

@@ -92,6 +92,15 @@ def test_reference_frame_is_returned_unchanged():
     assert iou(out[0], truth[0]) > 0.7 and iou(out[4], truth[4]) > 0.7
 
 
+def test_a_worker_computing_the_next_frames_features_gives_the_same_masks():
+    frames, alpha = synthetic_clip(n_frames=6)
+    truth = alpha > SMOKE_ALPHA
+    for reference in (0, 3):  # forwards only; both ways from the middle
+        one = propagate_masks(frames, truth[reference], reference, FAST)
+        two = propagate_masks(frames, truth[reference], reference, FAST, workers=2)
+        assert np.array_equal(one, two) and two[-1].any()
+
+
 def test_same_seed_same_masks_and_threads_restored():
     frames, alpha = synthetic_clip(n_frames=4)
     ref = alpha[0] > SMOKE_ALPHA

@@ -1,12 +1,14 @@
 """wildsmoke.core.optim.Adam: torch.optim's arithmetic to the bit, without importing torch's compiler."""
 
 import math
+import os
 import subprocess
 import sys
 
 import pytest
 import torch
 
+from tests.conftest import REPO
 from wildsmoke.core.optim import Adam
 
 
@@ -97,15 +99,36 @@ def test_copy_steps_independently_of_the_original():
         opt.copy_to(twins[:2])
 
 
-@pytest.mark.parametrize("scale", [0.0, 1e30])
-def test_zero_and_huge_gradients_give_finite_bounded_steps(scale):
-    p = torch.ones(4, requires_grad=True)
-    opt = Adam([p], lr=0.1)
+def test_a_zero_gradient_leaves_the_tensor_and_a_huge_one_moves_it_about_the_rate():
+    still, moved = torch.ones(4, requires_grad=True), torch.ones(4, requires_grad=True)
+    opt = Adam([still, moved], lr=0.1)
     for _ in range(5):
-        p.grad = torch.full((4,), scale)
+        still.grad, moved.grad = torch.zeros(4), torch.full((4,), 1e15)  # 1e15 squared is finite in float32
         opt.step()
-    assert torch.isfinite(p).all()
-    assert (p - 1).abs().max() <= 0.5 + 1e-6  # Adam moves a tensor at most about lr a step
+    assert torch.equal(still, torch.ones(4))
+    assert torch.isfinite(moved).all()
+    assert torch.allclose(moved, torch.full((4,), 0.5), atol=1e-4)  # Adam's step is the rate for a constant gradient
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [({"eps": 0.0}, "eps must be > 0"), ({"betas": (0.9, 1.0)}, "betas in"), ({"weight_decay": 0.1}, None)],
+)
+def test_settings_that_would_divide_by_zero_are_refused(kwargs, message):
+    p = torch.zeros(2, requires_grad=True)
+    if message is None:
+        Adam([p], **kwargs)  # an ordinary setting is taken
+        return
+    with pytest.raises(ValueError, match=message):
+        Adam([p], **kwargs)
+
+
+def test_a_group_setting_it_would_ignore_or_a_tensor_listed_twice_is_refused():
+    p = torch.zeros(2, requires_grad=True)
+    with pytest.raises(ValueError, match="'params' and 'lr' only"):
+        Adam([{"params": [p], "eps": 1e-3}])
+    with pytest.raises(ValueError, match="listed twice"):
+        Adam([{"params": [p]}, {"params": [p], "lr": 0.1}])
 
 
 def test_fitting_does_not_import_torchs_compiler():
@@ -118,5 +141,6 @@ def test_fitting_does_not_import_torchs_compiler():
         "    opt.zero_grad(); (p - 1).pow(2).sum().backward(); opt.step()\n"
         "print('torch._dynamo' in sys.modules)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

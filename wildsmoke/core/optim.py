@@ -2,7 +2,7 @@
 
 ``torch.optim``'s ``step`` imports ``torch._dynamo`` on its first call (to mark graph breaks for
 ``torch.compile``, which this project never uses): 1.3-1.8 s of start-up in every stage that fits
-something (masks, dehaze, physical, visual) on the 2-core machines. :class:`Adam` does the update
+something (masks, dehaze, physical, visual, the view prior) on the 2-core machines. :class:`Adam` does the update
 of torch's one-tensor-at-a-time path (the one it takes on the CPU) operation for operation, so a
 fit gives the same bits as with ``torch.optim.Adam`` on the CPU (tests/test_optim.py); on CUDA torch
 would batch the tensors, this class does not.
@@ -36,9 +36,16 @@ class Adam:
         weight_decay: float = 0.0,
         decoupled: bool = False,
     ):
+        if not eps > 0 or not all(0 <= b < 1 for b in betas):
+            raise ValueError(f"Adam: eps must be > 0 and betas in [0, 1) (they divide), got eps {eps}, betas {betas}")
         items = list(params)
         groups = items if items and isinstance(items[0], dict) else [{"params": items}]
+        if any(set(g) - {"params", "lr"} for g in groups):
+            raise ValueError(f"Adam: a group takes 'params' and 'lr' only, got {[sorted(g) for g in groups]}")
         self.groups = [{"params": list(g["params"]), "lr": float(g.get("lr", lr))} for g in groups]
+        every = [id(p) for g in self.groups for p in g["params"]]
+        if len(set(every)) != len(every):
+            raise ValueError("Adam: a tensor is listed twice")
         self.betas, self.eps, self.weight_decay, self.decoupled = betas, eps, weight_decay, decoupled
         self.lr_factor = 1.0
         self.state: dict[torch.Tensor, dict] = {}  # per tensor: "step" (int), "exp_avg", "exp_avg_sq"
@@ -51,6 +58,7 @@ class Adam:
 
     @torch.no_grad()
     def step(self) -> None:
+        """One update of every tensor that has a gradient, in place."""
         beta1, beta2 = self.betas
         for group in self.groups:
             lr = group["lr"] * self.lr_factor

@@ -212,6 +212,7 @@ def masks_from_reference(
     config: MaskConfig,
     geometry: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     progress: Callable[[str], contextlib.AbstractContextManager] | None = None,
+    workers: int = 1,
 ) -> tuple[np.ndarray, list[str]]:
     """The built-in masks of a clip, as the masks stage makes them: (masks (T,H,W) bool, lines for the log).
 
@@ -219,12 +220,15 @@ def masks_from_reference(
     depth: the geometry stage's DUSt3R cameras and per-pixel depth, as :func:`complete_masks`
     takes them), completion, then (``change_gain`` > 0 and some pixel seen elsewhere) a second
     propagation with the change evidence from those masks and its completion. ``progress(description)``,
-    if given, is a context manager yielding the ``progress(n)`` callable of one propagation.
+    if given, is a context manager yielding the ``progress(n)`` callable of one propagation;
+    ``workers``: :func:`propagate_masks`'.
     """
 
     def propagate(description: str, change: np.ndarray | None = None) -> np.ndarray:
         with progress(description) if progress else contextlib.nullcontext() as update:
-            return propagate_masks(frames, reference_mask, reference_index, config, progress=update, change=change)
+            return propagate_masks(
+                frames, reference_mask, reference_index, config, progress=update, change=change, workers=workers
+            )
 
     masks = propagate("propagating masks")
     if geometry is None:

@@ -43,6 +43,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -314,34 +315,50 @@ class _MLP:
         return new
 
 
+class _PriorFree(NamedTuple):
+    """What a frame's features need besides the previous mask: ``appearance (H,W,17)`` and
+    ``flows`` (:func:`_neighbour_flows`)."""
+
+    appearance: np.ndarray
+    flows: list[np.ndarray]
+
+
 class _Clip:
     """Frames on the processing grid with their standardised per-pixel features.
 
     A frame's features are its prior-free part (appearance, the flows to its neighbours) and the
     motion relative to the background, which needs the previous mask. Along an order of frames,
-    :meth:`along` computes the next frame's prior-free part in a worker thread meanwhile (OpenCV
-    and torch release the GIL): the same features, one core's work overlapped with the other's.
+    with ``workers`` 2 or more, :meth:`along` computes the next frame's prior-free part in a worker
+    thread meanwhile (OpenCV and torch release the GIL): the same features, one core's work
+    overlapped with the other's.
     """
 
-    def __init__(self, frames: np.ndarray, ref_index: int, ref_mask: np.ndarray, cfg: MaskConfig):
+    def __init__(self, frames: np.ndarray, ref_index: int, ref_mask: np.ndarray, cfg: MaskConfig, workers: int):
         self.frames = frames
         self.n = len(frames)
         self.cfg = cfg
+        self.workers = workers
         self.flow = DisFlow(frames, FLOW_CACHE_PAIRS)
-        f0 = self._raw(ref_mask, self._prior_free(ref_index))
+        self.reference_part = self._prior_free(ref_index)
+        f0 = self._raw(ref_mask, self.reference_part)
         flat = f0.reshape(-1, f0.shape[-1])
         self.mean = flat.mean(axis=0)
         self.std = np.maximum(flat.std(axis=0), EPS_FEATURE_STD)
         self.dim = f0.shape[-1]
 
-    def _prior_free(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
-        return _appearance_features(self.frames[t]), _neighbour_flows(self.flow, t, self.n, self.frames.shape[1:3])
+    def _prior_free(self, t: int) -> _PriorFree:
+        return _PriorFree(_appearance_features(self.frames[t]), _neighbour_flows(self.flow, t, self.n, self.frames.shape[1:3]))
 
-    def along(self, order: list[int]) -> Iterator[tuple[int, tuple]]:
-        """(t, prior-free part) for each frame t of ``order``, the next one's computed meanwhile.
+    def along(self, order: list[int]) -> Iterator[tuple[int, _PriorFree]]:
+        """(t, prior-free part) for each frame t of ``order``; with workers, the next one's computed meanwhile.
 
-        The flows are computed in the worker only, one frame at a time, while the iteration lasts.
+        DisFlow is not safe for two threads at once: while an iteration lasts, only its worker
+        computes flows (one frame at a time), and each iteration is consumed, its worker joined,
+        before the next starts.
         """
+        if self.workers < 2:
+            yield from ((t, self._prior_free(t)) for t in order)
+            return
         with ThreadPoolExecutor(1) as worker:
             ahead = worker.submit(self._prior_free, order[0]) if order else None
             for i, t in enumerate(order):
@@ -350,11 +367,10 @@ class _Clip:
                     ahead = worker.submit(self._prior_free, order[i + 1])
                 yield t, part
 
-    def _raw(self, prior: np.ndarray, part: tuple) -> np.ndarray:
-        appearance, flows = part
-        return np.concatenate([appearance, _motion_features(flows, prior, self.cfg)], -1)
+    def _raw(self, prior: np.ndarray, part: _PriorFree) -> np.ndarray:
+        return np.concatenate([part.appearance, _motion_features(part.flows, prior, self.cfg)], -1)
 
-    def features(self, prior: np.ndarray, part: tuple) -> np.ndarray:
+    def features(self, prior: np.ndarray, part: _PriorFree) -> np.ndarray:
         """(H*W, D) standardised features of a frame given the previous mask ``prior`` and the
         frame's prior-free ``part`` (:meth:`along`)."""
         return ((self._raw(prior, part) - self.mean) / self.std).reshape(-1, self.dim)
@@ -481,6 +497,7 @@ def propagate_masks(
     config: MaskConfig,
     progress: Callable[[int], object] | None = None,
     change: np.ndarray | None = None,
+    workers: int = 1,
 ) -> np.ndarray:
     """One-shot propagation of a reference smoke mask to every frame.
 
@@ -489,12 +506,13 @@ def propagate_masks(
     is ``reference_mask`` unchanged. ``progress(n)`` (e.g. ``tqdm.update``) is called as frames
     of the final pass are done; the calls add up to T. torch runs on ``TORCH_THREADS``
     intra-op threads meanwhile. ``change (T,H,W)``, if given, is evidence of smoke from the
-    background seen in other frames (``change_evidence``), added to the classifier's.
+    background seen in other frames (``change_evidence``), added to the classifier's. With
+    ``workers`` 2 or more a worker thread computes the next frame's features meanwhile: the same masks.
     """
     change = None if change is None else np.asarray(change, np.float32)
     with torch_threads(TORCH_THREADS):
         return _propagate(
-            np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config, progress, change
+            np.asarray(frames, np.float32), np.asarray(reference_mask, bool), reference_index, config, progress, change, workers
         )
 
 
@@ -505,6 +523,7 @@ def _propagate(
     cfg: MaskConfig,
     progress: Callable[[int], object] | None,
     change: np.ndarray | None,
+    workers: int,
 ) -> np.ndarray:
     """propagate_masks without the thread setting; frames float32, reference_mask bool."""
     _check_inputs(frames, reference_mask, reference_index, change)
@@ -529,12 +548,11 @@ def _propagate(
         work, ref = frames, reference_mask
     work = np.clip(work, 0.0, 1.0)
     rng = np.random.default_rng(cfg.seed)
-    clip = _Clip(work, reference_index, ref, cfg)
+    clip = _Clip(work, reference_index, ref, cfg, workers)
     forward = list(range(reference_index + 1, n))
     backward = list(range(reference_index - 1, -1, -1))
 
-    ((_, ref_part),) = clip.along([reference_index])
-    f_ref = clip.features(ref, ref_part)
+    f_ref = clip.features(ref, clip.reference_part)
     anchor = _draw(rng, f_ref, ref, _label_pixels(ref, cfg.label_band_px, None, 0.0), cfg.samples_per_frame)
     base = _MLP(clip.dim, cfg, cfg.seed)
     base.fit(*anchor, cfg.initial_steps)

@@ -42,6 +42,7 @@ def stage_masks(
     imported_from: str = "imported masks",
     geometry: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     progress: Callable[[str], contextlib.AbstractContextManager] | None = None,
+    workers: int = 1,
 ) -> StageMasks:
     """The masks stage: import or propagate, smooth, decide the smoke type.
 
@@ -50,7 +51,7 @@ def stage_masks(
     the source (``source_size`` (H,W)) or working size, checked and resized (errors name
     ``imported_from``); else the masks are propagated from ``reference`` and, with ``geometry``
     (c2w (T,4,4) OpenGL, K (T,3,3) px, depth (T,H,W) along the view axis, NaN where not
-    measured: ``geometry.h5``), completed by it (:func:`masks_from_reference`).
+    measured: ``geometry.h5``), completed by it (:func:`masks_from_reference`, on ``workers`` threads).
     """
     working = frames.shape[1:3]
     if imported is not None:
@@ -66,7 +67,7 @@ def stage_masks(
         lines = [f"imported {len(masks)} masks from {imported_from}"]
     else:
         backend = "builtin"
-        masks, lines = masks_from_reference(frames, reference, reference_index, config, geometry, progress)
+        masks, lines = masks_from_reference(frames, reference, reference_index, config, geometry, progress, workers)
     soft = smooth_boundary(masks, config.smoothing_sigma)
     visibility = smoke_visibility(frames, masks)
     smoke_type = classify_smoke_type(frames, masks, config) if smoke == "auto" else smoke

@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
+from wildsmoke.clean import reveal
 from wildsmoke.clean.reveal import (
     DepthCameras,
     align_to_frames,
@@ -82,6 +83,42 @@ def test_reveal_looks_no_further_than_its_window():
     _, found = reveal_background(frames, clean, window=1)
     _, found_far = reveal_background(frames, clean, window=12)
     assert found.sum() < found_far.sum()  # 2 px a frame cannot uncover a 20 px strip in one frame
+
+
+def _reveal_by_whole_frames(frames, clean, window):
+    """The flow reveal as it was written first: each frame's chain of flows remapped over the whole frame, for reference."""
+    n, h, w, _ = frames.shape
+    flow = reveal._BackgroundFlows(frames, clean)
+    grid_y, grid_x = np.mgrid[0:h, 0:w].astype(np.float32)
+    revealed, found = frames.copy(), np.zeros(clean.shape, bool)
+    for t in range(n):
+        todo = ~clean[t]
+        maps = {+1: (grid_x.copy(), grid_y.copy()), -1: (grid_x.copy(), grid_y.copy())}
+        for distance in range(1, window + 1):
+            for sign in (+1, -1):
+                source = t + sign * distance
+                if not 0 <= source < n or not todo.any():
+                    continue
+                map_x, map_y = maps[sign]
+                shift = cv2.remap(flow(source - sign, source), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                map_x, map_y = map_x + shift[..., 0], map_y + shift[..., 1]
+                maps[sign] = (map_x, map_y)
+                inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
+                seen_clean = cv2.remap(clean[source].astype(np.float32), map_x, map_y, cv2.INTER_LINEAR)
+                hit = todo & inside & (seen_clean > reveal.SOURCE_CLEAN_LEVEL)
+                warped = cv2.remap(frames[source], map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                revealed[t][hit], found[t] = warped[hit], found[t] | hit
+                todo = todo & ~hit
+    return revealed, found
+
+
+def test_reveal_following_the_targets_alone_gives_the_whole_frame_remaps_values():
+    frames, clean, _ = panning_scene(speed=3)
+    frames[:, :6] = frames[:, 6:7]  # a strip the flow carries across the image's edge
+    expected, expected_found = _reveal_by_whole_frames(frames, clean, 12)
+    revealed, found = reveal_background(frames, clean, 12)
+    assert np.array_equal(found, expected_found) and found.any()
+    assert np.array_equal(revealed, expected)
 
 
 def test_reveal_of_some_targets_gives_them_what_revealing_all_gives():

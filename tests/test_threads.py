@@ -52,14 +52,9 @@ TORCH_FREE_STAGES = ("ingest", "annotate", "geometry", "cameras", "extract", "vi
 
 
 @pytest.mark.parametrize("name", TORCH_FREE_STAGES)
-def test_a_stage_that_needs_no_torch_does_not_import_it(name):
+def test_a_stage_that_needs_no_torch_does_not_import_it(name, tmp_path):
     tree = ast.parse((REPO / "scripts" / f"{name}.py").read_text())
     # the script's own top-level imports (a branch may import torch where it needs it)
     modules = sorted({n.module for n in tree.body if isinstance(n, ast.ImportFrom) and n.module.startswith("wildsmoke")})
     assert modules
-    script = f"import sys\nimport {', '.join(modules)}\nprint('torch' in sys.modules)"
-    done = subprocess.run(
-        [sys.executable, "-c", script], env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "False"
+    assert not stage(tmp_path, f"import {', '.join(modules)}")["torch"]

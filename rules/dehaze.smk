@@ -20,7 +20,7 @@ rule dehaze:
     log:
         "logs/{scene}/dehaze.log",
     cache: CACHING
-    threads: 2  # the network pass runs two batches at once (fine-tuning and reveal: one thread)
+    threads: 2  # the network pass runs two batches at once and the depth reveal two frames (fine-tuning: one thread)
     resources:
         mem_mb=job_resource("dehaze", "mem_mb"),
         runtime=job_resource("dehaze", "runtime"),

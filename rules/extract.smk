@@ -10,7 +10,7 @@ rule extract:
     log:
         "logs/{scene}/extract.log",
     cache: CACHING
-    threads: 1
+    threads: 2  # the depth reveal takes two frames at once (the same bits on any number)
     resources:
         mem_mb=job_resource("extract", "mem_mb"),
         runtime=job_resource("extract", "runtime"),

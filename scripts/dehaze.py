@@ -40,7 +40,7 @@ blended = None  # the network's background, or with a reveal its blend with what
 if config.reveal_window > 0:
     geometry = read_depth_cameras(snakemake.input.cameras) if config.reveal_method == "depth" else None  # None: by flow
     with progress(len(frames), "revealing the background in other frames") as bar:
-        blended = blend_revealed(frames, masks, network, config, geometry, progress=bar.update)
+        blended = blend_revealed(frames, masks, network, config, geometry, progress=bar.update, workers=snakemake.threads)
     log.info("%s", blended.summary)
 background = network if blended is None else blended.background
 

@@ -24,7 +24,7 @@ else:
     by_depth = config.smoke_grey == "fit" and config.dense_reveal_method == "depth"
     geometry = read_depth_cameras(snakemake.input.cameras) if by_depth else None  # None: by flow
     with progress(len(frames), "revealing the background behind the smoke") as bar:
-        extraction = extract_dense(frames, soft_masks, config, geometry, progress=bar.update)
+        extraction = extract_dense(frames, soft_masks, config, geometry, progress=bar.update, workers=snakemake.threads)
 for note in extraction.notes:
     log.info("%s", note)
 if extraction.smoke_grey is not None:

@@ -265,6 +265,17 @@ def test_reveal_by_depth_finds_the_exact_background_behind_the_smoke():
     assert psnr(revealed[both], truth[both]) > psnr(flow_revealed[both], truth[both]) + 10.0
 
 
+def test_reveal_by_depth_on_workers_gives_the_same_bits_and_reports_every_frame():
+    frames, clean, _ = panning_scene()
+    cameras = panning_cameras(frames)
+    cameras.depth[3, :, 40:] = np.nan  # some pixels unmeasured, so frames differ in their work
+    alone = reveal_by_depth(frames, clean, *cameras, window=12)
+    reported = []
+    side_by_side = reveal_by_depth(frames, clean, *cameras, window=12, progress=reported.append, workers=3)
+    assert all(np.array_equal(x, y) for x, y in zip(alone, side_by_side))
+    assert alone[1].any() and reported == [1] * len(frames)
+
+
 def test_reveal_by_depth_skips_a_source_frame_that_sees_something_nearer_there():
     frames, clean, truth = panning_scene()
     cameras = panning_cameras(frames)

@@ -220,6 +220,7 @@ def extract_dense(
     config: ExtractConfig,
     geometry: DepthCameras | None,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> Extraction:
     """Dense smoke: fitted against the background other frames reveal behind it, else the masked frame.
 
@@ -230,13 +231,19 @@ def extract_dense(
     the background those edges let through is not counted as smoke, as the paper's masked frame
     ``f_g(M) * grey(I)`` counts it (the two agree where the smoke is opaque). Where the grey cannot
     be fitted (a background of one colour), or with ``atmospheric``, it is the masked frame
-    (``masked_smoke``).
+    (``masked_smoke``). ``workers``: ``reveal_by_depth``'s (the same result on any number).
     """
     grey = background = None
     notes = []
     if config.smoke_grey == "fit":
         hidden = reveal_hidden(
-            frames, soft_masks, config.dense_clean_margin_px, config.dense_reveal_window, geometry, progress=progress
+            frames,
+            soft_masks,
+            config.dense_clean_margin_px,
+            config.dense_reveal_window,
+            geometry,
+            progress=progress,
+            workers=workers,
         )
         notes.append(f"{hidden.summary()}; push-pull fills the rest")
         background = fill_unrevealed(hidden.revealed, hidden.clean | hidden.found)

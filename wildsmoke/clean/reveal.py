@@ -26,6 +26,7 @@ no smoke at all (the soft masks' support grown by a margin).
 """
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import cv2
@@ -262,6 +263,7 @@ def reveal_by_depth(
     window: int,
     progress: Callable[[int], object] | None = None,
     targets: np.ndarray | None = None,
+    workers: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The background of each frame where another frame shows it smoke-free, found by depth (module docs).
 
@@ -270,7 +272,8 @@ def reveal_by_depth(
     measured). Frames up to ``window`` away are used, nearest first (later before earlier at equal
     distance). Returns ``revealed`` and ``found`` as :func:`reveal_background` does, for the
     pixels ``targets (T,H,W)`` bool (default: the hidden ones, ``~clean``); a clean target is
-    looked up in the other frames too, never in its own.
+    looked up in the other frames too, never in its own. ``workers`` frames are revealed side by
+    side (numpy and OpenCV release the GIL; each frame writes its own pixels): the same result.
     """
     n_frames, height, width, _ = frames.shape
     targets = ~clean if targets is None else targets
@@ -280,41 +283,48 @@ def reveal_by_depth(
     if c2w.shape != (n_frames, 4, 4) or k.shape != (n_frames, 3, 3):
         raise ValueError(f"reveal_by_depth: cameras {c2w.shape}, {k.shape}: expected ({n_frames},4,4), ({n_frames},3,3)")
     measured = clean & np.isfinite(depth)
-    clouds = []
-    for s in range(n_frames):
+
+    def cloud(s: int) -> np.ndarray:
         rows, cols = np.nonzero(measured[s])
-        clouds.append(_lift(depth[s][rows, cols].astype(np.float64), c2w[s], k[s], rows, cols))
+        return _lift(depth[s][rows, cols].astype(np.float64), c2w[s], k[s], rows, cols)
+
     clean_f = clean.astype(np.float32)
     revealed = frames.copy()
     found = np.zeros(clean.shape, bool)
-    for t in range(n_frames):
+
+    def reveal_frame(t: int) -> None:
         rows, cols = np.nonzero(targets[t])
         near = [clouds[s] for s in range(max(0, t - window), min(n_frames, t + window + 1)) if len(clouds[s])]
-        if len(rows) and near:
-            behind = _background_depth(near, c2w[t], k[t], height, width)[rows, cols]
-            points = _lift(behind, c2w[t], k[t], rows, cols)
-            todo = np.arange(len(rows))  # the targets no nearer frame has shown yet
-            for distance in range(1, window + 1):
-                for source in (t + distance, t - distance):
-                    if not 0 <= source < n_frames or not len(todo):
-                        continue
-                    uv, seen_depth = project_gl(points[todo], c2w[source], k[source])
-                    map_x = (uv[:, 0] - 0.5).astype(np.float32)  # remap samples at pixel centres
-                    map_y = (uv[:, 1] - 0.5).astype(np.float32)
-                    hit = (seen_depth > MIN_DEPTH) & (map_x >= 0) & (map_x <= width - 1)
-                    hit &= (map_y >= 0) & (map_y <= height - 1)
-                    hit &= sample_at(clean_f[source], map_x, map_y, cv2.INTER_LINEAR) > SOURCE_CLEAN_LEVEL
-                    own = sample_at(depth[source], map_x, map_y, cv2.INTER_NEAREST)
-                    with np.errstate(invalid="ignore"):  # NaN (unmeasured) compares False: not seen
-                        hit &= np.abs(own - seen_depth) < DEPTH_TOLERANCE * seen_depth
-                    if hit.any():
-                        shown = todo[hit]
-                        colour = sample_at(frames[source], map_x[hit], map_y[hit], cv2.INTER_LINEAR)
-                        revealed[t][rows[shown], cols[shown]] = colour
-                        found[t][rows[shown], cols[shown]] = True
-                        todo = todo[~hit]
-        if progress is not None:
-            progress(1)
+        if not len(rows) or not near:
+            return
+        behind = _background_depth(near, c2w[t], k[t], height, width)[rows, cols]
+        points = _lift(behind, c2w[t], k[t], rows, cols)
+        todo = np.arange(len(rows))  # the targets no nearer frame has shown yet
+        for distance in range(1, window + 1):
+            for source in (t + distance, t - distance):
+                if not 0 <= source < n_frames or not len(todo):
+                    continue
+                uv, seen_depth = project_gl(points[todo], c2w[source], k[source])
+                map_x = (uv[:, 0] - 0.5).astype(np.float32)  # remap samples at pixel centres
+                map_y = (uv[:, 1] - 0.5).astype(np.float32)
+                hit = (seen_depth > MIN_DEPTH) & (map_x >= 0) & (map_x <= width - 1)
+                hit &= (map_y >= 0) & (map_y <= height - 1)
+                hit &= sample_at(clean_f[source], map_x, map_y, cv2.INTER_LINEAR) > SOURCE_CLEAN_LEVEL
+                own = sample_at(depth[source], map_x, map_y, cv2.INTER_NEAREST)
+                with np.errstate(invalid="ignore"):  # NaN (unmeasured) compares False: not seen
+                    hit &= np.abs(own - seen_depth) < DEPTH_TOLERANCE * seen_depth
+                if hit.any():
+                    shown = todo[hit]
+                    colour = sample_at(frames[source], map_x[hit], map_y[hit], cv2.INTER_LINEAR)
+                    revealed[t][rows[shown], cols[shown]] = colour
+                    found[t][rows[shown], cols[shown]] = True
+                    todo = todo[~hit]
+
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        clouds = list(pool.map(cloud, range(n_frames)))
+        for _ in pool.map(reveal_frame, range(n_frames)):
+            if progress is not None:
+                progress(1)
     return revealed, found
 
 
@@ -353,18 +363,19 @@ def reveal_hidden(
     window: int,
     cameras: DepthCameras | None = None,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> Hidden:
     """Reveal every pixel the soft ``masks (T,H,W)``, grown by ``margin_px``, may cover.
 
     By :func:`reveal_by_depth` when ``cameras`` ``(c2w, K, depth)`` are given; the pixels it does
     not find (a depth measured on part of the background only, as the plane sweep's) and every
-    pixel without cameras, by :func:`reveal_background`.
+    pixel without cameras, by :func:`reveal_background`. ``workers``: :func:`reveal_by_depth`'s.
     """
     clean = smoke_free(masks, margin_px)
     by_depth = np.zeros(clean.shape, bool)
     revealed = frames
     if cameras is not None:
-        revealed, by_depth = reveal_by_depth(frames, clean, *cameras, window, progress)
+        revealed, by_depth = reveal_by_depth(frames, clean, *cameras, window, progress, workers=workers)
         if by_depth.sum() == (~clean).sum():
             return Hidden(revealed, clean, by_depth, by_depth)
     by_flow, rest = reveal_background(frames, clean, window, None if cameras is not None else progress, targets=~by_depth)

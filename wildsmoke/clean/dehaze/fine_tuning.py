@@ -415,14 +415,17 @@ def blend_revealed(
     config: DehazeConfig,
     geometry: DepthCameras | None,
     progress: Callable[[int], object] | None = None,
+    workers: int = 1,
 ) -> RevealedBackground:
     """Replace or blend the network's background where other frames show it smoke-free.
 
     ``geometry``: the cameras' per-pixel depth (None: by optical flow alone). Found by depth, a
     pixel gets ``depth_reveal_weight``; found by flow, it is first re-registered to the frame's own
-    texture (``reveal_align_px``) and gets ``reveal_weight``.
+    texture (``reveal_align_px``) and gets ``reveal_weight``. ``workers``: ``reveal_by_depth``'s.
     """
-    hidden = reveal_hidden(frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=progress)
+    hidden = reveal_hidden(
+        frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=progress, workers=workers
+    )
     revealed = hidden.revealed
     by_flow = hidden.found & ~hidden.by_depth
     if config.reveal_align_px > 0 and by_flow.any():

@@ -109,12 +109,21 @@ def classify_smoke_type(frames: np.ndarray, masks: np.ndarray, config: MaskConfi
 
 
 def _seen_elsewhere(
-    frames: np.ndarray, soft: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray, config: MaskConfig
+    frames: np.ndarray,
+    soft: np.ndarray,
+    c2w: np.ndarray,
+    k: np.ndarray,
+    depth: np.ndarray,
+    config: MaskConfig,
+    workers: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every pixel's background as other frames show it smoke-free (outside the soft masks grown by
-    COMPLETE_CLEAN_MARGIN_PX), by depth: ``reveal.reveal_by_depth``'s (revealed (T,H,W,3), found (T,H,W))."""
+    COMPLETE_CLEAN_MARGIN_PX), by depth on ``workers`` threads: ``reveal.reveal_by_depth``'s (revealed (T,H,W,3),
+    found (T,H,W))."""
     clean = smoke_free(soft, COMPLETE_CLEAN_MARGIN_PX)
-    return reveal_by_depth(frames, clean, c2w, k, depth, config.complete_window, targets=np.ones(soft.shape, bool))
+    return reveal_by_depth(
+        frames, clean, c2w, k, depth, config.complete_window, targets=np.ones(soft.shape, bool), workers=workers
+    )
 
 
 def complete_masks(
@@ -125,6 +134,7 @@ def complete_masks(
     k: np.ndarray,
     depth: np.ndarray,
     config: MaskConfig,
+    workers: int = 1,
 ) -> tuple[np.ndarray, str]:
     """Add the faint smoke next to the masks that the background seen in other frames reveals (module docs).
 
@@ -133,13 +143,14 @@ def complete_masks(
     gives them (``geometry.h5``, :func:`wildsmoke.cameras.pointmaps.dust3r_geometry`). The
     reference frame's mask is kept as annotated. Returns the completed masks
     (T,H,W) bool and a line for the log; the masks are returned unchanged when the completion is
-    off or the background is too uniform in colour to fit the smoke's grey.
+    off or the background is too uniform in colour to fit the smoke's grey. ``workers``: threads of
+    the depth reveal (the same masks on any number).
     """
     masks = np.asarray(masks, bool)
     if config.complete_reach_px == 0:
         return masks, "completion off"
     soft = smooth_boundary(masks, config.smoothing_sigma)
-    revealed, found = _seen_elsewhere(frames, soft, c2w, k, depth, config)
+    revealed, found = _seen_elsewhere(frames, soft, c2w, k, depth, config, workers)
     background = np.where(found[..., None], revealed, frames)
     grey = fit_smoke_grey(frames, background, soft, COMPLETE_WINDOW_SIGMA_PX)
     if grey is None:
@@ -164,7 +175,13 @@ def complete_masks(
 
 
 def change_evidence(
-    frames: np.ndarray, masks: np.ndarray, c2w: np.ndarray, k: np.ndarray, depth: np.ndarray, config: MaskConfig
+    frames: np.ndarray,
+    masks: np.ndarray,
+    c2w: np.ndarray,
+    k: np.ndarray,
+    depth: np.ndarray,
+    config: MaskConfig,
+    workers: int = 1,
 ) -> tuple[np.ndarray, str]:
     """Evidence of smoke from how far each pixel strays from the background other frames show there.
 
@@ -179,9 +196,10 @@ def change_evidence(
     (evidence (T,H,W) float32, a line for the log). The evidence is not clipped here: from about
     ``-2 change_gain`` (an exact match) up, it is added to the classifier's before the filter's
     dead zone and clip, so a pixel whose background is seen unchanged elsewhere outvotes it.
+    ``workers``: :func:`complete_masks`'.
     """
     masks = np.asarray(masks, bool)
-    revealed, found = _seen_elsewhere(frames, smooth_boundary(masks, config.smoothing_sigma), c2w, k, depth, config)
+    revealed, found = _seen_elsewhere(frames, smooth_boundary(masks, config.smoothing_sigma), c2w, k, depth, config, workers)
     far = disk(CHANGE_NOISE_GAP_PX)
     distance = np.zeros(masks.shape, np.float32)
     levels = np.full(len(frames), np.nan)
@@ -221,7 +239,7 @@ def masks_from_reference(
     takes them), completion, then (``change_gain`` > 0 and some pixel seen elsewhere) a second
     propagation with the change evidence from those masks and its completion. ``progress(description)``,
     if given, is a context manager yielding the ``progress(n)`` callable of one propagation;
-    ``workers``: :func:`propagate_masks`'.
+    ``workers``: :func:`propagate_masks`' and :func:`complete_masks`'.
     """
 
     def propagate(description: str, change: np.ndarray | None = None) -> np.ndarray:
@@ -234,13 +252,13 @@ def masks_from_reference(
     if geometry is None:
         return masks, []
     c2w, k, depth = geometry
-    masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config)
+    masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config, workers)
     lines = [line]
     if config.change_gain > 0:
-        change, line = change_evidence(frames, masks, c2w, k, depth, config)
+        change, line = change_evidence(frames, masks, c2w, k, depth, config, workers)
         lines.append(line)
         if change.any():
             masks = propagate("propagating masks with the change from the background", change)
-            masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config)
+            masks, line = complete_masks(frames, masks, reference_index, c2w, k, depth, config, workers)
             lines.append(line)
     return masks, lines

@@ -1,14 +1,10 @@
 """wildsmoke.core.optim.Adam: torch.optim's arithmetic to the bit, without importing torch's compiler."""
 
 import math
-import os
-import subprocess
-import sys
 
 import pytest
 import torch
 
-from tests.conftest import REPO
 from wildsmoke.core.optim import Adam
 
 
@@ -129,18 +125,3 @@ def test_a_group_setting_it_would_ignore_or_a_tensor_listed_twice_is_refused():
         Adam([{"params": [p], "eps": 1e-3}])
     with pytest.raises(ValueError, match="listed twice"):
         Adam([{"params": [p]}, {"params": [p], "lr": 0.1}])
-
-
-def test_fitting_does_not_import_torchs_compiler():
-    code = (
-        "import sys, torch\n"
-        "from wildsmoke.core.optim import Adam\n"
-        "p = torch.zeros(3, requires_grad=True)\n"
-        "opt = Adam([p], lr=0.1, weight_decay=0.1)\n"
-        "for _ in range(3):\n"
-        "    opt.zero_grad(); (p - 1).pow(2).sum().backward(); opt.step()\n"
-        "print('torch._dynamo' in sys.modules)\n"
-    )
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"

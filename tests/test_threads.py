@@ -42,6 +42,16 @@ def test_a_stage_with_torch_runs_deterministic_algorithms_on_its_threads_without
     assert not found["compiler"]  # torch.use_deterministic_algorithms would import it (1.5 s)
 
 
+def test_fitting_with_the_projects_adam_does_not_import_torchs_compiler(tmp_path):
+    fit = (
+        "import torch\nfrom wildsmoke.core.optim import Adam\np = torch.zeros(3, requires_grad=True)\n"
+        "opt = Adam([p], lr=0.1, weight_decay=0.1)\nfor _ in range(3):\n"
+        "    opt.zero_grad(); (p - 1).pow(2).sum().backward(); opt.step()"
+    )
+    found = stage(tmp_path, "", fit)
+    assert found["torch"] and not found["compiler"]  # torch.optim's step imports it (1.3-1.8 s a stage)
+
+
 def test_a_torch_loaded_after_the_start_runs_on_the_stage_threads(tmp_path):
     found = stage(tmp_path, "", "import torch")
     assert found["threads"] == 2

@@ -286,6 +286,21 @@ def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
     assert summary.startswith("change evidence on ")
 
 
+def test_completion_and_change_evidence_hand_the_depth_reveal_their_workers(monkeypatch):
+    frames, band, _, cameras = faint_rim_clip()
+    given = []
+    real_reveal_by_depth = masks_complete.reveal_by_depth
+
+    def recording(*args, workers=1, **kwargs):
+        given.append(workers)
+        return real_reveal_by_depth(*args, workers=workers, **kwargs)
+
+    monkeypatch.setattr(masks_complete, "reveal_by_depth", recording)
+    complete_masks(frames, band, 0, *cameras, MaskConfig(), workers=2)
+    change_evidence(frames, band, *cameras, MaskConfig(change_gain=2.0), workers=2)
+    assert given == [2, 2]
+
+
 def test_change_evidence_is_zero_without_a_background_and_finite_on_flat_frames():
     frames, band, _, cameras = faint_rim_clip()
     unmeasured = np.full_like(cameras.depth, np.nan)

@@ -1,4 +1,5 @@
-"""wildsmoke.core.optim.Adam: torch.optim's arithmetic to the bit, without importing torch's compiler."""
+"""wildsmoke.core.optim.Adam: torch.optim's arithmetic to the bit (that a stage fitting with it does not import
+torch's compiler is tests/test_threads.py's, in a fresh interpreter)."""
 
 import math
 

@@ -1,10 +1,14 @@
 """Tests of wildsmoke.clean.reveal: push-pull filling, the background revealed by motion, the blend."""
 
+import threading
+
 import cv2
 import numpy as np
 import pytest
 
 from wildsmoke.clean import reveal
+from wildsmoke.clean.dehaze.fine_tuning import DehazeConfig, blend_revealed
+from wildsmoke.clean.extract import ExtractConfig, extract_dense
 from wildsmoke.clean.reveal import (
     DepthCameras,
     align_to_frames,
@@ -265,15 +269,54 @@ def test_reveal_by_depth_finds_the_exact_background_behind_the_smoke():
     assert psnr(revealed[both], truth[both]) > psnr(flow_revealed[both], truth[both]) + 10.0
 
 
-def test_reveal_by_depth_on_workers_gives_the_same_bits_and_reports_every_frame():
+def test_reveal_by_depth_on_workers_gives_the_same_bits_and_reports_every_frame(monkeypatch):
     frames, clean, _ = panning_scene()
     cameras = panning_cameras(frames)
     cameras.depth[3, :, 40:] = np.nan  # some pixels unmeasured, so frames differ in their work
+    threads = set()
+    real_background_depth = reveal._background_depth
+
+    def background_depth(*args):
+        threads.add(threading.get_ident())
+        return real_background_depth(*args)
+
+    monkeypatch.setattr(reveal, "_background_depth", background_depth)
     alone = reveal_by_depth(frames, clean, *cameras, window=12)
-    reported = []
-    side_by_side = reveal_by_depth(frames, clean, *cameras, window=12, progress=reported.append, workers=3)
-    assert all(np.array_equal(x, y) for x, y in zip(alone, side_by_side))
-    assert alone[1].any() and reported == [1] * len(frames)
+    before = cv2.getNumThreads()
+    try:
+        for opencv_threads in (1, 2):  # the rule's threads, as runlog.start sets them
+            cv2.setNumThreads(opencv_threads)
+            threads.clear()
+            reported = []
+
+            def on_caller(n):
+                reported.append((n, threading.get_ident()))
+
+            side_by_side = reveal_by_depth(frames, clean, *cameras, window=12, progress=on_caller, workers=3)
+            assert all(np.array_equal(x, y) for x, y in zip(alone, side_by_side))
+            assert len(threads) > 1  # the frames did run side by side
+            assert reported == [(1, threading.get_ident())] * len(frames)
+    finally:
+        cv2.setNumThreads(before)
+    assert alone[1].any()
+
+
+def test_reveal_hidden_the_dense_extraction_and_the_dehaze_blend_hand_the_depth_reveal_their_workers(monkeypatch):
+    frames, _, _ = panning_scene()
+    masks = np.zeros(frames.shape[:3], np.float32)
+    masks[:, :, 24:36] = 1.0
+    given = []
+    real_reveal_by_depth = reveal.reveal_by_depth
+
+    def recording(*args, workers=1, **kwargs):
+        given.append(workers)
+        return real_reveal_by_depth(*args, workers=workers, **kwargs)
+
+    monkeypatch.setattr(reveal, "reveal_by_depth", recording)
+    reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames), workers=2)
+    extract_dense(frames, masks, ExtractConfig(), panning_cameras(frames), workers=2)
+    blend_revealed(frames, masks, frames, DehazeConfig(), panning_cameras(frames), workers=2)
+    assert given == [2, 2, 2]
 
 
 def test_reveal_by_depth_skips_a_source_frame_that_sees_something_nearer_there():

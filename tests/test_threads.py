@@ -1,5 +1,6 @@
 """A stage's threads (wildsmoke.io.runlog.set_threads): held in torch whether the stage loads torch before or after
-its start, torch's deterministic algorithms on, and no torch (seconds of start-up) in a stage that does not use it."""
+its start, torch's deterministic algorithms on, no torch (seconds of start-up) in a stage that does not use it, and
+no torch compiler in one that does (the project's Adam included)."""
 
 import ast
 import json

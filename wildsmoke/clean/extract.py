@@ -231,7 +231,7 @@ def extract_dense(
     the background those edges let through is not counted as smoke, as the paper's masked frame
     ``f_g(M) * grey(I)`` counts it (the two agree where the smoke is opaque). Where the grey cannot
     be fitted (a background of one colour), or with ``atmospheric``, it is the masked frame
-    (``masked_smoke``). ``workers``: ``reveal_by_depth``'s (the same result on any number).
+    (``masked_smoke``). ``workers``: :func:`~wildsmoke.clean.reveal.reveal_by_depth`'s (the same result on any number).
     """
     grey = background = None
     notes = []

@@ -274,6 +274,7 @@ def reveal_by_depth(
     pixels ``targets (T,H,W)`` bool (default: the hidden ones, ``~clean``); a clean target is
     looked up in the other frames too, never in its own. ``workers`` frames are revealed side by
     side (numpy and OpenCV release the GIL; each frame writes its own pixels): the same result.
+    ``progress(1)`` is called per frame, in frame order, on the calling thread.
     """
     n_frames, height, width, _ = frames.shape
     targets = ~clean if targets is None else targets

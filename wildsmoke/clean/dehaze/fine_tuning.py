@@ -421,7 +421,7 @@ def blend_revealed(
 
     ``geometry``: the cameras' per-pixel depth (None: by optical flow alone). Found by depth, a
     pixel gets ``depth_reveal_weight``; found by flow, it is first re-registered to the frame's own
-    texture (``reveal_align_px``) and gets ``reveal_weight``. ``workers``: ``reveal_by_depth``'s.
+    texture (``reveal_align_px``) and gets ``reveal_weight``. ``workers``: :func:`~wildsmoke.clean.reveal.reveal_by_depth`'s.
     """
     hidden = reveal_hidden(
         frames, masks, config.clean_margin_px, config.reveal_window, geometry, progress=progress, workers=workers

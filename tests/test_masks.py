@@ -287,15 +287,10 @@ def test_change_evidence_marks_the_rim_that_other_frames_show_smoke_free():
 
 
 def test_completion_and_change_evidence_hand_the_depth_reveal_their_workers(monkeypatch):
+    from tests.test_reveal import record_workers
+
     frames, band, _, cameras = faint_rim_clip()
-    given = []
-    real_reveal_by_depth = masks_complete.reveal_by_depth
-
-    def recording(*args, workers=1, **kwargs):
-        given.append(workers)
-        return real_reveal_by_depth(*args, workers=workers, **kwargs)
-
-    monkeypatch.setattr(masks_complete, "reveal_by_depth", recording)
+    given = record_workers(monkeypatch, masks_complete)
     complete_masks(frames, band, 0, *cameras, MaskConfig(), workers=2)
     change_evidence(frames, band, *cameras, MaskConfig(change_gain=2.0), workers=2)
     assert given == [2, 2]

@@ -301,18 +301,24 @@ def test_reveal_by_depth_on_workers_gives_the_same_bits_and_reports_every_frame(
     assert alone[1].any()
 
 
-def test_reveal_hidden_the_dense_extraction_and_the_dehaze_blend_hand_the_depth_reveal_their_workers(monkeypatch):
-    frames, _, _ = panning_scene()
-    masks = np.zeros(frames.shape[:3], np.float32)
-    masks[:, :, 24:36] = 1.0
+def record_workers(monkeypatch, module) -> list[int]:
+    """Wrap ``module.reveal_by_depth`` (its own name for it) to append each call's ``workers`` to the list returned."""
     given = []
-    real_reveal_by_depth = reveal.reveal_by_depth
+    real_reveal_by_depth = module.reveal_by_depth
 
     def recording(*args, workers=1, **kwargs):
         given.append(workers)
         return real_reveal_by_depth(*args, workers=workers, **kwargs)
 
-    monkeypatch.setattr(reveal, "reveal_by_depth", recording)
+    monkeypatch.setattr(module, "reveal_by_depth", recording)
+    return given
+
+
+def test_reveal_hidden_the_dense_extraction_and_the_dehaze_blend_hand_the_depth_reveal_their_workers(monkeypatch):
+    frames, _, _ = panning_scene()
+    masks = np.zeros(frames.shape[:3], np.float32)
+    masks[:, :, 24:36] = 1.0
+    given = record_workers(monkeypatch, reveal)
     reveal_hidden(frames, masks, 4, window=12, cameras=panning_cameras(frames), workers=2)
     extract_dense(frames, masks, ExtractConfig(), panning_cameras(frames), workers=2)
     blend_revealed(frames, masks, frames, DehazeConfig(), panning_cameras(frames), workers=2)

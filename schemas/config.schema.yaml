@@ -533,7 +533,6 @@ $defs:
       pitch_deg: {$ref: '#/$defs/pair'}
       radius: {$ref: '#/$defs/pair', description: world units, camera to the look-at point: null}
       target_height: {type: number}
-      target_offset: {$ref: '#/$defs/pair', description: 'world units, (x, z) of the look-at point off the plume''s source'}
       shake_deg: {type: number, minimum: 0}
       shake_units: {type: number, minimum: 0}
       focal: {type: number, exclusiveMinimum: 0, description: focal length / width (default 1.25)}

@@ -13,7 +13,7 @@ from tests.conftest import SHARED_DATA
 from wildsmoke.cameras.dust3r import from_dust3r
 from wildsmoke.cameras.evaluation import evaluate_cameras, plot_cameras
 from wildsmoke.cameras.model import CameraConfig
-from wildsmoke.cameras.points import framed, multiview_vote, vertical_axis_depths
+from wildsmoke.cameras.points import multiview_vote, vertical_axis_depths
 from wildsmoke.cameras.sfm import builtin
 from wildsmoke.cameras.transforms import from_transforms
 from wildsmoke.cameras.world import voxel_downsample
@@ -390,27 +390,12 @@ def test_transforms_static_camera_and_orbit(scene):
     uv, _ = project_gl(cam.points, cam.c2w[0], cam.K[0])
     big = cv2.resize(masks[0].astype(np.uint8), (2 * w, 2 * h), interpolation=cv2.INTER_NEAREST)
     assert big[np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)].mean() > 0.95
-    # moving calibrated cameras that keep the smoke framed: its axis where their principal axes meet
+    # moving calibrated cameras: the smoke's axis is triangulated
     cam = from_transforms(scene["gt"], angle, (w, h), (w, h), scene["masks"])
-    assert any("smoke framed" in n for n in cam.notes)
+    assert any("axis triangulated" in n for n in cam.notes)
     assert inside_sphere_after_alignment(cam, scene["gt"]) >= 0.9
     with pytest.raises(ValueError, match="transform_matrices"):
         from_transforms(scene["gt"][:3], angle, (w, h), (w, h), scene["masks"])
-
-
-def test_smoke_off_the_cameras_meeting_point_is_triangulated_from_its_chords(scene):
-    """An orbit about a point 0.6 beside the smoke: the smoke is not framed (about a third of the
-    width off centre), so the meeting point of the principal axes says nothing of its depth."""
-    w, h = scene["w"], scene["h"]
-    beside = orbit(n=16, radius=2.5, target=SMOKE_CENTRE + np.array([0.45, 0.0, 0.45]))
-    _, masks = render_scene(beside, scene["k"], w, h)
-    k = np.tile(scene["k"], (len(beside), 1, 1))
-    assert masks.any(axis=(1, 2)).all() and not framed(k, masks)
-    assert framed(np.tile(scene["k"], (len(scene["gt"]), 1, 1)), scene["masks"] > 0.5)
-    angle = 2 * np.arctan(0.5 * w / 60.0)
-    cam = from_transforms(beside, angle, (w, h), (w, h), masks.astype(np.float32))
-    assert any("axis triangulated" in n for n in cam.notes)
-    assert inside_sphere_after_alignment(cam, beside) >= 0.9
 
 
 def rotating_clip(n=10, size=80, f=90.0, pan_deg=1.0, tilt_deg=0.3, seed=0):

@@ -1,7 +1,6 @@
 """Initial smoke points from masks and cameras, for backends without a pointmap (transforms, builtin).
 
-The smoke's axis is where the principal axes meet when the camera keeps the smoke framed, else
-triangulated from the masks' chords; each silhouette is filled at the
+The smoke's axis is triangulated from the masks' chords; each silhouette is filled at the
 depth of that axis (or of a vertical plane through it), then the points the other views'
 masks do not see are voted out. Pure numpy / OpenCV.
 """
@@ -31,13 +30,6 @@ from wildsmoke.core.geometry import (
 # Rays whose direction per unit depth has a component along a vertical plane's normal below
 # this (more than ~89 deg from facing it) do not meet the plane at a usable depth.
 FACING_FLOOR = 1e-2
-# The camera keeps the smoke framed when the smoke's chord centres sit this close to the
-# principal point (fraction of the width; median over rows, then over views). Its axis is then
-# where the principal axes meet: the plume's own motion biases a triangulation of its chords
-# over an arc by 7-25% of the depth, the cameras' meeting point by 0-4% (suite scenes 401-408,
-# bench/results/framed_axis.md). Those scenes' smoke sits within 0.05 of the centre.
-FRAMED_OFFSET = 0.1
-AXES_MEET = "depth where the principal axes meet"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -66,7 +58,7 @@ def scene_centre_depth(c2w: np.ndarray, config: CameraConfig, world_origin_hint:
     if point is not None:
         depth = float(np.dot(point - centres[0], axes[0]))
         if depth > MIN_DEPTH:
-            return depth, AXES_MEET
+            return depth, "depth where the principal axes meet"
     if world_origin_hint:
         depth = float(np.dot(-centres[0], axes[0]))
         if depth > MIN_DEPTH:
@@ -146,17 +138,6 @@ def _chords(smoke: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo = np.where(smoke, cols, width).min(axis=2)
     hi = np.where(smoke, cols, -1).max(axis=2)
     return np.where(has, 0.5 * (lo + hi + 1), np.nan), has
-
-
-def framed(k: np.ndarray, smoke: np.ndarray) -> bool:
-    """Whether the smoke (T,H,W) bool stays framed: its chord centres within ``FRAMED_OFFSET``
-    x width of the principal point (K (T,3,3) px), median over rows then over views with smoke."""
-    centres, has = _chords(smoke)
-    seen = has.any(axis=1)
-    if not seen.any():
-        return False
-    offset = np.abs(centres[seen] - k[seen, 0, 2][:, None]) / smoke.shape[2]
-    return bool(np.median(np.nanmedian(np.where(has[seen], offset, np.nan), axis=1)) <= FRAMED_OFFSET)
 
 
 def axis_depths(c2w: np.ndarray, k: np.ndarray, smoke: np.ndarray, ref: int, views: np.ndarray) -> np.ndarray:
@@ -247,9 +228,7 @@ def points_from_views(
     """Smoke points (N,3) from masks (T,H,W) bool and known OpenGL cameras.
 
     The reference view is the first frame with smoke (within ``point_frames``). When the
-    cameras move and keep the smoke framed (:func:`framed`), the smoke's axis is a vertical line
-    where their principal axes meet (:func:`vertical_axis_depths`). When they move otherwise,
-    the depth of the smoke's axis at each of its rows is triangulated from the
+    cameras move, the depth of the smoke's axis at each of its rows is triangulated from the
     chord centres of the masks in up to ``axis_views`` frames (:func:`axis_depths`; rows that
     fail are interpolated, then median-filtered); else (single view) the rows' depths are those of
     a vertical axis through the scene centre (:func:`vertical_axis_depths`,
@@ -276,13 +255,7 @@ def points_from_views(
     centres = c2w[views, :3, 3]
     spread = float(np.linalg.norm(centres - centres.mean(0), axis=1).max())
     rows = np.full(height, np.nan)
-    moving = len(views) >= 2 and spread > 1e-3 * depth0
-    if moving and how == AXES_MEET and framed(k[views], smoke[views]):
-        rows = vertical_axis_depths(c2w[ref], k[ref], height, depth0)
-        notes.append(f"smoke framed by the moving camera: its axis where the principal axes meet ({depth0:.3g} from frame {ref})")
-        found = silhouette_points(smoke[ref], c2w[ref], k[ref], rows, config)
-        return consistent_points(found, c2w[views], k[views], smoke[views], config, notes), notes
-    if moving:
+    if len(views) >= 2 and spread > 1e-3 * depth0:
         rows = axis_depths(c2w, k, smoke, ref, views)
     valid = np.isfinite(rows)
     mask_rows = smoke[ref].any(axis=1)

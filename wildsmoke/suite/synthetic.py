@@ -18,7 +18,7 @@ spec gives the same arrays every time.
   white regions, a sky gradient, a uniform pale wall, greys near the smoke's); ``moving`` adds a
   textured disc that crosses behind the smoke. Colours are supersampled
   ``BACKGROUND_SUPERSAMPLE`` times per axis; depths are exact at pixel centres.
-- Cameras (OpenGL camera-to-world, y up, looking at ``(x, target_height, z)``, ``target_offset`` (x, z), default 0): ``orbit``
+- Cameras (OpenGL camera-to-world, y up, looking at ``(0, target_height, 0)``): ``orbit``
   (azimuth from start to end), ``rising`` (a crane: pitch from start to end), ``handheld`` (the
   start pose with seeded smooth shake), ``static``, ``dolly`` (radius from start to end). A zoom
   (focal change) cannot be written: gt.npz has one ``K`` (3, 3), which scripts/evaluate_views.py
@@ -129,9 +129,7 @@ class SceneSpec:
     turning by wind_turn_deg over the clip from wind_angle_deg (about y, 0 = +x).
     background: one of BACKGROUNDS. camera: one of CAMERAS; azimuth_deg, pitch_deg, radius
     (world units): (start, end) of the path (which ones move depends on ``camera``);
-    target_height: the look-at point's y; target_offset: its (x, z) off the plume's source (world
-    units; the camera then turns about a point beside the smoke); shake_deg, shake_units:
-    handheld shake amplitudes.
+    target_height: the look-at point's y; shake_deg, shake_units: handheld shake amplitudes.
     focal: focal length / width (a wide lens below FOCAL_FACTOR, a long one above).
     reference_frame: the frame whose opacity gives the reference mask (a later one when the
     smoke is absent at first).
@@ -157,7 +155,6 @@ class SceneSpec:
     pitch_deg: tuple[float, float] = (10.0, 10.0)
     radius: tuple[float, float] = (2.1, 2.1)
     target_height: float = 0.8
-    target_offset: tuple[float, float] = (0.0, 0.0)
     shake_deg: float = 0.6
     shake_units: float = 0.015
     focal: float = FOCAL_FACTOR
@@ -301,7 +298,7 @@ def camera_path(spec: SceneSpec, rng: np.random.Generator) -> np.ndarray:
     azimuth = np.radians(path("azimuth", spec.azimuth_deg))
     pitch = np.radians(path("pitch", spec.pitch_deg))
     radius = path("radius", spec.radius)
-    target = np.array([spec.target_offset[0], spec.target_height, spec.target_offset[1]])
+    target = np.array([0.0, spec.target_height, 0.0])
     position = target + radius[:, None] * np.stack(
         [np.cos(pitch) * np.sin(azimuth), np.sin(pitch), np.cos(pitch) * np.cos(azimuth)], axis=1
     )

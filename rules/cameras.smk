@@ -15,8 +15,8 @@ rule cameras:
     cache: CACHING
     threads: mapping_threads
     resources:
-        mem_mb=job_resource("cameras", "mem_mb"),
-        runtime=job_resource("cameras", "runtime"),
+        mem_mb=job_resource(camera_cost, "mem_mb"),
+        runtime=job_resource(camera_cost, "runtime"),
     params:
         backend=camera_backend,
         video_name=transforms_video_name,

@@ -108,9 +108,14 @@ def clip_size(wildcards):
 
 
 def job_resource(stage, name):
-    """Resource function: what a job of ``stage`` asks for as ``name`` (mem_mb: MB, runtime: minutes;
-    wildsmoke/resources.py), more on each retry."""
-    return lambda wildcards, attempt: job_resources(stage, *clip_size(wildcards), attempt)[name]
+    """Resource function: what a job of ``stage`` (a STAGE_COSTS key, or a function of the job's wildcards
+    giving one) asks for as ``name`` (mem_mb: MB, runtime: minutes; wildsmoke/resources.py), more on each retry."""
+
+    def request(wildcards, attempt):
+        cost = stage(wildcards) if callable(stage) else stage
+        return job_resources(cost, *clip_size(wildcards), attempt)[name]
+
+    return request
 
 
 def checked(path):
@@ -218,6 +223,11 @@ def camera_backend(wildcards):
     if chosen != "builtin" and not entry.get(chosen):
         raise WorkflowError(f"config: cameras.backend = {chosen!r} but scene {wildcards.scene!r} has no `{chosen}` input")
     return chosen
+
+
+def camera_cost(wildcards):
+    """The cameras stage's STAGE_COSTS key: the built-in SfM's own (COLMAP mappings, plane sweep) or the imports'."""
+    return "cameras_builtin" if camera_backend(wildcards) == "builtin" else "cameras"
 
 
 def mapping_threads(wildcards):

@@ -1,7 +1,14 @@
 """What each job asks an executor for: grows with the clip, more on a retry, never below the floors."""
 
-import pytest
+import os
+import re
+import subprocess
+import sys
 
+import pytest
+import yaml
+
+from tests.test_workflow import checkout
 from wildsmoke.resources import (
     MEMORY_FLOOR_MB,
     REFERENCE_FRAMES,
@@ -10,6 +17,9 @@ from wildsmoke.resources import (
     STAGE_COSTS,
     job_resources,
 )
+
+# A cameras job as Snakemake prints it: its scene and its resources line.
+CAMERAS_JOB = re.compile(r"^rule cameras:\n(?:    .*\n)*?    wildcards: scene=(\w+)\n(?:    .*\n)*?    resources: (.*)$", re.M)
 
 
 @pytest.mark.parametrize("stage", [*STAGE_COSTS, "simulate", "blender"])
@@ -36,3 +46,24 @@ def test_a_real_clip_asks_for_more_than_the_reference_and_the_visual_stage_most_
 def test_degenerate_sizes_give_the_floors_not_errors(frames, side, attempt):
     request = job_resources("masks", frames, side, attempt)
     assert request == {"mem_mb": MEMORY_FLOOR_MB, "runtime": RUNTIME_FLOOR_MIN}
+
+
+def test_a_scene_without_dust3r_asks_for_the_built_in_cameras_cost(tmp_path):
+    """The cameras job of a scene with no dust3r.npz (COLMAP's mappings: about 1 GiB and minutes) asks for
+    cameras_builtin's resources, the DUSt3R import for cameras'; the dry run prints what each job declares."""
+    root = checkout(tmp_path / "repo")
+    toy = yaml.safe_load((root / "config.yaml").read_text())["scenes"]["toy"]
+    extra = root / "builtin.yaml"
+    extra.write_text(yaml.safe_dump({"scenes": {"toy_builtin": {k: v for k, v in toy.items() if k != "dust3r"}}}))
+    command = [sys.executable, "-m", "snakemake", "-n", "--cores", "2", "results/toy/cameras.h5"]
+    command += ["results/toy_builtin/cameras.h5", "--configfile", "config.yaml", str(extra)]
+    run = subprocess.run(command, cwd=root, env=dict(os.environ, PYTHONPATH=str(root)), capture_output=True, text=True)
+    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
+    asked = {
+        scene: dict(re.findall(r"(\w+)=([^,]+)", resources)) for scene, resources in CAMERAS_JOB.findall(run.stdout + run.stderr)
+    }
+    frames, side = toy["frames"]["total"], 96  # the toy video's long side
+    for scene, stage in (("toy", "cameras"), ("toy_builtin", "cameras_builtin")):
+        expected = job_resources(stage, frames, side)
+        assert (int(asked[scene]["mem_mb"]), int(asked[scene]["runtime"])) == (expected["mem_mb"], expected["runtime"]), scene
+    assert asked["toy_builtin"]["mem_mb"] != asked["toy"]["mem_mb"]

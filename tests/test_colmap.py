@@ -1,6 +1,7 @@
 """COLMAP's structure from motion (wildsmoke.cameras.colmap) on a set it can see: a textured
 ground plane inside a textured cylinder, filmed along an orbit by known cameras."""
 
+import sys
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -9,7 +10,8 @@ import numpy as np
 import pytest
 
 from tests.test_cameras import look_at_gl
-from wildsmoke.cameras.colmap import CONSENSUS_SHARE, _consensus, background_masks, reconstruct
+from wildsmoke.cameras import colmap
+from wildsmoke.cameras.colmap import CONSENSUS_SHARE, _consensus, _mapping_process, background_masks, reconstruct
 from wildsmoke.cameras.model import CameraConfig
 from wildsmoke.core.geometry import camera_rays_gl, opencv_to_opengl, pixel_centres, rotation_angle_deg
 
@@ -89,6 +91,29 @@ def test_mappings_at_once_give_the_models_they_give_one_after_the_other(orbit_cl
     assert alone is not None and at_once is not None
     assert at_once.run_focals == alone.run_focals and at_once.focal == alone.focal
     np.testing.assert_array_equal(at_once.c2w, alone.c2w)
+
+
+def test_each_mapping_runs_in_a_process_of_its_own(orbit_clip, monkeypatch):
+    """Mappings in threads of one process shared COLMAP's state (their models changed with how many ran at once,
+    bench/results/colmap_processes.md): each one is a Python process, one per seed."""
+    frames, smoke, _ = orbit_clip
+    launched = []
+    run = colmap.subprocess.run
+
+    def record(command, **kwargs):
+        launched.append(command)
+        return run(command, **kwargs)
+
+    monkeypatch.setattr(colmap.subprocess, "run", record)
+    rec = reconstruct(frames, smoke, replace(CameraConfig(), colmap_runs=3, seed=4), threads=2)
+    assert rec is not None and len(rec.run_focals) == 3
+    assert sorted(c[-2] for c in launched) == ["4", "5", "6"]
+    assert all(c[:3] == [sys.executable, "-m", "wildsmoke.cameras.colmap"] for c in launched)
+
+
+def test_a_failed_mapping_process_is_an_error_naming_its_seed(tmp_path):
+    with pytest.raises(RuntimeError, match=r"COLMAP's mapping \(seed 7\) failed"):
+        _mapping_process(tmp_path / "missing" / "database.db", 7, 3)
 
 
 def test_no_model_from_a_featureless_clip():

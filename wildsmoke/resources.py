@@ -38,8 +38,9 @@ STAGE_COSTS = {  # bench/results/cost_scaling.md; negative exponents (noise) as 
     "masks": StageCost(25.6, 0.97, 1.46, 472, 0.32, 1.05),
     "cameras": StageCost(2.5, 0.72, 1.40, 321, 0.23, 0.71),  # DUSt3R's or calibrated cameras, imported
     # a scene without dust3r.npz: COLMAP's mappings and the plane sweep, bench/results/builtin_cameras_cost.md (the
-    # time and memory of the development scenes' stage logs, the exponents of one clip at four sizes)
-    "cameras_builtin": StageCost(190.0, 0.51, 0.21, 932, 0.25, 0.16),
+    # time and memory of the development scenes' stage logs, two mapping processes' memory on top, the exponents of one
+    # clip at four sizes; bench/results/colmap_processes.md)
+    "cameras_builtin": StageCost(190.0, 0.51, 0.21, 1330, 0.25, 0.16),
     "dehaze": StageCost(228.1, 0.32, 0.94, 888, 0.25, 0.83),
     "extract": StageCost(3.1, 0.60, 1.04, 331, 0.35, 1.01),
     "views": StageCost(5.1, 0.92, 1.65, 342, 0.30, 1.00),

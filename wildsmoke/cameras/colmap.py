@@ -13,6 +13,8 @@ Frames and masks go through PNG files in a temporary folder, which COLMAP reads.
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -146,6 +148,36 @@ def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int):
     return max(models.values(), key=lambda m: m.num_reg_images()) if models else None
 
 
+def _mapping_process(database: Path, seed: int, count: int) -> Path | None:
+    """:func:`_largest_model` on ``database`` (beside the images folder) in a Python process of its own
+    (``python -m wildsmoke.cameras.colmap DATABASE SEED COUNT``); the folder its model is written to, or None.
+
+    Mappings in threads of one process share COLMAP's state: on a 64-frame 128 px clip, five at
+    once gave other models from one run to the next (focals 0.84-1.30 x the width for the same
+    seed; bench/results/colmap_processes.md), one after the other always the same.
+    """
+    command = [sys.executable, "-m", "wildsmoke.cameras.colmap", str(database), str(seed), str(count)]
+    run = subprocess.run(command, capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"cameras: COLMAP's mapping (seed {seed}) failed: {run.stderr.strip()[-2000:]}")
+    written = run.stdout.strip()
+    return Path(written) if written else None
+
+
+def _write_largest_model(database: Path, seed: int, count: int) -> Path | None:
+    """The mapping process's work: :func:`_largest_model`, written beside ``database`` as ``model_SEED``; its folder, or None."""
+    import pycolmap
+
+    pycolmap.logging.minloglevel = COLMAP_LOG_LEVEL
+    model = _largest_model(pycolmap, database.parent, database, seed, count)
+    if model is None:
+        return None
+    written = database.parent / f"model_{seed}"
+    written.mkdir()
+    model.write(written)
+    return written
+
+
 def _consensus(models: list, count: int):
     """Of the models registering at least ``CONSENSUS_SHARE`` of the most any registers (and
     ``MIN_MODEL_KEYFRAMES``), the one with the median focal; None when none does."""
@@ -167,9 +199,9 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
     ``focal_prior`` x max(W,H). The mapping runs ``colmap_runs`` times (seeds ``seed``, ``seed``
     + 1, ...) on the same matches: where the focal is weakly observed each run settles
     elsewhere, and the median-focal model (:func:`_consensus`) is kept. ``threads``: how many
-    mappings run at once. Each COLMAP step runs on one thread, so the model depends on the seed
-    alone: on two threads the features, the matches and a mapping's model depend on the threads'
-    timing. dev_light's five mappings took 145 s one after the other, 62 s two at once.
+    mappings run at once, each in a process of its own (:func:`_mapping_process`). Each COLMAP
+    step runs on one thread, so the model depends on the seed alone. dev_light's five mappings
+    took 145 s one after the other, 62 s two at once (in threads).
     """
     import pycolmap
 
@@ -183,9 +215,10 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
             root = Path(folder)
             names = _write_inputs(root, frames, smoke, config, size)
             database = _features_and_matches(pycolmap, root, names, config)
+            seeds = [config.seed + r for r in range(config.colmap_runs)]
             with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
-                seeds = [config.seed + r for r in range(config.colmap_runs)]
-                runs = [m for m in pool.map(lambda seed: _largest_model(pycolmap, root, database, seed, count), seeds) if m]
+                written = list(pool.map(lambda seed: _mapping_process(database, seed, count), seeds))
+            runs = [pycolmap.Reconstruction(path) for path in written if path is not None]
             model = _consensus(runs, count)
     finally:
         pycolmap.logging.minloglevel = level
@@ -207,3 +240,8 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
     error = float(model.compute_mean_reprojection_error()) / scale
     focals = tuple(_focal_px(m) / scale for m in runs)
     return Reconstruction(registered, c2w, _focal_px(model) / scale, len(xyz), depth, error, focals)
+
+
+if __name__ == "__main__":  # one mapping (_mapping_process): DATABASE SEED COUNT -> the model's folder on stdout
+    found = _write_largest_model(Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))
+    print(found if found is not None else "")

@@ -1,14 +1,11 @@
 """What each job asks an executor for: grows with the clip, more on a retry, never below the floors."""
 
-import os
 import re
-import subprocess
-import sys
 
 import pytest
 import yaml
 
-from tests.test_workflow import checkout
+from tests.test_workflow import checkout, snakemake
 from wildsmoke.resources import (
     MEMORY_FLOOR_MB,
     REFERENCE_FRAMES,
@@ -55,13 +52,9 @@ def test_a_scene_without_dust3r_asks_for_the_built_in_cameras_cost(tmp_path):
     toy = yaml.safe_load((root / "config.yaml").read_text())["scenes"]["toy"]
     extra = root / "builtin.yaml"
     extra.write_text(yaml.safe_dump({"scenes": {"toy_builtin": {k: v for k, v in toy.items() if k != "dust3r"}}}))
-    command = [sys.executable, "-m", "snakemake", "-n", "--cores", "2", "results/toy/cameras.h5"]
-    command += ["results/toy_builtin/cameras.h5", "--configfile", "config.yaml", str(extra)]
-    run = subprocess.run(command, cwd=root, env=dict(os.environ, PYTHONPATH=str(root)), capture_output=True, text=True)
-    assert run.returncode == 0, (run.stdout + run.stderr)[-4000:]
-    asked = {
-        scene: dict(re.findall(r"(\w+)=([^,]+)", resources)) for scene, resources in CAMERAS_JOB.findall(run.stdout + run.stderr)
-    }
+    targets = ("results/toy/cameras.h5", "results/toy_builtin/cameras.h5")
+    output = snakemake(root, "-n", *targets, configs=("config.yaml", str(extra)))
+    asked = {scene: dict(re.findall(r"(\w+)=([^,]+)", resources)) for scene, resources in CAMERAS_JOB.findall(output)}
     frames, side = toy["frames"]["total"], 96  # the toy video's long side
     for scene, stage in (("toy", "cameras"), ("toy_builtin", "cameras_builtin")):
         expected = job_resources(stage, frames, side)

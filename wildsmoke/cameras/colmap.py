@@ -130,9 +130,14 @@ def _features_and_matches(pycolmap, root: Path, names: list[str], config: Camera
     return database
 
 
-def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int):
-    """COLMAP's incremental mapping seeded by ``seed``, on one thread: its model registering most
-    images, or None."""
+def _largest_model(database: Path, seed: int, count: int) -> Path | None:
+    """The mapping process's work: COLMAP's incremental mapping on ``database`` (beside the images
+    folder) seeded by ``seed``, on one thread; its model registering most images, written beside
+    ``database`` as ``model_SEED``: that folder, or None."""
+    import pycolmap
+
+    pycolmap.logging.minloglevel = COLMAP_LOG_LEVEL
+    root = database.parent
     mapping = pycolmap.IncrementalPipelineOptions()
     mapping.num_threads = 1
     mapping.random_seed = seed
@@ -145,11 +150,16 @@ def _largest_model(pycolmap, root: Path, database: Path, seed: int, count: int):
     output.mkdir()
     own = shutil.copyfile(database, output / database.name)  # SQLite opened by mappings at once fails at times
     models = pycolmap.incremental_mapping(own, root / "images", output, mapping)
-    return max(models.values(), key=lambda m: m.num_reg_images()) if models else None
+    if not models:
+        return None
+    written = root / f"model_{seed}"
+    written.mkdir()
+    max(models.values(), key=lambda m: m.num_reg_images()).write(written)
+    return written
 
 
 def _mapping_process(database: Path, seed: int, count: int) -> Path | None:
-    """:func:`_largest_model` on ``database`` (beside the images folder) in a Python process of its own
+    """:func:`_largest_model` in a Python process of its own
     (``python -m wildsmoke.cameras.colmap DATABASE SEED COUNT``); the folder its model is written to, or None.
 
     Mappings in threads of one process share COLMAP's state: on a 64-frame 128 px clip, five at
@@ -162,20 +172,6 @@ def _mapping_process(database: Path, seed: int, count: int) -> Path | None:
         raise RuntimeError(f"cameras: COLMAP's mapping (seed {seed}) failed: {run.stderr.strip()[-2000:]}")
     written = run.stdout.strip()
     return Path(written) if written else None
-
-
-def _write_largest_model(database: Path, seed: int, count: int) -> Path | None:
-    """The mapping process's work: :func:`_largest_model`, written beside ``database`` as ``model_SEED``; its folder, or None."""
-    import pycolmap
-
-    pycolmap.logging.minloglevel = COLMAP_LOG_LEVEL
-    model = _largest_model(pycolmap, database.parent, database, seed, count)
-    if model is None:
-        return None
-    written = database.parent / f"model_{seed}"
-    written.mkdir()
-    model.write(written)
-    return written
 
 
 def _consensus(models: list, count: int):
@@ -243,5 +239,5 @@ def reconstruct(frames: np.ndarray, smoke: np.ndarray, config: CameraConfig, thr
 
 
 if __name__ == "__main__":  # one mapping (_mapping_process): DATABASE SEED COUNT -> the model's folder on stdout
-    found = _write_largest_model(Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))
+    found = _largest_model(Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))
     print(found if found is not None else "")
